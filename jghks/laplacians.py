@@ -1,0 +1,167 @@
+"""Hodge Laplacians in weak form: symmetric positive semi-definite (stiffness, mass) pairs.
+
+The eigenproblem of each is ``stiffness @ x = lam * mass @ x`` (METHOD.md section 3). Boundary
+conditions that remove degrees of freedom return matrices on the kept ones only; the kept
+indices come from :func:`free_dofs`.
+
+The 0-form star ``hodge0`` enters the mass of Delta0 and, inverted, the co-exact part of
+Delta1's stiffness. The paper's choice is the DEC (signed circumcentric) dual area, which is zero
+or negative at some vertices of real meshes; then Delta0's mass is indefinite and Delta1's
+stiffness ``... + S d0 hodge0^-1 d0^T S`` is indefinite too, and the solver returns large negative
+eigenvalues. The default ``hodge0="auto"`` therefore uses ``"dec"`` where every dual area is
+positive, and the always-positive ``"mixed"`` Voronoi area (identical to ``"dec"`` on
+non-obtuse triangles) otherwise, with a :class:`HodgeFallbackWarning`. ``hodge0="dec"`` keeps the
+paper's choice exactly (and refuses when it is not positive definite).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import dec
+from .mesh import Mesh
+
+
+class HodgeFallbackWarning(UserWarning):
+    """``hodge0="auto"`` replaced the paper's circumcentric star by the mixed Voronoi area."""
+
+
+def resolve_hodge0(mesh: Mesh, hodge0: str = "auto") -> str:
+    """The 0-form star kind actually used for ``hodge0`` (``"auto"`` resolved, with a warning
+    when it falls back)."""
+    if hodge0 != "auto":
+        if hodge0 not in dec.HODGE0_KINDS:
+            raise ValueError(
+                f"hodge0 must be 'auto' or one of {dec.HODGE0_KINDS}, got {hodge0!r}"
+            )
+        return hodge0
+    areas = dec.dual_areas(mesh, "dec")
+    bad = areas <= 0
+    if not bad.any():
+        return "dec"
+    warnings.warn(
+        f"{mesh.name}: the circumcentric (DEC) dual area is <= 0 at {bad.sum()} vertices "
+        f"(min {areas.min():.3g} L^2), which makes the Laplacians indefinite; using the mixed "
+        "Voronoi area (Meyer et al. 2003) instead. Pass hodge0='dec' to insist on the paper's "
+        "star, or hodge0='mixed' to silence this warning.",
+        HodgeFallbackWarning,
+        stacklevel=3,
+    )
+    return "mixed"
+
+
+def _positive_diagonal(mesh: Mesh, kind: str, what: str) -> np.ndarray:
+    if kind == "whitney":
+        raise ValueError(
+            f"{what}: hodge0='whitney' (the P1 mass) is not diagonal, so its inverse is dense; "
+            "use 'auto', 'dec', 'mixed' or 'barycentric'."
+        )
+    areas = dec.dual_areas(mesh, kind)
+    bad = areas <= 0
+    if bad.any():
+        raise ValueError(
+            f"{mesh.name}: hodge0={kind!r} is <= 0 at {bad.sum()} vertices (min "
+            f"{areas.min():.3g}); {what} would be indefinite. Use hodge0='auto' or 'mixed'."
+        )
+    return areas
+
+
+def free_dofs(mesh: Mesh, degree: int, bc: str) -> np.ndarray:
+    """Indices of the degrees of freedom a boundary condition keeps.
+
+    degree 0: vertices (``bc`` "neumann" keeps all, "dirichlet" drops boundary vertices);
+    degree 1: edges ("absolute" keeps all, "relative" drops boundary edges);
+    degree 2: faces (all kept).
+    """
+    if degree == 0:
+        if bc == "neumann":
+            return np.arange(mesh.n_verts)
+        if bc == "dirichlet":
+            return np.flatnonzero(~mesh.is_boundary_vertex)
+        raise ValueError(f"Delta0: bc must be 'neumann' or 'dirichlet', got {bc!r}")
+    if degree == 1:
+        if bc == "absolute":
+            return np.arange(mesh.n_edges)
+        if bc == "relative":
+            return np.flatnonzero(~mesh.is_boundary_edge)
+        raise ValueError(f"Delta1: bc must be 'absolute' or 'relative', got {bc!r}")
+    if degree == 2:
+        return np.arange(mesh.n_faces)
+    raise ValueError(f"degree must be 0, 1 or 2, got {degree!r}")
+
+
+def _check_nonempty(mesh: Mesh, keep: np.ndarray, what: str) -> None:
+    if len(keep) == 0:
+        raise ValueError(
+            f"{mesh.name}: {what} leaves no degrees of freedom (every one is on the boundary)."
+        )
+
+
+def laplacian0(
+    mesh: Mesh, bc: str = "neumann", hodge0: str = "auto"
+) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Delta0 (Laplace-Beltrami): stiffness d0^T hodge1_dec d0 (cotan, L^0), mass hodge0 (L^2).
+
+    Dirichlet removes the rows and columns of boundary vertices.
+    """
+    keep = free_dofs(mesh, 0, bc)
+    _check_nonempty(mesh, keep, f"bc={bc!r}")
+    kind = resolve_hodge0(mesh, hodge0)
+    if kind != "whitney":
+        _positive_diagonal(mesh, kind, "Delta0's mass")
+    K = dec.cotan_laplacian(mesh)
+    M = dec.hodge0(mesh, kind)
+    return K[keep][:, keep].tocsr(), M[keep][:, keep].tocsr()
+
+
+def laplacian1(
+    mesh: Mesh,
+    bc: str = "absolute",
+    hodge1_stiffness: str = "whitney",
+    hodge0: str = "auto",
+) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Delta1 of the paper (section 5.2), in weak form on edges.
+
+    stiffness = d1^T hodge2 d1 + S d0 hodge0^-1 d0^T S   (L^-2), S = hodge1(hodge1_stiffness),
+    mass      = hodge1("whitney")                       (L^0).
+
+    ``bc="absolute"`` uses the whole complex; ``"relative"`` drops boundary vertices and
+    boundary edges from it (rows/columns of d0, d1, the stars).
+    """
+    edges = free_dofs(mesh, 1, bc)
+    _check_nonempty(mesh, edges, f"bc={bc!r}")
+    verts = free_dofs(mesh, 0, "neumann" if bc == "absolute" else "dirichlet")
+    kind = resolve_hodge0(mesh, hodge0)
+    star0 = _positive_diagonal(mesh, kind, "Delta1's stiffness")[verts]
+    D0 = dec.d0(mesh)[edges][:, verts]
+    D1 = dec.d1(mesh)[:, edges]
+    S = dec.hodge1(mesh, hodge1_stiffness)[edges][:, edges]
+    SD0 = (S @ D0).tocsr()
+    K = D1.T @ dec.hodge2(mesh) @ D1 + SD0 @ sp.diags(1.0 / star0) @ SD0.T
+    M = dec.hodge1(mesh, "whitney")[edges][:, edges]
+    return _symmetrize(K), M.tocsr()
+
+
+def laplacian2(mesh: Mesh) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Delta2 on faces, for completeness: stiffness hodge2 d1 hodge1_dec^-1 d1^T hodge2 (L^-4),
+    mass hodge2 (L^-2). Needs every DEC edge weight positive (a Delaunay mesh)."""
+    w = dec.edge_cotan_weights(mesh)
+    if np.any(w <= 0):
+        raise ValueError(
+            f"{mesh.name}: Delta2 needs the DEC 1-form star, which is <= 0 on {np.sum(w <= 0)} "
+            "non-Delaunay edges; flip those edges (intrinsic Delaunay) first."
+        )
+    D1 = dec.d1(mesh)
+    H2 = dec.hodge2(mesh)
+    K = H2 @ D1 @ sp.diags(1.0 / w) @ D1.T @ H2
+    return _symmetrize(K), H2
+
+
+def _symmetrize(A: sp.spmatrix) -> sp.csr_matrix:
+    # Products like B diag B^T are symmetric in exact arithmetic; make them so to the bit, as
+    # symmetric eigensolvers assume.
+    A = A.tocsr()
+    return ((A + A.T) * 0.5).tocsr()

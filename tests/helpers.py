@@ -1,0 +1,52 @@
+"""Meshes and paths shared by the tests."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jghks
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def shared_dir() -> Path:
+    """../shared beside the repository (override with JGHKS_SHARED); skip when absent."""
+    root = Path(os.environ.get("JGHKS_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+    if not root.is_dir():
+        pytest.skip(f"shared data folder {root} not found")
+    return root
+
+
+def shared_mesh(rel: str) -> jghks.Mesh:
+    return jghks.load_mesh(shared_dir() / "meshes" / rel)
+
+
+def equilateral_triangle() -> jghks.Mesh:
+    verts = [[0, 0, 0], [1, 0, 0], [0.5, np.sqrt(3) / 2, 0]]
+    return jghks.Mesh.from_arrays(verts, [[0, 1, 2]], name="equilateral")
+
+
+def equilateral_pair() -> jghks.Mesh:
+    """Two unit equilateral triangles sharing the edge [1, 2] (a 60-degree rhombus)."""
+    h = np.sqrt(3) / 2
+    verts = [[0, 0, 0], [1, 0, 0], [0.5, h, 0], [1.5, h, 0]]
+    return jghks.Mesh.from_arrays(verts, [[0, 1, 2], [1, 3, 2]], name="equilateral-pair")
+
+
+def obtuse_triangle() -> jghks.Mesh:
+    """A thin triangle, obtuse at vertex 2: its circumcentric dual area is negative at 0 and 1."""
+    return jghks.Mesh.from_arrays(
+        [[0, 0, 0], [1, 0, 0], [0.5, 0.01, 0]], [[0, 1, 2]], name="obtuse"
+    )
+
+
+def rigid_motion(verts: np.ndarray, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    return verts @ q.T + rng.standard_normal(3)

@@ -53,7 +53,7 @@ class Mesh:
     @classmethod
     def from_arrays(cls, verts, faces, name: str = "mesh") -> Mesh:
         """Build and validate a mesh from a (v, 3) array of positions and (f, 3) of indices."""
-        verts = np.asarray(verts, dtype=np.float64)
+        verts = np.array(verts, dtype=np.float64)  # a copy: the caller's array stays theirs
         faces_in = np.asarray(faces)
         if verts.ndim != 2 or verts.shape[1] != 3:
             raise ValueError(f"{name}: verts must have shape (v, 3), got {verts.shape}.")
@@ -81,10 +81,12 @@ class Mesh:
                 f"{name}: {bad.sum()} vertices have NaN or infinite coordinates "
                 f"(first: {np.flatnonzero(bad)[:5].tolist()}); fix or remove them before loading."
             )
-        if f.min() < 0 or f.max() >= len(v):
+        out = ((f < 0) | (f >= len(v))).any(axis=1)
+        if out.any():
             raise ValueError(
-                f"{name}: face indices must lie in [0, {len(v) - 1}], found "
-                f"[{f.min()}, {f.max()}]."
+                f"{name}: face indices outside [0, {len(v) - 1}] in {out.sum()} faces "
+                f"(found [{f.min()}, {f.max()}], first faces: {np.flatnonzero(out)[:5].tolist()}); "
+                "the face list does not match the vertex list (one-based indices?)."
             )
         repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
         if repeated.any():

@@ -28,6 +28,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+import threadpoolctl
 
 from . import laplacians
 from .mesh import Mesh
@@ -106,9 +107,21 @@ def _scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
     return max(tk, 0.0) / tm / K.shape[0]
 
 
+def _symmetric_lu(A: sp.spmatrix) -> spla.SuperLU:
+    """SuperLU with a symmetric fill-reducing ordering and diagonal pivots only: P A P^T = L U.
+
+    For the symmetric matrices here this is a sparse LDL^T in disguise (U = D L^T), several times
+    faster than partial pivoting (which breaks the ordering's symmetry) and exact in inertia.
+    """
+    return spla.splu(
+        A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+        options={"SymmetricMode": True},
+    )
+
+
 def _factorize(A: sp.spmatrix, what: str) -> spla.SuperLU:
     try:
-        return spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        return _symmetric_lu(A)
     except RuntimeError as exc:
         raise SolverError(
             f"the sparse factorization of {what} failed ({exc}); the mass matrix is probably "
@@ -124,14 +137,8 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
     pivoting only (no row exchanges) computes ``U = D L^T``, so the signs of ``diag(U)`` are the
     signs of D.
     """
-    A = (K - tau * M).tocsc()
     try:
-        lu = spla.splu(
-            A,
-            permc_spec="MMD_AT_PLUS_A",
-            diag_pivot_thresh=0.0,
-            options={"SymmetricMode": True},
-        )
+        lu = _symmetric_lu(K - tau * M)
     except RuntimeError as exc:  # an exactly zero pivot: tau hit an eigenvalue
         raise SolverError(f"inertia count at tau={tau:.6g} failed: {exc}") from exc
     if not np.array_equal(lu.perm_r, lu.perm_c):
@@ -178,6 +185,7 @@ def eigenpairs(
     check_count: bool = True,
     tol: float = 0.0,
     maxiter: int | None = None,
+    blas_threads: int | None = 1,
     info: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The k smallest eigenpairs of ``stiffness @ x = lam * mass @ x`` (both symmetric, the mass
@@ -192,6 +200,9 @@ def eigenpairs(
         check_count: verify with an inertia count that no eigenvalue was skipped.
         tol: ARPACK's relative tolerance (0: machine precision).
         maxiter: ARPACK's iteration limit.
+        blas_threads: BLAS threads during the solve (None: leave as is). The default 1 is
+            deliberate: on a shared 2-core machine 2 threads made some processes' solves 2-40x
+            slower for their whole life, while 1 thread costs at most about 1.5x.
         info: a dict that receives what was done (solver, shift, count check).
 
     Returns:
@@ -199,6 +210,13 @@ def eigenpairs(
         mass-orthonormal with a deterministic sign.
     """
     info = {} if info is None else info
+    if blas_threads is None:
+        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, info)
+    with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
+        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, info)
+
+
+def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, info):
     n = stiffness.shape[0]
     if mass.shape != stiffness.shape or stiffness.shape != (n, n):
         raise ValueError(f"stiffness {stiffness.shape} and mass {mass.shape} must be square, equal")

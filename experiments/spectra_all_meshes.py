@@ -33,7 +33,7 @@ def main() -> None:
         f"Machine: {platform.machine()} {platform.processor() or ''}, {platform.python_version()}"
         f", jghks {jghks.__version__}, k = {args.k}, default options (hodge0='auto').",
         "",
-        "| mesh | V | hodge0 used | DEC dual area <= 0 at | Delta0 min / max | Delta1 min / max "
+        "| mesh | V | hodge0 used | DEC dual area <= 0 at | Delta0 raw min / max | Delta1 raw min / max "
         "| Delta1 zeros | beta1 | Delta0 s | Delta1 s | ok |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -42,17 +42,20 @@ def main() -> None:
     for sub in ("closed", "boundary"):
         for path in sorted((args.data / sub).iterdir()):
             mesh = jghks.load_mesh(path)
+            k = min(args.k, mesh.n_verts)  # cube_no_bottom has 25 vertices
             nonpos = int(np.sum(jghks.dual_areas(mesh, "dec") <= 0))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
                 t = time.perf_counter()
-                s0 = jghks.spectrum0(mesh, args.k)
+                s0 = jghks.spectrum0(mesh, k)
                 t0 = time.perf_counter() - t
                 t = time.perf_counter()
-                s1 = jghks.spectrum1(mesh, args.k)
+                s1 = jghks.spectrum1(mesh, k)
                 t1 = time.perf_counter() - t
-            r0 = s0.evals.min() / s0.evals.max()
-            r1 = s1.evals.min() / s1.evals.max()
+            # the solver's raw smallest eigenvalue / largest computed, before round-off below
+            # zero (within 1e-8) is set to 0; anything lower raises SolverError
+            r0 = s0.info.get("min_eval_raw_relative", s0.evals.min() / s0.evals.max())
+            r1 = s1.info.get("min_eval_raw_relative", s1.evals.min() / s1.evals.max())
             zeros = s1.n_zero()
             ok = r0 >= -1e-8 and r1 >= -1e-8 and zeros == mesh.betti1
             failures += not ok

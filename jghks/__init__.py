@@ -1,7 +1,11 @@
 """jghks: heat kernel signatures (HKS) and generalized, 1-form heat kernel signatures (GHKS).
 
 Host side (numpy/scipy, float64): meshes, DEC operators, Laplacians, spectra.
+JAX side (pure, jit/vmap/grad-friendly): Whitney vectors, GHKS, HKS, invariants, normalizations.
+Importing jghks changes no global JAX configuration.
 """
+
+__version__ = "0.1.0"
 
 from .dec import (
     cotan_laplacian as cotan_laplacian,
@@ -29,4 +33,25 @@ from .spectra import (
     spectrum1 as spectrum1,
 )
 
-__version__ = "0.1.0"
+
+# JAX side: pure kernels over eigenpairs.
+from .frames import FaceGeometry as FaceGeometry, face_frames as face_frames
+from .frames import face_geometry as face_geometry
+from .pipeline import compute_signatures as compute_signatures
+from .signatures import (
+    Invariants as Invariants,
+    face_to_vertex as face_to_vertex,
+    ghks as ghks,
+    ghks_invariants as ghks_invariants,
+    heat_trace as heat_trace,
+    heat_weights as heat_weights,
+    hks as hks,
+    hks_scaled as hks_scaled,
+    integrated_trace as integrated_trace,
+    invariants as invariants,
+    normalize_by_trace as normalize_by_trace,
+    time_scales as time_scales,
+    to_ambient as to_ambient,
+    whitney_barycenter as whitney_barycenter,
+    whitney_vectors as whitney_vectors,
+)

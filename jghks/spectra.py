@@ -153,7 +153,9 @@ def _canonical_signs(X: np.ndarray) -> np.ndarray:
     return X * s
 
 
-def _clean(evals: np.ndarray, evecs: np.ndarray, M: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
+def _clean(
+    evals: np.ndarray, evecs: np.ndarray, M: sp.spmatrix, info: dict
+) -> tuple[np.ndarray, np.ndarray]:
     order = np.argsort(evals, kind="stable")
     evals, evecs = evals[order], evecs[:, order]
     top = max(float(np.abs(evals).max()), np.finfo(float).tiny)
@@ -165,6 +167,9 @@ def _clean(evals: np.ndarray, evecs: np.ndarray, M: sp.spmatrix) -> tuple[np.nda
             "indefinite. With hodge0='dec' on a mesh with obtuse triangles, use hodge0='auto' "
             "or 'mixed'."
         )
+    # what the solver returned, before round-off below zero is set to zero
+    info["min_eval_raw"] = float(evals[0])
+    info["min_eval_raw_relative"] = float(evals[0] / top)
     evals = np.maximum(evals, 0.0)
     norms = np.sqrt(np.einsum("ik,ik->k", evecs, M @ evecs))
     return evals, _canonical_signs(evecs / norms)
@@ -237,7 +242,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, i
             )
         evals, evecs = _dense(K, M, k)
         info["count_check"] = "not needed (dense)"
-        return _clean(evals, evecs, M)
+        return _clean(evals, evecs, M, info)
     if solver != "shift-invert":
         raise ValueError(f"solver must be 'auto', 'shift-invert' or 'dense', got {solver!r}")
     if k + margin >= n - 1:
@@ -266,7 +271,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, i
                 f"ARPACK did not converge for {nev} eigenpairs ({len(exc.eigenvalues)} "
                 "converged); raise maxiter, loosen tol, or use solver='dense' on a small mesh."
             ) from exc
-        evals, evecs = _clean(evals, evecs, M)
+        evals, evecs = _clean(evals, evecs, M, info)
         if not check_count:
             info["count_check"] = "skipped"
             return evals[:k], evecs[:, :k]

@@ -1,0 +1,141 @@
+"""One call from a mesh to every signature: what the ``jghks compute`` command writes."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy
+
+from . import __version__, signatures as sig
+from .frames import face_geometry
+from .laplacians import resolve_hodge0
+from .mesh import Mesh
+from .spectra import spectrum0, spectrum1
+
+#: The invariants of K1 in the order the files and figures use.
+GHKS_INVARIANTS = ("smaller", "larger", "trace", "det")
+
+
+def _x64():
+    """A context in which JAX computes in float64, leaving the global configuration alone."""
+    if hasattr(jax, "enable_x64"):  # jax >= 0.7
+        return jax.enable_x64(True)
+    from jax.experimental import enable_x64  # older releases
+
+    return enable_x64()
+
+
+def mesh_hash(mesh: Mesh) -> str:
+    """SHA-256 of the vertex positions (float64) and faces (int64): identifies the input."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.verts, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
+    return h.hexdigest()
+
+
+def compute_signatures(
+    mesh: Mesh,
+    k: int = 100,
+    ts: int | np.ndarray = 100,
+    *,
+    bc0: str = "neumann",
+    bc1: str = "absolute",
+    hodge0: str = "auto",
+    stiffness_star1: str = "whitney",
+    chunk: int | None = 16384,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Spectra of Delta0 and Delta1, HKS and GHKS (raw, normalized, per vertex) as numpy arrays.
+
+    ``ts`` is a count (time scales by the Sun et al. rule on the Delta1 spectrum, shared by both
+    signatures so they can be compared at the same t) or an explicit array. Computed in float64
+    (x64 switched on for these calls only). Keys: see :data:`OUTPUT_KEYS`.
+    """
+    say = progress or (lambda msg: None)
+    hodge0 = resolve_hodge0(mesh, hodge0)
+    k0 = min(k, mesh.n_verts)
+    t = time.perf_counter()
+    say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
+    s0 = spectrum0(mesh, k0, bc=bc0, hodge0=hodge0)
+    t0 = time.perf_counter() - t
+    k1 = min(k, mesh.n_edges)
+    say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
+    t = time.perf_counter()
+    s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1)
+    t1 = time.perf_counter() - t
+    say(f"signatures: kernels on {mesh.n_faces} faces")
+    t = time.perf_counter()
+    with _x64():
+        ev1 = jnp.asarray(s1.evals)
+        times = sig.time_scales(ev1, int(ts)) if np.ndim(ts) == 0 else jnp.asarray(ts, float)
+        if np.any(np.asarray(times) <= 0):
+            raise ValueError("time scales must be positive")
+        geometry = face_geometry(mesh)
+        vectors = sig.whitney_vectors(jnp.asarray(s1.evecs), geometry)
+        inv = sig.ghks_invariants(ev1, vectors, times, chunk=chunk)
+        areas = jnp.asarray(mesh.areas)
+        norm = sig.normalize_by_trace(inv, areas)
+        ev0, phi = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
+        out = {
+            "evals0": s0.evals,
+            "evals1": s1.evals,
+            "ts": times,
+            "hks": sig.hks(ev0, phi, times),
+            "hks_scaled": sig.hks_scaled(ev0, phi, times),
+            "ghks_integrated_trace": sig.integrated_trace(inv.trace, areas),
+            "verts": mesh.verts,
+            "faces": mesh.faces,
+            "areas": mesh.areas,
+        }
+        for name in GHKS_INVARIANTS:
+            out[f"ghks_{name}"] = getattr(inv, name)
+            out[f"ghks_{name}_normalized"] = getattr(norm, name)
+            out[f"ghks_{name}_vertex"] = sig.face_to_vertex(
+                getattr(norm, name), geometry.faces, areas, mesh.n_verts
+            )
+        out = {key: np.asarray(val) for key, val in out.items()}
+    t2 = time.perf_counter() - t
+    meta = {
+        "jghks": __version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "jax": jax.__version__,
+        "python": platform.python_version(),
+        "mesh": {"name": mesh.name, "sha256": mesh_hash(mesh), "n_verts": mesh.n_verts,
+                 "n_faces": mesh.n_faces, "genus": mesh.genus, "betti1": mesh.betti1,
+                 "boundary_loops": mesh.n_boundary_loops},
+        "parameters": {"k": k, "k0": k0, "k1": k1, "bc0": bc0, "bc1": bc1,
+                       "hodge0": hodge0, "stiffness_star1": stiffness_star1,
+                       "n_times": int(len(out["ts"]))},
+        "spectrum0": s0.info,
+        "spectrum1": s1.info,
+        "seconds": {"spectrum0": t0, "spectrum1": t1, "signatures": t2},
+    }
+    out["metadata"] = np.array(json.dumps(meta, default=str))
+    return out
+
+
+#: What :func:`compute_signatures` returns (and ``jghks compute`` writes), with shapes.
+OUTPUT_KEYS = {
+    "evals0": "(k0,) Delta0 eigenvalues",
+    "evals1": "(k1,) Delta1 eigenvalues",
+    "ts": "(t,) time scales",
+    "hks": "(t, v) heat kernel signature",
+    "hks_scaled": "(t, v) HKS divided by the heat trace",
+    "ghks_smaller": "(t, f) smaller eigenvalue of K1 at each face barycenter",
+    "ghks_larger": "(t, f) larger eigenvalue of K1",
+    "ghks_trace": "(t, f) trace of K1",
+    "ghks_det": "(t, f) determinant of K1",
+    "ghks_<inv>_normalized": "(t, f) invariant divided by int tr K1(t)",
+    "ghks_<inv>_vertex": "(t, v) normalized invariant, area-weighted average of incident faces",
+    "ghks_integrated_trace": "(t,) int tr K1(t) (-> beta1 for large t)",
+    "verts": "(v, 3)", "faces": "(f, 3)", "areas": "(f,)",
+    "metadata": "JSON string: parameters, stars used, library versions, mesh SHA-256, timings",
+}

@@ -6,14 +6,18 @@ Errors are reported as one line on stderr with a non-zero exit status, never a t
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import warnings
 from importlib import resources
 
-from . import __version__
+import numpy as np
+
+from . import __version__, viz
 from .laplacians import HodgeFallbackWarning, resolve_hodge0
 from .mesh import Mesh, load_mesh
+from .pipeline import OUTPUT_KEYS, compute_signatures
 from .spectra import SolverError, spectrum0, spectrum1
 
 # Meshes shipped in the package (credits in jghks/data/CREDITS.txt).
@@ -73,11 +77,105 @@ def _cmd_spectra(args) -> int:
     return 0
 
 
+def _parse_times(text: str):
+    """'100' -> a count; '0.1,0.5,2' -> explicit time scales."""
+    try:
+        if "," not in text and "." not in text and "e" not in text.lower():
+            n = int(text)
+            if n < 1:
+                raise ValueError
+            return n
+        ts = np.array([float(x) for x in text.split(",") if x.strip()])
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--times takes a count (e.g. 100) or a comma-separated list (e.g. 0.1,1,10), got {text!r}"
+        ) from None
+    if len(ts) == 0 or np.any(ts <= 0) or not np.all(np.isfinite(ts)):
+        raise argparse.ArgumentTypeError("time scales must be positive and finite")
+    return np.sort(ts)
+
+
+def _save_npz(result: dict, path: str) -> None:
+    tmp, commit, discard = viz.atomic_path(path, suffix=".npz")
+    try:
+        np.savez_compressed(tmp, **result)
+        commit()
+    finally:
+        discard()
+
+
+def _compute(mesh: Mesh, args) -> dict:
+    return compute_signatures(
+        mesh, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1, hodge0=args.hodge0,
+        stiffness_star1=args.stiffness_star1, progress=_progress,
+    )
+
+
+def _cmd_compute(args) -> int:
+    if not args.output.endswith(".npz"):
+        raise ValueError(f"-o/--output must end in .npz, got {args.output!r}")
+    for path in (args.output, args.ply, args.png):  # fail before the long computation
+        if path and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+            raise ValueError(f"{path}: the folder {os.path.dirname(os.path.abspath(path))} "
+                             "does not exist")
+    mesh = load_mesh(args.mesh)
+    _progress(mesh.summary())
+    t = time.perf_counter()
+    result = _compute(mesh, args)
+    _save_npz(result, args.output)
+    _progress(f"wrote {args.output} ({time.perf_counter() - t:.1f} s)")
+    if args.ply:
+        viz.write_ply(result, args.ply)
+        _progress(f"wrote {args.ply}")
+    if args.png:
+        viz.render(result, args.png, rows=tuple(args.rows.split(",")), title=mesh.name)
+        _progress(f"wrote {args.png}")
+    return 0
+
+
+def _cmd_render(args) -> int:
+    try:
+        with np.load(args.npz) as data:
+            result = {key: data[key] for key in data.files}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{args.npz}: not a readable .npz file ({exc})") from exc
+    missing = {"verts", "faces", "ts"} - set(result)
+    if missing:
+        raise ValueError(f"{args.npz}: not a jghks result (missing {sorted(missing)})")
+    rows = tuple(args.rows.split(","))
+    for row in rows:
+        key = "hks_scaled" if row == "hks" else f"ghks_{row}_normalized"
+        if key not in result:
+            raise ValueError(f"--rows: unknown signature {row!r} (use trace, det, smaller, "
+                             "larger, hks)")
+    viz.render(result, args.output, rows=rows, n_panels=args.panels, scale=args.scale,
+               azimuth=args.azimuth, elevation=args.elevation, title=args.title)
+    _progress(f"wrote {args.output}")
+    return 0
+
+
+DEMO_ROWS = {
+    "spot_low_resolution.obj": ("trace", "det", "hks"),
+    "hand_lowres.obj": ("smaller", "larger", "trace", "det", "hks"),
+}
+
+
 def _cmd_demo(args) -> int:
+    os.makedirs(args.out, exist_ok=True)
     for name in DEFAULT_MESHES:
         mesh = packaged_mesh(name)
-        _progress(f"spectra of {name} (k={args.k})")
-        print(_spectra_summary(mesh, args.k, "neumann", "absolute", "auto", "whitney"))
+        _progress(mesh.summary())
+        args.times = 100
+        result = _compute(mesh, args)
+        stem = os.path.join(args.out, os.path.splitext(name)[0])
+        _save_npz(result, stem + ".npz")
+        _progress(f"rendering {stem}.png")
+        viz.render(result, stem + ".png", rows=DEMO_ROWS[name],
+                   title=f"{name}: GHKS invariants and HKS (k={args.k})")
+        print(f"{name}: Delta1 {result['evals1'][:4].round(4).tolist()} ..., "
+              f"int tr K1 from {result['ghks_integrated_trace'][0]:.3g} to "
+              f"{result['ghks_integrated_trace'][-1]:.3g} (beta1 = {mesh.betti1})")
+    print(f"demo output (npz and png files) in {os.path.abspath(args.out)}")
     return 0
 
 
@@ -93,14 +191,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mesh", help="OBJ, OFF, PLY or STL file")
     _add_operator_options(p)
     p.set_defaults(run=_cmd_spectra)
-    p = sub.add_parser("demo", help="run on the meshes shipped with the package")
+    p = sub.add_parser(
+        "compute", help="compute HKS and GHKS and write them to an .npz file",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Compute the Delta0 and Delta1 spectra, the HKS and the GHKS of a mesh.\n\n"
+                    "Keys of the .npz file:\n" + "\n".join(
+                        f"  {key:24s} {what}" for key, what in OUTPUT_KEYS.items())
+                    + "\n  (<inv> is smaller, larger, trace or det)",
+    )
+    p.add_argument("mesh", help="OBJ, OFF, PLY or STL file")
+    p.add_argument("-o", "--output", required=True, help="the .npz file to write")
+    _add_operator_options(p)
+    p.add_argument("--times", type=_parse_times, default=100,
+                   help="number of time scales (Sun et al. rule on the Delta1 spectrum) or a "
+                        "comma-separated list (default 100)")
+    p.add_argument("--ply", help="also write a binary PLY with per-vertex and per-face "
+                                 "signatures at 8 time scales (MeshLab, ParaView)")
+    p.add_argument("--png", help="also render a figure (see `jghks render`)")
+    p.add_argument("--rows", default="trace,det,hks", help="rows of the --png figure")
+    p.set_defaults(run=_cmd_compute)
+
+    p = sub.add_parser("render", help="draw a figure from a `jghks compute` .npz file")
+    p.add_argument("npz", help="a file written by `jghks compute`")
+    p.add_argument("-o", "--output", required=True, help="the PNG file to write")
+    p.add_argument("--rows", default="trace,det,hks",
+                   help="comma-separated rows among trace, det, smaller, larger, hks "
+                        "(default trace,det,hks)")
+    p.add_argument("--panels", type=int, default=5, help="time scales shown (default 5)")
+    p.add_argument("--scale", choices=["auto", "row", "panel"], default="auto",
+                   help="colour scale shared per row, per panel, or auto (default)")
+    p.add_argument("--azimuth", type=float, default=None, help="camera azimuth about +y, deg")
+    p.add_argument("--elevation", type=float, default=15.0, help="camera elevation, deg")
+    p.add_argument("--title", default=None)
+    p.set_defaults(run=_cmd_render)
+
+    p = sub.add_parser("demo", help="compute and draw both signatures on the meshes shipped "
+                                    "with the package")
+    p.add_argument("--out", default="jghks-demo", help="output folder (default ./jghks-demo)")
     p.add_argument("-k", type=int, default=100, help="eigenpairs per operator (default 100)")
-    p.set_defaults(run=_cmd_demo)
+    p.set_defaults(run=_cmd_demo, bc0="neumann", bc1="absolute", hodge0="auto",
+                   stiffness_star1="whitney")
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "k", 1) < 1:
+        print("jghks: error: -k must be at least 1", file=sys.stderr)
+        return 2
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", HodgeFallbackWarning)

@@ -1,0 +1,236 @@
+"""Figures in the paper's layout: the surface coloured blue (small) -> red (large) by a signature,
+one panel per time scale, one row per signature; and a PLY writer for MeshLab / ParaView.
+
+Rendering is a headless orthographic projection with matplotlib (painter's algorithm on a
+``PolyCollection``, Lambert shading): no OpenGL, no display. matplotlib is imported inside the
+functions, so ``import jghks`` does not need it.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+
+#: Row titles for the keys a figure can show.
+LABELS = {
+    "trace": "tr K1 / ∫ tr K1",
+    "det": "det K1 / ∫ tr K1",
+    "smaller": "λmin(K1) / ∫ tr K1",
+    "larger": "λmax(K1) / ∫ tr K1",
+    "hks": "HKS / heat trace",
+}
+
+
+def atomic_path(path: str | os.PathLike, suffix: str = ""):
+    """A temporary file beside ``path`` and a function that moves it into place.
+
+    Writers write to the temporary name and call ``commit()``; until then ``path`` is untouched,
+    so a failure or Ctrl-C never leaves a half-written file (``discard()`` removes the temporary).
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"{path}: the folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=".jghks-", suffix=suffix, dir=folder)
+    os.close(fd)
+
+    def commit():
+        os.replace(tmp, path)
+
+    def discard():
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+    return tmp, commit, discard
+
+
+def view_basis(verts: np.ndarray, azimuth: float | None = None, elevation: float = 0.0):
+    """(right, up, towards-viewer) unit vectors for an orthographic camera.
+
+    Up is +y (the usual convention of OBJ files). Without an ``azimuth`` (degrees about y), the
+    camera looks along the horizontal direction in which the shape is thinnest, so that it shows
+    its broad side; ``elevation`` (degrees) tilts the camera up from the horizon.
+    """
+    c = verts - verts.mean(axis=0)
+    if azimuth is None:
+        xz = c[:, [0, 2]]
+        w, U = np.linalg.eigh(xz.T @ xz)
+        d = U[:, 0]  # thinnest horizontal direction
+        towards = np.array([d[0], 0.0, d[1]])
+    else:
+        a = np.radians(azimuth)
+        towards = np.array([np.sin(a), 0.0, np.cos(a)])
+    e = np.radians(elevation)
+    up_world = np.array([0.0, 1.0, 0.0])
+    towards = np.cos(e) * towards + np.sin(e) * up_world
+    right = np.cross(up_world, towards)
+    right /= np.linalg.norm(right)
+    up = np.cross(towards, right)
+    return right, up, towards
+
+
+def face_values(values: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(..., f) values per face from (..., v) per-vertex values (mean of the three corners), or
+    the values themselves when they are per face already."""
+    if values.shape[-1] == len(faces):
+        return values
+    return values[..., faces].mean(axis=-1)
+
+
+def draw_surface(ax, verts, faces, values, norm, cmap, basis):
+    """Draw one shaded, coloured surface into a matplotlib axes (aspect equal, no frame)."""
+    from matplotlib.collections import PolyCollection
+
+    right, up, towards = basis
+    p2 = np.stack([verts @ right, verts @ up], axis=1)
+    depth = (verts @ towards)[faces].mean(axis=1)
+    order = np.argsort(depth)  # far to near
+    n = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    light = np.abs(n @ towards)  # two-sided Lambert
+    rgba = cmap(norm(values))
+    rgba[:, :3] *= (0.35 + 0.65 * light)[:, None]
+    polys = p2[faces[order]]
+    ax.add_collection(
+        PolyCollection(polys, facecolors=rgba[order], edgecolors=rgba[order], linewidths=0.15,
+                       antialiased=True)
+    )
+    lo, hi = p2.min(axis=0), p2.max(axis=0)
+    pad = 0.03 * (hi - lo).max()
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.axis("off")
+
+
+def pick_times(ts: np.ndarray, n: int) -> np.ndarray:
+    """Indices of n time scales spread evenly in log t over ``ts``."""
+    if n >= len(ts):
+        return np.arange(len(ts))
+    targets = np.linspace(np.log(ts[0]), np.log(ts[-1]), n)
+    return np.array([int(np.argmin(np.abs(np.log(ts) - x))) for x in targets])
+
+
+def render(
+    result: dict,
+    path: str | os.PathLike,
+    rows: tuple[str, ...] = ("trace", "det", "hks"),
+    n_panels: int = 5,
+    times: np.ndarray | None = None,
+    scale: str = "auto",
+    azimuth: float | None = None,
+    elevation: float = 15.0,
+    title: str | None = None,
+    dpi: int = 110,
+) -> None:
+    """Write a PNG: one row per signature in ``rows`` (GHKS invariants normalized by
+    ∫ tr K1, then ``"hks"`` scaled by the heat trace), one panel per time scale.
+
+    ``result`` is what :func:`jghks.compute_signatures` returns (or a loaded ``.npz``).
+    ``scale="row"`` puts all panels of a row on one colour scale (the paper's); ``"panel"`` gives
+    every panel its own; ``"auto"`` shares a row's scale unless its panels' ranges differ by more
+    than 10x (det K1 / int tr K1 decays much faster in t than the others), and then draws one
+    colour bar per panel. Colour limits are the 1st and 99th percentiles, so that a few extreme
+    faces do not wash out the rest.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+
+    verts, faces = np.asarray(result["verts"]), np.asarray(result["faces"])
+    ts = np.asarray(result["ts"])
+    cols = pick_times(ts, n_panels) if times is None else np.searchsorted(ts, times)
+    basis = view_basis(verts, azimuth, elevation)
+    cmap = matplotlib.colormaps["RdYlBu_r"]
+    extent = np.ptp(verts @ np.stack(basis[:2], axis=1), axis=0)
+    aspect = extent[1] / max(extent[0], 1e-12)
+    panel_w = 2.6
+    fig, axes = plt.subplots(
+        len(rows), len(cols), squeeze=False,
+        figsize=(panel_w * len(cols) + 1.4, panel_w * min(max(aspect, 0.5), 1.6) * len(rows) + 0.8),
+    )
+    for r, key in enumerate(rows):
+        data = result["hks_scaled"] if key == "hks" else result[f"ghks_{key}_normalized"]
+        vals = face_values(np.asarray(data)[cols], faces)
+        ranges = np.array([np.percentile(v, [1, 99]) for v in vals])
+        spans = ranges[:, 1] - ranges[:, 0]
+        shared = scale == "row" or (
+            scale == "auto" and spans.max() <= 10 * max(spans.min(), 1e-300)
+        )
+        for c, ti in enumerate(cols):
+            v = vals[c]
+            lo, hi = np.percentile(vals, [1, 99]) if shared else ranges[c]
+            if not hi > lo:
+                lo, hi = lo - 1e-12, hi + 1e-12
+            norm = Normalize(lo, hi, clip=True)
+            ax = axes[r, c]
+            draw_surface(ax, verts, faces, v, norm, cmap, basis)
+            ax.set_title(f"t = {ts[ti]:.3g}", fontsize=9)
+            if not shared or c == len(cols) - 1:
+                sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+                cb = fig.colorbar(sm, ax=ax, fraction=0.05, pad=0.02)
+                cb.ax.tick_params(labelsize=7)
+                cb.formatter.set_powerlimits((-2, 3))
+        axes[r, 0].text(-0.08, 0.5, LABELS.get(key, key), transform=axes[r, 0].transAxes,
+                        rotation=90, ha="right", va="center", fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=11)
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_size_inches()[1]))
+    else:
+        fig.tight_layout()
+    tmp, commit, discard = atomic_path(path, suffix=".png")
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png")
+        commit()
+    finally:
+        discard()
+        plt.close(fig)
+
+
+def write_ply(result: dict, path: str | os.PathLike, n_times: int = 8) -> None:
+    """Binary PLY with the signatures as properties at ``n_times`` time scales (spread in log t):
+    per vertex ``hks_<i>`` (scaled) and ``ghks_<inv>_<i>`` (normalized, vertex average); per face
+    ``ghks_<inv>_<i>`` (normalized). The time scales are written as header comments."""
+    verts, faces = np.asarray(result["verts"]), np.asarray(result["faces"])
+    ts = np.asarray(result["ts"])
+    idx = pick_times(ts, n_times)
+    invs = ("smaller", "larger", "trace", "det")
+    vprops = [("x", verts[:, 0]), ("y", verts[:, 1]), ("z", verts[:, 2])]
+    vprops += [(f"hks_{i}", np.asarray(result["hks_scaled"])[j]) for i, j in enumerate(idx)]
+    for inv in invs:
+        vprops += [(f"ghks_{inv}_{i}", np.asarray(result[f"ghks_{inv}_vertex"])[j])
+                   for i, j in enumerate(idx)]
+    fprops = []
+    for inv in invs:
+        fprops += [(f"ghks_{inv}_{i}", np.asarray(result[f"ghks_{inv}_normalized"])[j])
+                   for i, j in enumerate(idx)]
+    header = ["ply", "format binary_little_endian 1.0", "comment written by jghks"]
+    header += [f"comment t_{i} = {ts[j]:.9g}" for i, j in enumerate(idx)]
+    header += [f"element vertex {len(verts)}"]
+    header += [f"property float {n}" for n, _ in vprops]
+    header += [f"element face {len(faces)}", "property list uchar int vertex_indices"]
+    header += [f"property float {n}" for n, _ in fprops]
+    header += ["end_header"]
+    vdtype = np.dtype([(n, "<f4") for n, _ in vprops])
+    vrec = np.empty(len(verts), vdtype)
+    for n, a in vprops:
+        vrec[n] = a
+    fdtype = np.dtype([("n", "u1"), ("idx", "<i4", (3,))] + [(n, "<f4") for n, _ in fprops])
+    frec = np.empty(len(faces), fdtype)
+    frec["n"] = 3
+    frec["idx"] = faces
+    for n, a in fprops:
+        frec[n] = a
+    tmp, commit, discard = atomic_path(path, suffix=".ply")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(("\n".join(header) + "\n").encode("ascii"))
+            fh.write(vrec.tobytes())
+            fh.write(frec.tobytes())
+        commit()
+    finally:
+        discard()

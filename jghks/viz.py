@@ -140,6 +140,7 @@ def render(
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
+    from matplotlib.ticker import FormatStrFormatter
 
     verts, faces = np.asarray(result["verts"]), np.asarray(result["faces"])
     ts = np.asarray(result["ts"])
@@ -164,17 +165,18 @@ def render(
         for c, ti in enumerate(cols):
             v = vals[c]
             lo, hi = np.percentile(vals, [1, 99]) if shared else ranges[c]
-            if not hi > lo:
-                lo, hi = lo - 1e-12, hi + 1e-12
+            mid = 0.5 * (lo + hi)
+            if not hi - lo > 1e-6 * abs(mid):  # constant up to round-off: show it as constant
+                lo, hi = mid - 1e-3 * abs(mid) - 1e-300, mid + 1e-3 * abs(mid) + 1e-300
             norm = Normalize(lo, hi, clip=True)
             ax = axes[r, c]
             draw_surface(ax, verts, faces, v, norm, cmap, basis)
             ax.set_title(f"t = {ts[ti]:.3g}", fontsize=9)
             if not shared or c == len(cols) - 1:
                 sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-                cb = fig.colorbar(sm, ax=ax, fraction=0.05, pad=0.02)
+                cb = fig.colorbar(sm, ax=ax, fraction=0.05, pad=0.02,
+                                  format=FormatStrFormatter("%.3g"))
                 cb.ax.tick_params(labelsize=7)
-                cb.formatter.set_powerlimits((-2, 3))
         axes[r, 0].text(-0.08, 0.5, LABELS.get(key, key), transform=axes[r, 0].transAxes,
                         rotation=90, ha="right", va="center", fontsize=10)
     if title:

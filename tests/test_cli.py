@@ -1,0 +1,169 @@
+"""The jghks command: compute, render, demo, spectra; one-line errors; atomic output."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import jghks
+from jghks import cli, viz
+from helpers import DATA
+
+SPHERE = str(DATA / "sphere.obj")
+CUBE = str(DATA / "cube_no_bottom.obj")
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "jghks", *args], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def computed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compute")
+    npz, ply, png = out / "s.npz", out / "s.ply", out / "s.png"
+    assert cli.main([ "compute", SPHERE, "-o", str(npz), "-k", "30", "--times", "12",
+                      "--ply", str(ply), "--png", str(png)]) == 0
+    return npz, ply, png
+
+
+def test_compute_writes_every_documented_key(computed):
+    npz, _, _ = computed
+    with np.load(npz) as data:
+        keys = set(data.files)
+        expected = {"evals0", "evals1", "ts", "hks", "ghks_smaller", "ghks_larger", "ghks_trace",
+                    "ghks_det", "verts", "faces", "metadata", "hks_scaled"}
+        expected |= {f"ghks_{i}_{s}" for i in ("smaller", "larger", "trace", "det")
+                     for s in ("normalized", "vertex")}
+        assert expected <= keys
+        mesh = jghks.load_mesh(SPHERE)
+        assert data["hks"].shape == (12, mesh.n_verts)
+        assert data["ghks_trace"].shape == (12, mesh.n_faces)
+        assert data["ghks_det_vertex"].shape == (12, mesh.n_verts)
+        meta = json.loads(str(data["metadata"]))
+        assert meta["mesh"]["sha256"] == jghks.pipeline.mesh_hash(mesh)
+        assert meta["parameters"]["k"] == 30 and meta["spectrum1"]["hodge0"] == "dec"
+        assert {"numpy", "scipy", "jax", "jghks"} <= set(meta)
+        # the file's signatures are the library's
+        np.testing.assert_allclose(data["ghks_trace"],
+                                   data["ghks_smaller"] + data["ghks_larger"], rtol=1e-10)
+        assert np.all(np.isfinite(data["hks"])) and data["evals1"].min() > 0
+
+
+def test_explicit_time_scales(tmp_path):
+    npz = tmp_path / "c.npz"
+    assert cli.main(["compute", CUBE, "-o", str(npz), "-k", "10", "--times", "0.5,0.05,2"]) == 0
+    with np.load(npz) as data:
+        np.testing.assert_allclose(data["ts"], [0.05, 0.5, 2])
+
+
+def test_ply_is_readable(computed):
+    _, ply, _ = computed
+    raw = ply.read_bytes()
+    head, body = raw.split(b"end_header\n", 1)
+    lines = head.decode().splitlines()
+    nv = int(next(line.split()[-1] for line in lines if line.startswith("element vertex")))
+    vprops = []
+    fprops = []
+    target = vprops
+    for line in lines:
+        if line.startswith("element face"):
+            target = fprops
+        elif line.startswith("property float"):
+            target.append(line.split()[-1])
+    mesh = jghks.load_mesh(SPHERE)
+    assert nv == mesh.n_verts and "hks_0" in vprops and "ghks_trace_0" in fprops
+    vrec = np.frombuffer(body[: nv * 4 * len(vprops)], dtype=[(n, "<f4") for n in vprops])
+    np.testing.assert_allclose(np.stack([vrec["x"], vrec["y"], vrec["z"]], 1), mesh.verts,
+                               rtol=1e-6, atol=1e-6)
+    fdt = np.dtype([("n", "u1"), ("idx", "<i4", (3,))] + [(n, "<f4") for n in fprops])
+    frec = np.frombuffer(body[nv * 4 * len(vprops):], dtype=fdt)
+    np.testing.assert_array_equal(frec["idx"], mesh.faces)
+    assert np.all(frec["n"] == 3)
+
+
+def test_png_is_written_and_render_reads_the_npz(computed, tmp_path):
+    npz, _, png = computed
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    out = tmp_path / "r.png"
+    assert cli.main(["render", str(npz), "-o", str(out), "--rows", "smaller,larger,hks",
+                     "--panels", "3", "--scale", "row"]) == 0
+    assert out.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["compute", "missing.obj", "-o", "x.npz"], "no such file"),
+        (["compute", SPHERE, "-o", "nofolder/x.npz"], "does not exist"),
+        (["compute", SPHERE, "-o", "x.txt"], "must end in .npz"),
+        (["compute", SPHERE, "-o", "x.npz", "-k", "0"], "-k must be at least 1"),
+        (["compute", SPHERE, "-o", "x.npz", "--times", "0,1"], "positive"),
+        (["render", "missing.npz", "-o", "x.png"], "not a readable"),
+        (["spectra", str(DATA / "CREDITS.txt")], "unsupported format"),
+    ],
+)
+def test_errors_are_one_line_without_traceback(tmp_path, args, message):
+    res = run_cli(*args, cwd=tmp_path)
+    assert res.returncode != 0
+    assert "Traceback" not in res.stderr
+    assert message in res.stderr
+    errors = [line for line in res.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_refused_mesh_is_one_line(tmp_path):
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 5 5 5\nf 1 2 3\n")
+    res = run_cli("compute", str(bad), "-o", str(tmp_path / "o.npz"))
+    assert res.returncode == 2 and "referenced by no face" in res.stderr
+    assert "Traceback" not in res.stderr and not (tmp_path / "o.npz").exists()
+
+
+def test_failed_write_leaves_no_file(tmp_path, monkeypatch):
+    target = tmp_path / "out.npz"
+
+    def broken(path, **arrays):
+        with open(path, "wb") as fh:
+            fh.write(b"half")
+        raise KeyboardInterrupt  # as if Ctrl-C arrived mid-write
+
+    monkeypatch.setattr(np, "savez_compressed", broken)
+    code = cli.main(["compute", CUBE, "-o", str(target), "-k", "5", "--times", "3"])
+    assert code == 130
+    assert list(tmp_path.iterdir()) == []  # neither the target nor the temporary file
+
+
+def test_existing_output_survives_a_failure(tmp_path, monkeypatch):
+    target = tmp_path / "keep.png"
+    target.write_bytes(b"old")
+    tmp, commit, discard = viz.atomic_path(target, ".png")
+    with open(tmp, "wb") as fh:
+        fh.write(b"partial")
+    discard()
+    assert target.read_bytes() == b"old" and not os.path.exists(tmp)
+
+
+def test_demo_writes_figures_and_names_its_folder(tmp_path):
+    res = run_cli("demo", "--out", str(tmp_path / "demo"), "-k", "40", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    last = res.stdout.strip().splitlines()[-1]
+    assert str(tmp_path / "demo") in last
+    names = sorted(p.name for p in (tmp_path / "demo").iterdir())
+    assert names == ["hand_lowres.npz", "hand_lowres.png", "spot_low_resolution.npz",
+                     "spot_low_resolution.png"]
+
+
+def test_spectra_command_reports_beta1():
+    res = run_cli("spectra", str(DATA / "torus.obj"), "-k", "6")
+    assert res.returncode == 0, res.stderr
+    assert "zero eigenvalues: 2 (beta1: 2)" in res.stdout
+
+
+def test_console_script_entry_point_is_declared():
+    text = (DATA.parents[1] / "pyproject.toml").read_text()
+    assert 'jghks = "jghks.cli:main"' in text

@@ -321,3 +321,19 @@ def test_usable_inside_a_users_jit(small_problem):
 
     out = descriptor(jnp.asarray(s1.evals), jnp.asarray(s1.evecs), jnp.array([0.01, 0.1]))
     assert out.shape == (2, m.n_faces) and np.all(np.isfinite(out))
+
+
+def test_readme_jax_example_runs():
+    """The README's JAX example, executed as written on a small mesh."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    block = next(b for b in blocks if "jghks.ghks(" in b)
+    mesh = shapes.icosphere(2)
+    ns = {"jghks": jghks, "mesh": mesh, "spec0": jghks.spectrum0(mesh, 20),
+          "spec1": jghks.spectrum1(mesh, 20)}
+    exec(block, ns)
+    assert ns["g"].shape == (20,) and np.all(np.isfinite(ns["g"]))
+    assert ns["inv"].trace.shape == (100, mesh.n_faces)

@@ -174,8 +174,10 @@ def render(
             ax.set_title(f"t = {ts[ti]:.3g}", fontsize=9)
             if not shared or c == len(cols) - 1:
                 sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+                # enough significant digits to tell the ticks apart, no offset text
+                digits = 3 + max(0, int(np.ceil(np.log10(max(abs(lo), abs(hi)) / (hi - lo)))))
                 cb = fig.colorbar(sm, ax=ax, fraction=0.05, pad=0.02,
-                                  format=FormatStrFormatter("%.3g"))
+                                  format=FormatStrFormatter(f"%.{min(digits, 9)}g"))
                 cb.ax.tick_params(labelsize=7)
         axes[r, 0].text(-0.08, 0.5, LABELS.get(key, key), transform=axes[r, 0].transAxes,
                         rotation=90, ha="right", va="center", fontsize=10)

@@ -17,7 +17,7 @@ from . import __version__, signatures as sig
 from .frames import face_geometry
 from .laplacians import resolve_hodge0
 from .mesh import Mesh
-from .spectra import spectrum0, spectrum1
+from .spectra import Spectrum, spectrum0, spectrum1
 
 #: The invariants of K1 in the order the files and figures use.
 GHKS_INVARIANTS = ("smaller", "larger", "trace", "det")
@@ -61,14 +61,21 @@ def compute_signatures(
     say = progress or (lambda msg: None)
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0 = min(k, mesh.n_verts)
+    # Delta1 reuses Delta0 for its exact part when the boundary conditions pair up; it needs
+    # k + beta0 pairs for that (the zero modes give no exact form).
+    shared = stiffness_star1 == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
+                                                             ("dirichlet", "relative"))
+    k0_solve = min(k0 + mesh.n_components, mesh.n_verts) if shared else k0
     t = time.perf_counter()
     say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
-    s0 = spectrum0(mesh, k0, bc=bc0, hodge0=hodge0)
+    s0_full = spectrum0(mesh, k0_solve, bc=bc0, hodge0=hodge0)
+    s0 = Spectrum(s0_full.evals[:k0], s0_full.evecs[:, :k0], 0, s0_full.info)
     t0 = time.perf_counter() - t
     k1 = min(k, mesh.n_edges)
     say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
     t = time.perf_counter()
-    s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1)
+    s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1,
+                   spectrum0_hint=s0_full if shared else None)
     t1 = time.perf_counter() - t
     say(f"signatures: kernels on {mesh.n_faces} faces")
     t = time.perf_counter()

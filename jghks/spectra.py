@@ -30,7 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import threadpoolctl
 
-from . import laplacians
+from . import factor, laplacians
 from .mesh import Mesh
 
 # Below this many degrees of freedom a dense generalized eigensolve is cheap and exact.
@@ -107,28 +107,6 @@ def _scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
     return max(tk, 0.0) / tm / K.shape[0]
 
 
-def _symmetric_lu(A: sp.spmatrix) -> spla.SuperLU:
-    """SuperLU with a symmetric fill-reducing ordering and diagonal pivots only: P A P^T = L U.
-
-    For the symmetric matrices here this is a sparse LDL^T in disguise (U = D L^T), several times
-    faster than partial pivoting (which breaks the ordering's symmetry) and exact in inertia.
-    """
-    return spla.splu(
-        A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-        options={"SymmetricMode": True},
-    )
-
-
-def _factorize(A: sp.spmatrix, what: str) -> spla.SuperLU:
-    try:
-        return _symmetric_lu(A)
-    except RuntimeError as exc:
-        raise SolverError(
-            f"the sparse factorization of {what} failed ({exc}); the mass matrix is probably "
-            "singular (zero-area elements or an isolated degree of freedom)."
-        ) from exc
-
-
 def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
     """Number of eigenvalues of ``K x = lam M x`` strictly below ``tau`` (M positive definite).
 
@@ -138,8 +116,8 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
     signs of D.
     """
     try:
-        lu = _symmetric_lu(K - tau * M)
-    except RuntimeError as exc:  # an exactly zero pivot: tau hit an eigenvalue
+        lu = factor.symmetric_lu(K - tau * M)
+    except factor.FactorizationError as exc:  # an exactly zero pivot: tau hit an eigenvalue
         raise SolverError(f"inertia count at tau={tau:.6g} failed: {exc}") from exc
     if not np.array_equal(lu.perm_r, lu.perm_c):
         raise SolverError("inertia count: the factorization was not symmetric.")
@@ -191,6 +169,7 @@ def eigenpairs(
     tol: float = 0.0,
     maxiter: int | None = None,
     blas_threads: int | None = 1,
+    factorization: str = "auto",
     info: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The k smallest eigenpairs of ``stiffness @ x = lam * mass @ x`` (both symmetric, the mass
@@ -198,9 +177,11 @@ def eigenpairs(
 
     Args:
         k: number of eigenpairs, 1 <= k <= n.
-        solver: ``"shift-invert"`` (ARPACK with a sparse LU), ``"dense"`` (LAPACK, for small
-            problems) or ``"auto"`` (dense when n <= 1500 or k + margin >= n - 1, else
-            shift-invert).
+        solver: ``"shift-invert"`` (ARPACK with a sparse factorization, margin and count
+            check), ``"dense"`` (LAPACK, for small problems), ``"scipy"`` (plain
+            ``scipy.sparse.linalg.eigsh`` in shift-invert mode with scipy's own SuperLU and no
+            checks: the benchmark baseline) or ``"auto"`` (dense when n <= 1500 or
+            k + margin >= n - 1, else shift-invert).
         margin: extra eigenpairs computed and dropped (default max(8, k // 5)).
         check_count: verify with an inertia count that no eigenvalue was skipped.
         tol: ARPACK's relative tolerance (0: machine precision).
@@ -208,6 +189,8 @@ def eigenpairs(
         blas_threads: BLAS threads during the solve (None: leave as is). The default 1 is
             deliberate: on a shared 2-core machine 2 threads made some processes' solves 2-40x
             slower for their whole life, while 1 thread costs at most about 1.5x.
+        factorization: ``"auto"`` (CHOLMOD when cholespy is installed, else SuperLU),
+            ``"cholmod"`` or ``"superlu"``; see :mod:`jghks.factor`.
         info: a dict that receives what was done (solver, shift, count check).
 
     Returns:
@@ -216,12 +199,15 @@ def eigenpairs(
     """
     info = {} if info is None else info
     if blas_threads is None:
-        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, info)
+        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter,
+                           factorization, info)
     with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
-        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, info)
+        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter,
+                           factorization, info)
 
 
-def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, info):
+def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, factorization,
+                info):
     n = stiffness.shape[0]
     if mass.shape != stiffness.shape or stiffness.shape != (n, n):
         raise ValueError(f"stiffness {stiffness.shape} and mass {mass.shape} must be square, equal")
@@ -243,22 +229,68 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, i
         evals, evecs = _dense(K, M, k)
         info["count_check"] = "not needed (dense)"
         return _clean(evals, evecs, M, info)
-    if solver != "shift-invert":
-        raise ValueError(f"solver must be 'auto', 'shift-invert' or 'dense', got {solver!r}")
-    if k + margin >= n - 1:
+    if solver not in ("shift-invert", "scipy"):
         raise ValueError(
-            f"shift-invert needs k + margin < n - 1 (k={k}, margin={margin}, n={n}); use "
-            "solver='dense' or a smaller k."
+            f"solver must be 'auto', 'shift-invert', 'dense' or 'scipy', got {solver!r}"
         )
 
     scale = _scale(K, M)
     sigma = -1e-2 * scale if scale > 0 else -1.0
-    info["sigma"] = sigma
-    lu = _factorize(K - sigma * M, "K - sigma M")
-    op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=np.float64)
-    v0 = np.random.default_rng(0).standard_normal(n)
+    if solver == "scipy":
+        # The baseline: plain eigsh in shift-invert mode, scipy's own factorization, no checks.
+        info.update(sigma=sigma, count_check="skipped (plain scipy)")
+        try:
+            evals, evecs = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM", tol=tol,
+                                      maxiter=maxiter)
+        except (spla.ArpackNoConvergence, RuntimeError) as exc:
+            raise SolverError(f"scipy eigsh failed: {exc}") from exc
+        return _clean(evals, evecs, M, info)
+    solve = _factor_shifted(K, M, sigma, factorization, info)
+    return shift_invert(
+        K, M, k, sigma, solve, margin=margin, tol=tol, maxiter=maxiter, info=info,
+        count=(lambda tau: count_below(K, M, tau)) if check_count else None,
+    )
 
+
+def _factor_shifted(K, M, sigma, backend, info):
+    try:
+        solve, used = factor.factorize(K - sigma * M, backend)
+    except factor.FactorizationError as exc:
+        raise SolverError(
+            f"the sparse factorization of K - sigma M failed ({exc}); the mass matrix is "
+            "probably singular (zero-area elements or an isolated degree of freedom)."
+        ) from exc
+    info["sigma"] = sigma
+    info["factorization"] = used
+    return solve
+
+
+def shift_invert(
+    K, M, k, sigma, solve, *, margin, tol=0.0, maxiter=None, info=None, count=None,
+    project=None, count_offset=0, v0=None,
+):
+    """ARPACK (Lanczos) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the safeguards:
+    ``margin`` extra pairs, and an inertia ``count(tau)`` (minus ``count_offset`` eigenvalues that
+    are known to lie below every tau, e.g. a deflated kernel) that must match.
+
+    ``project`` (optional) is applied after every solve: a mass-orthogonal projector onto an
+    invariant subspace (the co-exact forms, say), so that Lanczos never leaves it.
+    """
+    info = {} if info is None else info
+    n = K.shape[0]
     nev = k + margin
+    if nev >= n - 1:
+        raise ValueError(
+            f"shift-invert needs k + margin < n - 1 (k={k}, margin={margin}, n={n}); use "
+            "solver='dense' or a smaller k."
+        )
+    apply = solve if project is None else (lambda b: project(solve(b)))
+    op = spla.LinearOperator((n, n), matvec=apply, dtype=np.float64)
+    if v0 is None:
+        v0 = np.random.default_rng(0).standard_normal(n)
+        if project is not None:
+            v0 = project(v0)
+    scale = _scale(K, M)
     for attempt in range(3):
         ncv = min(n - 1, max(2 * nev + 1, 20) * (attempt + 1))
         try:
@@ -272,19 +304,18 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, i
                 "converged); raise maxiter, loosen tol, or use solver='dense' on a small mesh."
             ) from exc
         evals, evecs = _clean(evals, evecs, M, info)
-        if not check_count:
+        if count is None:
             info["count_check"] = "skipped"
             return evals[:k], evecs[:, :k]
         # Check at the largest relative gap at or after index k, so tau sits between clusters.
         gaps = (evals[k:] - evals[k - 1 : -1]) / np.maximum(evals[k:], scale)
         j = k + int(np.argmax(gaps))
         tau = 0.5 * (evals[j - 1] + evals[j])
-        found = count_below(K, M, tau)
+        found = count(tau) - count_offset
         info["count_check"] = {"tau": float(tau), "expected": j, "inertia": found}
         if found == j:
             return evals[:k], evecs[:, :k]
-        info.setdefault("retries", 0)
-        info["retries"] += 1
+        info["retries"] = info.get("retries", 0) + 1
         if found < j:
             break
     raise SolverError(
@@ -324,15 +355,119 @@ def spectrum1(
     bc: str = "absolute",
     hodge1_stiffness: str = "whitney",
     hodge0: str = "auto",
+    method: str = "auto",
+    spectrum0_hint: Spectrum | None = None,
     **solver_options,
 ) -> Spectrum:
-    """k smallest eigenpairs of Delta1 on 1-forms, see :func:`laplacians.laplacian1`."""
+    """k smallest eigenpairs of Delta1 on 1-forms, see :func:`laplacians.laplacian1`.
+
+    ``method``:
+
+    - ``"exact-sequence"`` (the default for ``hodge1_stiffness="whitney"`` beyond small meshes):
+      the exact part from Delta0 and the harmonic and co-exact part from a much sparser problem
+      (:mod:`jghks.coexact`); the same eigenvalues as the direct solve, several times faster.
+      ``spectrum0_hint`` may pass a Delta0 spectrum with the matching boundary condition and star
+      (Neumann for absolute, Dirichlet for relative) and at least k + beta0 pairs, to reuse it.
+    - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
+    """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
-    K, M = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind)
     keep = laplacians.free_dofs(mesh, 1, bc)
     info = {
         "operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
         "hodge1_stiffness": hodge1_stiffness, "hodge1_mass": "whitney",
     }
-    evals, evecs = eigenpairs(K, M, k, info=info, **solver_options)
+    if method not in ("auto", "exact-sequence", "direct"):
+        raise ValueError(f"method must be 'auto', 'exact-sequence' or 'direct', got {method!r}")
+    plain = solver_options.get("solver", "auto") in ("dense", "scipy")
+    if method == "auto":
+        method = ("exact-sequence" if hodge1_stiffness == "whitney" and not plain
+                  and len(keep) > DENSE_MAX else "direct")
+    if method == "exact-sequence" and hodge1_stiffness != "whitney":
+        raise ValueError("method='exact-sequence' needs hodge1_stiffness='whitney' (with the DEC "
+                         "star the exact forms are not eigenvectors); use method='direct'.")
+    info["method"] = method
+    if method == "direct":
+        K, M = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind)
+        evals, evecs = eigenpairs(K, M, k, info=info, **solver_options)
+    else:
+        blas_threads = solver_options.pop("blas_threads", 1)
+        with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
+            evals, evecs = _exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
+                                           **solver_options)
     return Spectrum(evals, _embed(evecs, keep, mesh.n_edges), 1, info)
+
+
+def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter=None,
+                    check_count=True, factorization="auto", solver="auto"):
+    from . import coexact
+
+    if solver not in ("auto", "shift-invert"):
+        raise ValueError(f"method='exact-sequence' runs shift-invert; got solver={solver!r}")
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    keep = laplacians.free_dofs(mesh, 1, bc)
+    n = len(keep)
+    if not (isinstance(k, (int, np.integer)) and 1 <= k <= n):
+        raise ValueError(f"k must be an integer in [1, {n}] (the number of degrees of freedom), "
+                         f"got {k!r}")
+    prob = coexact.CoexactProblem(mesh, bc, factorization)
+    beta0 = len(laplacians.free_dofs(mesh, 0, bc0)) - prob.rank_d0  # zero modes of that Delta0
+    k0 = min(k + beta0, len(laplacians.free_dofs(mesh, 0, bc0)))
+    ok_hint = (spec0 is not None and spec0.info.get("bc") == bc0
+               and spec0.info.get("hodge0") == kind and spec0.k >= k0)
+    if not ok_hint:
+        spec0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, margin=margin, tol=tol, maxiter=maxiter,
+                          check_count=check_count, factorization=factorization, blas_threads=None)
+    info["delta0"] = {"k": spec0.k, "reused": ok_hint, "count_check": spec0.info.get("count_check")}
+    lam_e, forms_e = coexact.exact_forms(mesh, spec0, keep)
+
+    # Harmonic + co-exact part. Weyl: about half of the first k are co-exact.
+    dim_other = n - prob.rank_d0
+    harmonic = coexact.kernel_dimension_of_S(mesh, bc) - prob.rank_d0
+    kc = min(dim_other, (k - harmonic) // 2 + harmonic + max(5, k // 10))
+    scale = _scale(prob.S, prob.M)
+    sigma = -1e-2 * scale if scale > 0 else -1.0
+    try:
+        solve, used = factor.factorize(prob.S - sigma * prob.M, factorization)
+    except factor.FactorizationError as exc:
+        raise SolverError(f"factorization of the co-exact problem failed: {exc}") from exc
+    info.update(sigma=sigma, factorization=used, harmonic_expected=harmonic)
+    count = (lambda tau: count_below(prob.S, prob.M, tau)) if check_count else None
+    for _ in range(4):
+        sub = {}
+        m_c = max(8, kc // 5) if margin is None else int(margin)
+        if kc + m_c >= dim_other - 1:  # the whole complement is small: solve it densely
+            lam_c, forms_c = _dense_coexact(prob, kc, info)
+        else:
+            lam_c, forms_c = shift_invert(
+                prob.S, prob.M, kc, sigma, solve, margin=m_c, tol=tol, maxiter=maxiter,
+                info=sub, count=count, project=prob.project, count_offset=prob.rank_d0,
+            )
+        vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
+        complete_c = len(lam_c) >= dim_other or vals[-1] <= lam_c[-1]
+        complete_e = spec0.k >= k0 or vals[-1] <= spec0.evals[-1]
+        if complete_c and complete_e:
+            break
+        kc = min(dim_other, int(kc * 1.6) + 10)
+    else:
+        raise SolverError("exact-sequence solve did not collect k eigenpairs; use "
+                          "method='direct'.")
+    info["coexact"] = {"k": len(lam_c), "count_check": sub.get("count_check")}
+    info["count_check"] = sub.get("count_check")
+    n_harm = int(np.sum(lam_c <= 1e-8 * max(lam_c.max(), 1e-300)))
+    if n_harm != harmonic:
+        raise SolverError(f"found {n_harm} harmonic 1-forms where the topology says {harmonic}")
+    info["min_eval_raw"] = sub.get("min_eval_raw", 0.0)
+    info["min_eval_raw_relative"] = sub.get("min_eval_raw_relative", 0.0)
+    return vals, _canonical_signs(vecs)
+
+
+def _dense_coexact(prob, kc, info):
+    import scipy.linalg
+
+    S, M = prob.S.toarray(), prob.M.toarray()
+    # restrict to the complement: an M-orthonormal basis of ker(B^T)
+    Q = scipy.linalg.null_space(prob.B.T.toarray())
+    ev, Y = scipy.linalg.eigh(Q.T @ S @ Q, Q.T @ M @ Q)
+    X = Q @ Y
+    ev, X = _clean(ev, X, prob.M, info)
+    return ev[:kc], X[:, :kc]

@@ -1,0 +1,231 @@
+"""Eigensolver benchmark: jghks's solvers against plain scipy eigsh in shift-invert mode.
+
+For each problem (Delta0, Delta1) and mesh, every method runs in a fresh subprocess (so that peak
+memory is its own and one slow BLAS start cannot spoil the others), ``--repeats`` times. The table
+gives the median wall time of the solve (assembly included, imports excluded), the ratio to the
+baseline's median, the largest residual ||A x - lam B x|| / (||A||_1 ||x||_2), the largest
+eigenvalue difference to the baseline relative to the largest eigenvalue, and the peak resident
+memory of the process (which includes about 0.3 GB of Python, numpy, scipy and JAX).
+
+    python experiments/bench_eigensolvers.py --data ../shared/meshes --out experiments/out
+    python experiments/bench_eigensolvers.py --scaling     # time and memory vs vertices and k
+
+Writes OUT/bench_eigensolvers/{bench_eigensolvers.md, bench_eigensolvers.json}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+METHODS = {
+    "delta0": {
+        "scipy eigsh shift-invert (baseline)": dict(solver="scipy"),
+        "jghks shift-invert, CHOLMOD, margin + count check": dict(solver="shift-invert"),
+        "jghks shift-invert, SuperLU fallback, margin + count check":
+            dict(solver="shift-invert", factorization="superlu"),
+    },
+    "delta1": {
+        "scipy eigsh shift-invert (baseline)": dict(solver="scipy", method="direct"),
+        "jghks direct, CHOLMOD, margin + count check": dict(method="direct",
+                                                            solver="shift-invert"),
+        "jghks exact sequence, Delta0 included": dict(method="exact-sequence"),
+        "jghks exact sequence, Delta0 reused (as in jghks compute)":
+            dict(method="exact-sequence", reuse=True),
+        "jghks exact sequence, SuperLU fallback":
+            dict(method="exact-sequence", factorization="superlu"),
+    },
+}
+
+
+def load(name: str, data: Path):
+    import jghks
+    import jghks.shapes as shapes
+
+    if name.startswith("icosphere"):
+        return shapes.icosphere(int(name[len("icosphere"):]))
+    return jghks.load_mesh(data / name)
+
+
+def worker(args) -> None:
+    """One timed solve; prints a JSON line."""
+    import jghks
+
+    opts = json.loads(args.opts)
+    mesh = load(args.mesh, Path(args.data))
+    warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
+    kind = jghks.laplacians.resolve_hodge0(mesh, "auto")
+    reuse = opts.pop("reuse", False)
+    hint = None
+    if reuse:  # jghks compute computes Delta0 first (the HKS needs it) and hands it over
+        hint = jghks.spectrum0(mesh, args.k + mesh.n_components, hodge0=kind)
+    t = time.perf_counter()
+    if args.problem == "delta0":
+        K, M = jghks.laplacian0(mesh, hodge0=kind)
+        if opts.get("solver") == "scipy":
+            evals, X = jghks.eigenpairs(K, M, args.k, **opts)
+        else:
+            spec = jghks.spectrum0(mesh, args.k, hodge0=kind, **opts)
+            evals, X = spec.evals, spec.evecs
+    else:
+        K, M = jghks.laplacian1(mesh, hodge0=kind)
+        if opts.get("solver") == "scipy":
+            opts.pop("method")
+            evals, X = jghks.eigenpairs(K, M, args.k, **opts)
+        else:
+            spec = jghks.spectrum1(mesh, args.k, hodge0=kind, spectrum0_hint=hint, **opts)
+            evals, X = spec.evals, spec.evecs
+    seconds = time.perf_counter() - t
+    from scipy.sparse.linalg import norm as spnorm
+
+    R = K @ X - (M @ X) * evals
+    residual = float(np.max(np.linalg.norm(R, axis=0) / (spnorm(K, 1) * np.linalg.norm(X, axis=0))))
+    np.save(args.evals_out, evals)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB -> GiB
+    print(json.dumps({"seconds": seconds, "residual": residual, "peak_gib": peak,
+                      "n_verts": mesh.n_verts, "n_edges": mesh.n_edges}))
+
+
+def run_one(problem, mesh, k, opts, data, tmp):
+    out = os.path.join(tmp, "evals.npy")
+    cmd = [sys.executable, __file__, "--worker", "--problem", problem, "--mesh", mesh,
+           "-k", str(k), "--opts", json.dumps(opts), "--data", str(data), "--evals-out", out]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"{problem} {mesh} {opts}: {res.stderr[-2000:]}")
+    row = json.loads(res.stdout.strip().splitlines()[-1])
+    row["evals"] = np.load(out)
+    return row
+
+
+def machine() -> str:
+    import jghks
+    import scipy
+    from threadpoolctl import threadpool_info
+
+    blas = ", ".join(sorted({f"{i['internal_api']} {i.get('version')}" for i in threadpool_info()
+                             if i["user_api"] == "blas"})) or "unknown"
+    cpu = "unknown"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    env = {v: os.environ[v] for v in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE") if v in os.environ}
+    return (f"{cpu}, {os.cpu_count()} cores, {platform.machine()}, Python "
+            f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+            f"jghks {jghks.__version__}, BLAS {blas}; BLAS threads during solves: 1 (jghks "
+            f"default; the baseline runs under the same limit); environment {env or 'clean'}")
+
+
+def comparison(args, tmp):
+    meshes = args.meshes.split(",")
+    lines = [f"Machine: {machine()}", "",
+             f"k = {args.k}; median of {args.repeats} runs, each in a fresh process.", ""]
+    records = []
+    for problem in ("delta1", "delta0"):
+        for mesh in meshes:
+            rows, base_time, base_evals = [], None, None
+            for label, opts in METHODS[problem].items():
+                runs = []
+                for _ in range(args.repeats):
+                    runs.append(run_one(problem, mesh, args.k, dict(opts), args.data, tmp))
+                    print(f"  {problem} {mesh} {label}: {runs[-1]['seconds']:.2f} s", flush=True)
+                med = float(np.median([r["seconds"] for r in runs]))
+                evals = runs[0]["evals"]
+                if base_time is None:
+                    base_time, base_evals = med, evals
+                diff = float(np.max(np.abs(evals - base_evals)) / base_evals.max())
+                rec = {"problem": problem, "mesh": mesh, "method": label, "median_s": med,
+                       "all_s": [r["seconds"] for r in runs], "speedup": base_time / med,
+                       "max_residual": max(r["residual"] for r in runs),
+                       "max_eval_diff_rel": diff,
+                       "peak_gib": max(r["peak_gib"] for r in runs),
+                       "n_verts": runs[0]["n_verts"], "n_edges": runs[0]["n_edges"]}
+                rows.append(rec)
+                records.append(rec)
+            head = rows[0]
+            lines += [f"### {problem}, {mesh} ({head['n_verts']} vertices, {head['n_edges']} "
+                      "edges)", "",
+                      "| method | median s | runs s | speed-up vs baseline | max residual | "
+                      "max eval diff / lam_max | peak RSS GiB |",
+                      "|---|---|---|---|---|---|---|"]
+            for r in rows:
+                lines.append(
+                    f"| {r['method']} | {r['median_s']:.2f} | "
+                    f"{', '.join(f'{s:.2f}' for s in r['all_s'])} | {r['speedup']:.1f}x | "
+                    f"{r['max_residual']:.1e} | {r['max_eval_diff_rel']:.1e} | "
+                    f"{r['peak_gib']:.2f} |")
+            lines.append("")
+            print("\n".join(lines[-(len(rows) + 4):]), flush=True)
+    return lines, records
+
+
+def scaling(args, tmp):
+    lines = [f"Machine: {machine()}", "",
+             "Delta1 by the exact sequence (Delta0 included), one run each in a fresh process.",
+             "", "| mesh | vertices | edges | k | seconds | peak RSS GiB | max residual |",
+             "|---|---|---|---|---|---|---|"]
+    records = []
+    cases = [(m, 100) for m in args.scaling_meshes.split(",")]
+    cases += [(args.scaling_k_mesh, k) for k in (50, 100, 200, 300)]
+    cases += [(m, 300) for m in args.large.split(",") if m]
+    for mesh, k in cases:
+        r = run_one("delta1", mesh, k, {"method": "exact-sequence"}, args.data, tmp)
+        r.pop("evals")
+        r.update(mesh=mesh, k=k)
+        records.append(r)
+        lines.append(f"| {mesh} | {r['n_verts']} | {r['n_edges']} | {k} | {r['seconds']:.2f} | "
+                     f"{r['peak_gib']:.2f} | {r['residual']:.1e} |")
+        print(lines[-1], flush=True)
+    return lines, records
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=Path("../shared/meshes"))
+    ap.add_argument("--out", type=Path, default=Path("experiments/out"))
+    ap.add_argument("-k", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--meshes", default="icosphere5,closed/spot.obj,boundary/camelhead.off")
+    ap.add_argument("--scaling", action="store_true", help="time and memory vs size and k")
+    ap.add_argument("--scaling-meshes", default="icosphere3,icosphere4,icosphere5,icosphere6")
+    ap.add_argument("--scaling-k-mesh", default="icosphere5")
+    ap.add_argument("--large", default="closed/nefertiti-lowres.obj,icosphere7",
+                    help="meshes run with k = 300 in --scaling")
+    # worker mode (internal)
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--problem", help=argparse.SUPPRESS)
+    ap.add_argument("--mesh", help=argparse.SUPPRESS)
+    ap.add_argument("--opts", default="{}", help=argparse.SUPPRESS)
+    ap.add_argument("--evals-out", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        worker(args)
+        return
+    out = args.out / "bench_eigensolvers"
+    out.mkdir(parents=True, exist_ok=True)
+    name = "bench_eigensolvers_scaling" if args.scaling else "bench_eigensolvers"
+    with tempfile.TemporaryDirectory() as tmp:
+        lines, records = (scaling if args.scaling else comparison)(args, tmp)
+    (out / f"{name}.md").write_text("\n".join(lines) + "\n")
+    (out / f"{name}.json").write_text(json.dumps({"machine": machine(), "rows": records},
+                                                 indent=1))
+    print(f"wrote {out / name}.md and .json")
+
+
+if __name__ == "__main__":
+    main()

@@ -35,6 +35,10 @@ METHODS = {
         "jghks shift-invert, CHOLMOD, margin + count check": dict(solver="shift-invert"),
         "jghks shift-invert, SuperLU fallback, margin + count check":
             dict(solver="shift-invert", factorization="superlu"),
+        "jghks shift-invert, CHOLMOD, ARPACK driver, margin + count check":
+            dict(solver="shift-invert", driver="arpack"),
+        "jghks shift-invert, CHOLMOD, no margin, no count check":
+            dict(solver="shift-invert", margin=0, check_count=False),
     },
     "delta1": {
         "scipy eigsh shift-invert (baseline)": dict(solver="scipy", method="direct"),
@@ -45,6 +49,7 @@ METHODS = {
             dict(method="exact-sequence", reuse=True),
         "jghks exact sequence, SuperLU fallback":
             dict(method="exact-sequence", factorization="superlu"),
+        "jghks exact sequence, ARPACK driver": dict(method="exact-sequence", driver="arpack"),
     },
 }
 

@@ -30,11 +30,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 import threadpoolctl
 
-from . import factor, laplacians
+from . import factor, lanczos, laplacians
 from .mesh import Mesh
 
 # Below this many degrees of freedom a dense generalized eigensolve is cheap and exact.
 DENSE_MAX = 1500
+# Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
+LANCZOS_BLOCK = 8
 # Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
 # anything more negative means an indefinite pencil and is an error.
 ZERO_RTOL = 1e-8
@@ -170,6 +172,7 @@ def eigenpairs(
     maxiter: int | None = None,
     blas_threads: int | None = 1,
     factorization: str = "auto",
+    driver: str = "lanczos",
     info: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The k smallest eigenpairs of ``stiffness @ x = lam * mass @ x`` (both symmetric, the mass
@@ -191,6 +194,8 @@ def eigenpairs(
             slower for their whole life, while 1 thread costs at most about 1.5x.
         factorization: ``"auto"`` (CHOLMOD when cholespy is installed, else SuperLU),
             ``"cholmod"`` or ``"superlu"``; see :mod:`jghks.factor`.
+        driver: the iteration on the factorization: ``"lanczos"`` (block thick-restart,
+            :mod:`jghks.lanczos`; default) or ``"arpack"``.
         info: a dict that receives what was done (solver, shift, count check).
 
     Returns:
@@ -200,14 +205,14 @@ def eigenpairs(
     info = {} if info is None else info
     if blas_threads is None:
         return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter,
-                           factorization, info)
+                           factorization, driver, info)
     with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
         return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter,
-                           factorization, info)
+                           factorization, driver, info)
 
 
 def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, factorization,
-                info):
+                driver, info):
     n = stiffness.shape[0]
     if mass.shape != stiffness.shape or stiffness.shape != (n, n):
         raise ValueError(f"stiffness {stiffness.shape} and mass {mass.shape} must be square, equal")
@@ -248,7 +253,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
     solve = _factor_shifted(K, M, sigma, factorization, info)
     return shift_invert(
         K, M, k, sigma, solve, margin=margin, tol=tol, maxiter=maxiter, info=info,
-        count=(lambda tau: count_below(K, M, tau)) if check_count else None,
+        count=(lambda tau: count_below(K, M, tau)) if check_count else None, driver=driver,
     )
 
 
@@ -267,7 +272,7 @@ def _factor_shifted(K, M, sigma, backend, info):
 
 def shift_invert(
     K, M, k, sigma, solve, *, margin, tol=0.0, maxiter=None, info=None, count=None,
-    project=None, count_offset=0, v0=None,
+    project=None, count_offset=0, v0=None, driver="lanczos",
 ):
     """ARPACK (Lanczos) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the safeguards:
     ``margin`` extra pairs, and an inertia ``count(tau)`` (minus ``count_offset`` eigenvalues that
@@ -275,6 +280,9 @@ def shift_invert(
 
     ``project`` (optional) is applied after every solve: a mass-orthogonal projector onto an
     invariant subspace (the co-exact forms, say), so that Lanczos never leaves it.
+
+    ``driver``: ``"lanczos"`` (block thick-restart Lanczos, :mod:`jghks.lanczos`, the default)
+    or ``"arpack"`` (scipy's eigsh with the same factorization).
     """
     info = {} if info is None else info
     n = K.shape[0]
@@ -284,25 +292,39 @@ def shift_invert(
             f"shift-invert needs k + margin < n - 1 (k={k}, margin={margin}, n={n}); use "
             "solver='dense' or a smaller k."
         )
-    apply = solve if project is None else (lambda b: project(solve(b)))
-    op = spla.LinearOperator((n, n), matvec=apply, dtype=np.float64)
     if v0 is None:
-        v0 = np.random.default_rng(0).standard_normal(n)
+        v0 = np.random.default_rng(0).standard_normal((n, LANCZOS_BLOCK if driver == "lanczos"
+                                                       else 1))
         if project is not None:
             v0 = project(v0)
     scale = _scale(K, M)
     for attempt in range(3):
         ncv = min(n - 1, max(2 * nev + 1, 20) * (attempt + 1))
-        try:
-            evals, evecs = spla.eigsh(
-                K, k=nev, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0, tol=tol,
-                ncv=ncv, maxiter=maxiter,
-            )
-        except spla.ArpackNoConvergence as exc:
-            raise SolverError(
-                f"ARPACK did not converge for {nev} eigenpairs ({len(exc.eigenvalues)} "
-                "converged); raise maxiter, loosen tol, or use solver='dense' on a small mesh."
-            ) from exc
+        if driver == "lanczos":
+            apply = solve if project is None else (lambda b: project(solve(b)))
+            ncv = min(ncv, n - 2 * v0.shape[1])
+            try:
+                theta, evecs = lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, tol=1e-12)
+            except lanczos.LanczosNoConvergence as exc:
+                raise SolverError(f"{exc}; use driver='arpack' or solver='dense'") from exc
+            evals = sigma + 1.0 / theta
+        elif driver == "arpack":
+            apply = solve if project is None else (lambda b: project(solve(b)))
+            op = spla.LinearOperator((n, n), matvec=apply, dtype=np.float64)
+            try:
+                evals, evecs = spla.eigsh(
+                    K, k=nev, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0[:, 0], tol=tol,
+                    ncv=ncv, maxiter=maxiter,
+                )
+            except spla.ArpackNoConvergence as exc:
+                raise SolverError(
+                    f"ARPACK did not converge for {nev} eigenpairs ({len(exc.eigenvalues)} "
+                    "converged); raise maxiter, loosen tol, or use solver='dense' on a small "
+                    "mesh."
+                ) from exc
+        else:
+            raise ValueError(f"driver must be 'lanczos' or 'arpack', got {driver!r}")
+        info["driver"] = driver
         evals, evecs = _clean(evals, evecs, M, info)
         if count is None:
             info["count_check"] = "skipped"
@@ -398,7 +420,7 @@ def spectrum1(
 
 
 def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter=None,
-                    check_count=True, factorization="auto", solver="auto"):
+                    check_count=True, factorization="auto", solver="auto", driver="lanczos"):
     from . import coexact
 
     if solver not in ("auto", "shift-invert"):
@@ -416,7 +438,8 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
                and spec0.info.get("hodge0") == kind and spec0.k >= k0)
     if not ok_hint:
         spec0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, margin=margin, tol=tol, maxiter=maxiter,
-                          check_count=check_count, factorization=factorization, blas_threads=None)
+                          check_count=check_count, factorization=factorization, blas_threads=None,
+                          driver=driver)
     info["delta0"] = {"k": spec0.k, "reused": ok_hint, "count_check": spec0.info.get("count_check")}
     lam_e, forms_e = coexact.exact_forms(mesh, spec0, keep)
 
@@ -441,6 +464,7 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
             lam_c, forms_c = shift_invert(
                 prob.S, prob.M, kc, sigma, solve, margin=m_c, tol=tol, maxiter=maxiter,
                 info=sub, count=count, project=prob.project, count_offset=prob.rank_d0,
+                driver=driver,
             )
         vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
         complete_c = len(lam_c) >= dim_other or vals[-1] <= lam_c[-1]

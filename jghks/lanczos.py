@@ -69,7 +69,7 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300):
         raise ValueError("the starting block is rank deficient")
     V[:, :b], MV[:, :b] = Q, MQ
     start = 0  # first column of the block to expand
-    for _ in range(max_restarts):
+    for _restart in range(max_restarts):
         for j in range(start, m, b):
             W = solve_op(MV[:, j : j + b])
             Vj, MVj = V[:, : j + b], MV[:, : j + b]

@@ -37,6 +37,7 @@ from .mesh import Mesh
 DENSE_MAX = 1500
 # Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
 LANCZOS_BLOCK = 8
+LANCZOS_MAX_RESTARTS = 30
 # Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
 # anything more negative means an indefinite pencil and is an error.
 ZERO_RTOL = 1e-8
@@ -300,16 +301,22 @@ def shift_invert(
     scale = _scale(K, M)
     for attempt in range(3):
         ncv = min(n - 1, max(2 * nev + 1, 20) * (attempt + 1))
+        used = driver
+        apply = solve if project is None else (lambda b: project(solve(b)))
         if driver == "lanczos":
-            apply = solve if project is None else (lambda b: project(solve(b)))
-            ncv = min(ncv, n - 2 * v0.shape[1])
             try:
-                theta, evecs = lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, tol=1e-12)
-            except lanczos.LanczosNoConvergence as exc:
-                raise SolverError(f"{exc}; use driver='arpack' or solver='dense'") from exc
-            evals = sigma + 1.0 / theta
-        elif driver == "arpack":
-            apply = solve if project is None else (lambda b: project(solve(b)))
+                # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
+                # (symmetric meshes) can stall it, and then ARPACK takes over
+                theta, evecs = lanczos.largest_eigenpairs(
+                    apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0, tol=1e-12,
+                    max_restarts=LANCZOS_MAX_RESTARTS,
+                )
+                evals = sigma + 1.0 / theta
+            except lanczos.LanczosNoConvergence:
+                used = "arpack (block Lanczos stalled)"
+        elif driver != "arpack":
+            raise ValueError(f"driver must be 'lanczos' or 'arpack', got {driver!r}")
+        if used.startswith("arpack"):
             op = spla.LinearOperator((n, n), matvec=apply, dtype=np.float64)
             try:
                 evals, evecs = spla.eigsh(
@@ -322,9 +329,7 @@ def shift_invert(
                     "converged); raise maxiter, loosen tol, or use solver='dense' on a small "
                     "mesh."
                 ) from exc
-        else:
-            raise ValueError(f"driver must be 'lanczos' or 'arpack', got {driver!r}")
-        info["driver"] = driver
+        info["driver"] = used
         evals, evecs = _clean(evals, evecs, M, info)
         if count is None:
             info["count_check"] = "skipped"
@@ -440,7 +445,8 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
         spec0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, margin=margin, tol=tol, maxiter=maxiter,
                           check_count=check_count, factorization=factorization, blas_threads=None,
                           driver=driver)
-    info["delta0"] = {"k": spec0.k, "reused": ok_hint, "count_check": spec0.info.get("count_check")}
+    info["delta0"] = {"k": spec0.k, "reused": ok_hint, "count_check": spec0.info.get("count_check"),
+                      "driver": spec0.info.get("driver")}
     lam_e, forms_e = coexact.exact_forms(mesh, spec0, keep)
 
     # Harmonic + co-exact part. Weyl: about half of the first k are co-exact.
@@ -475,7 +481,8 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
     else:
         raise SolverError("exact-sequence solve did not collect k eigenpairs; use "
                           "method='direct'.")
-    info["coexact"] = {"k": len(lam_c), "count_check": sub.get("count_check")}
+    info["coexact"] = {"k": len(lam_c), "count_check": sub.get("count_check"),
+                       "driver": sub.get("driver")}
     info["count_check"] = sub.get("count_check")
     n_harm = int(np.sum(lam_c <= 1e-8 * max(lam_c.max(), 1e-300)))
     if n_harm != harmonic:

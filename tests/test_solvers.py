@@ -119,3 +119,22 @@ def test_real_meshes_with_zero_modes(rel):
     np.testing.assert_allclose(fast.evals, plain, rtol=1e-8, atol=1e-10 * plain.max())
     assert fast.n_zero() == mesh.betti1
     assert _residual(mesh, fast, "absolute") < 1e-8
+
+
+def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works(monkeypatch):
+    from jghks import spectra
+
+    mesh = MESHES["jittered square (non-Delaunay, boundary)"]
+    K, M = jghks.laplacian0(mesh)
+    a_info, b_info = {}, {}
+    a = jghks.eigenpairs(K, M, 40, solver="shift-invert", driver="lanczos", info=a_info)
+    b = jghks.eigenpairs(K, M, 40, solver="shift-invert", driver="arpack", info=b_info)
+    assert a_info["driver"] == "lanczos" and b_info["driver"] == "arpack"
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-10, atol=1e-12)
+    # eigenvectors agree up to sign (the eigenvalues here are simple)
+    np.testing.assert_allclose(np.abs(a[1].T @ (M @ b[1])), np.eye(40), atol=1e-7)
+    monkeypatch.setattr(spectra, "LANCZOS_MAX_RESTARTS", 0)  # force the stall path
+    c_info = {}
+    c = jghks.eigenpairs(K, M, 40, solver="shift-invert", info=c_info)
+    assert c_info["driver"].startswith("arpack")
+    np.testing.assert_allclose(c[0], b[0], rtol=1e-12, atol=1e-12)

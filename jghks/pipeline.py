@@ -79,6 +79,11 @@ def compute_signatures(
     t1 = time.perf_counter() - t
     say(f"signatures: kernels on {mesh.n_faces} faces")
     t = time.perf_counter()
+    if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
+        raise ValueError(
+            f"all {k1} Delta1 eigenvalues are zero (k <= beta1 = {mesh.betti1}): the time-scale "
+            "rule needs a nonzero one; raise k or give explicit time scales."
+        )
     with _x64():
         ev1 = jnp.asarray(s1.evals)
         times = sig.time_scales(ev1, int(ts)) if np.ndim(ts) == 0 else jnp.asarray(ts, float)

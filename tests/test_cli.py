@@ -167,3 +167,9 @@ def test_spectra_command_reports_beta1():
 def test_console_script_entry_point_is_declared():
     text = (DATA.parents[1] / "pyproject.toml").read_text()
     assert 'jghks = "jghks.cli:main"' in text
+
+
+def test_too_few_eigenpairs_for_the_time_scale_rule(tmp_path):
+    res = run_cli("compute", str(DATA / "torus.obj"), "-o", str(tmp_path / "t.npz"), "-k", "2")
+    assert res.returncode == 2 and "all 2 Delta1 eigenvalues are zero" in res.stderr
+    assert not (tmp_path / "t.npz").exists()

@@ -58,8 +58,7 @@ class CoexactProblem:
         D0 = dec.d0(mesh)[self.edges][:, self.verts].tocsr()
         D1 = dec.d1(mesh)[:, self.edges].tocsr()
         self.M = dec.hodge1(mesh, "whitney")[self.edges][:, self.edges].tocsr()
-        self.S = (D1.T @ dec.hodge2(mesh) @ D1).tocsr()
-        self.S = ((self.S + self.S.T) * 0.5).tocsr()
+        self.S = laplacians.symmetrize(D1.T @ dec.hodge2(mesh) @ D1)
         self.D0 = D0
         self.B = (self.M @ D0).tocsr()
         L = (D0.T @ self.B).tocsr()

@@ -142,7 +142,7 @@ def laplacian1(
     SD0 = (S @ D0).tocsr()
     K = D1.T @ dec.hodge2(mesh) @ D1 + SD0 @ sp.diags(1.0 / star0) @ SD0.T
     M = dec.hodge1(mesh, "whitney")[edges][:, edges]
-    return _symmetrize(K), M.tocsr()
+    return symmetrize(K), M.tocsr()
 
 
 def laplacian2(mesh: Mesh) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -157,10 +157,10 @@ def laplacian2(mesh: Mesh) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     D1 = dec.d1(mesh)
     H2 = dec.hodge2(mesh)
     K = H2 @ D1 @ sp.diags(1.0 / w) @ D1.T @ H2
-    return _symmetrize(K), H2
+    return symmetrize(K), H2
 
 
-def _symmetrize(A: sp.spmatrix) -> sp.csr_matrix:
+def symmetrize(A: sp.spmatrix) -> sp.csr_matrix:
     # Products like B diag B^T are symmetric in exact arithmetic; make them so to the bit, as
     # symmetric eigensolvers assume.
     A = A.tocsr()

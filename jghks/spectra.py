@@ -240,8 +240,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
             f"solver must be 'auto', 'shift-invert', 'dense' or 'scipy', got {solver!r}"
         )
 
-    scale = _scale(K, M)
-    sigma = -1e-2 * scale if scale > 0 else -1.0
+    sigma = _shift(K, M)
     if solver == "scipy":
         # The baseline: plain eigsh in shift-invert mode, scipy's own factorization, no checks.
         info.update(sigma=sigma, count_check="skipped (plain scipy)")
@@ -256,6 +255,13 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
         K, M, k, sigma, solve, margin=margin, tol=tol, maxiter=maxiter, info=info,
         count=(lambda tau: count_below(K, M, tau)) if check_count else None, driver=driver,
     )
+
+
+def _shift(K: sp.spmatrix, M: sp.spmatrix) -> float:
+    """The shift for shift-invert: slightly below zero, on the pencil's own scale, so that
+    K - sigma M is positive definite and the solve does not depend on the unit of length."""
+    scale = _scale(K, M)
+    return -1e-2 * scale if scale > 0 else -1.0
 
 
 def _factor_shifted(K, M, sigma, backend, info):
@@ -453,13 +459,9 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
     dim_other = n - prob.rank_d0
     harmonic = coexact.kernel_dimension_of_S(mesh, bc) - prob.rank_d0
     kc = min(dim_other, (k - harmonic) // 2 + harmonic + max(5, k // 10))
-    scale = _scale(prob.S, prob.M)
-    sigma = -1e-2 * scale if scale > 0 else -1.0
-    try:
-        solve, used = factor.factorize(prob.S - sigma * prob.M, factorization)
-    except factor.FactorizationError as exc:
-        raise SolverError(f"factorization of the co-exact problem failed: {exc}") from exc
-    info.update(sigma=sigma, factorization=used, harmonic_expected=harmonic)
+    sigma = _shift(prob.S, prob.M)
+    solve = _factor_shifted(prob.S, prob.M, sigma, factorization, info)
+    info["harmonic_expected"] = harmonic
     count = (lambda tau: count_below(prob.S, prob.M, tau)) if check_count else None
     for _ in range(4):
         sub = {}

@@ -162,9 +162,10 @@ def render(
         shared = scale == "row" or (
             scale == "auto" and spans.max() <= 10 * max(spans.min(), 1e-300)
         )
+        row_range = np.percentile(vals, [1, 99])
         for c, ti in enumerate(cols):
             v = vals[c]
-            lo, hi = np.percentile(vals, [1, 99]) if shared else ranges[c]
+            lo, hi = row_range if shared else ranges[c]
             mid = 0.5 * (lo + hi)
             if not hi - lo > 1e-6 * abs(mid):  # constant up to round-off: show it as constant
                 lo, hi = mid - 1e-3 * abs(mid) - 1e-300, mid + 1e-3 * abs(mid) + 1e-300

@@ -23,6 +23,9 @@ from .laplacians import (
     laplacian1 as laplacian1,
     laplacian2 as laplacian2,
 )
+from .cut import keep_halfspace as keep_halfspace, remove_disc as remove_disc
+from .cut import submesh as submesh
+from .geodesics import HeatGeodesics as HeatGeodesics, geodesic_distance as geodesic_distance
 from .mesh import Mesh as Mesh, load_mesh as load_mesh
 from .spectra import (
     SolverError as SolverError,

@@ -1,0 +1,105 @@
+"""Heat-method geodesic distances and mesh cuts with known correspondence."""
+
+import numpy as np
+import pytest
+
+import jghks
+from jghks import shapes
+from jghks.cut import keep_halfspace, remove_disc, submesh
+from jghks.geodesics import HeatGeodesics, geodesic_distance
+
+
+def great_circle(mesh, i):
+    u = mesh.verts / np.linalg.norm(mesh.verts, axis=1, keepdims=True)
+    return np.arccos(np.clip(u @ u[i], -1.0, 1.0))
+
+
+def test_sphere_distance_converges_under_refinement():
+    errs = []
+    for level in (2, 3, 4):
+        m = shapes.icosphere(level)
+        errs.append(np.abs(geodesic_distance(m, [0]) - great_circle(m, 0)).mean())
+    print("heat-method mean error on the unit sphere:", errs)
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[2] < 0.02  # radius 1: under 1% of the half circumference
+    assert errs[0] / errs[1] > 1.5 and errs[1] / errs[2] > 1.5  # about first order in h
+
+
+def test_flat_square_is_euclidean():
+    m = shapes.square(21)
+    centre = int(np.argmin(np.linalg.norm(m.verts - [0.5, 0.5, 0], axis=1)))
+    d = geodesic_distance(m, [centre])
+    exact = np.linalg.norm(m.verts - m.verts[centre], axis=1)
+    assert d[centre] == 0.0
+    assert np.abs(d - exact).max() < 0.05
+
+
+def test_from_each_rows_equal_single_source_and_keep_order():
+    m = shapes.icosphere(2)
+    hg = HeatGeodesics(m)
+    ids = np.array([7, 3, 7, 0])  # order and repeats are kept
+    rows = hg.from_each(ids, chunk=3)
+    assert rows.shape == (4, m.n_verts)
+    for r, i in zip(rows, ids):
+        np.testing.assert_allclose(r, hg.distance([i]), atol=1e-12)
+    D = hg.from_each(np.arange(m.n_verts))
+    assert np.all(np.diag(D) == 0)
+    assert np.abs(D - D.T).max() < 0.05  # the heat method is only approximately symmetric
+
+
+def test_source_set_distance_is_the_minimum_over_sources():
+    m = shapes.icosphere(3)
+    hg = HeatGeodesics(m)
+    both = hg.distance([0, 100])
+    single = np.minimum(hg.distance([0]), hg.distance([100]))
+    assert np.abs(both - single).max() < 0.1  # 3% of the diameter, 642 vertices
+    assert both[0] == 0 and both[100] == 0
+
+
+def test_component_without_source_is_infinite():
+    a = shapes.icosphere(1)
+    verts = np.concatenate([a.verts, a.verts + [3.0, 0, 0]])
+    faces = np.concatenate([a.faces, a.faces + a.n_verts])
+    m = jghks.Mesh.from_arrays(verts, faces)
+    d = geodesic_distance(m, [0])
+    assert np.all(np.isfinite(d[: a.n_verts])) and np.all(np.isinf(d[a.n_verts:]))
+    np.testing.assert_allclose(d[: a.n_verts], geodesic_distance(a, [0]), atol=1e-10)
+
+
+@pytest.mark.parametrize("bad", [[-1], [10**6], [0.5]])
+def test_bad_sources_refused(bad):
+    with pytest.raises(ValueError, match="source"):
+        geodesic_distance(shapes.icosphere(1), bad)
+
+
+def test_remove_disc_makes_one_hole_with_exact_correspondence():
+    m = shapes.icosphere(3)
+    cut, vmap = remove_disc(m, center=0, radius=0.6)
+    assert cut.n_boundary_loops == 1 and cut.n_components == 1 and cut.genus == 0
+    np.testing.assert_array_equal(cut.verts, m.verts[vmap])
+    d = great_circle(m, 0)[vmap]
+    assert d.min() > 0.4  # the disc is gone (up to a ring of partly cut faces)
+    assert np.all(d[cut.is_boundary_vertex] < 0.9)  # and no more than a ring beyond it
+    kept_area = cut.total_area / m.total_area
+    cap = (1 - np.cos(0.6)) / 2  # area share of a spherical cap of geodesic radius 0.6
+    assert abs(kept_area - (1 - cap)) < 0.03
+
+
+def test_keep_halfspace_gives_a_disc():
+    m = shapes.icosphere(3)
+    half, vmap = keep_halfspace(m, [0, 0, 0], [0, 0, 1])
+    assert half.n_boundary_loops == 1 and half.euler_characteristic == 1
+    assert np.all(m.verts[vmap][:, 2] > -0.2)
+
+
+def test_submesh_cleans_pinched_vertices():
+    m = shapes.square(5)
+    # Keep two faces that meet only at a corner, plus a big piece: the cleaner must drop the
+    # faces at the pinch and the islands, and return a valid manifold.
+    centroids = m.verts[m.faces].mean(axis=1)
+    keep = (centroids[:, 0] < 0.5) | ((centroids[:, 0] > 0.5) & (centroids[:, 1] > 0.5))
+    out, vmap = submesh(m, keep)
+    assert out.n_components == 1
+    np.testing.assert_array_equal(out.verts, m.verts[vmap])
+    with pytest.raises(ValueError, match="keeps no face"):
+        submesh(m, np.zeros(m.n_faces, dtype=bool))

@@ -109,6 +109,18 @@ class HeatGeodesics:
             rows[start:start + len(block)] = d.T
         return rows
 
+    def between(self, a, b, chunk: int = 256) -> np.ndarray:
+        """(n,) distances d(a[i], b[i]) for paired vertex ids (e.g. predicted and true matches),
+        without holding the (n, v) block of rows."""
+        a, b = self._ids(a), self._ids(b)
+        if len(a) != len(b):
+            raise ValueError(f"between: {len(a)} sources but {len(b)} targets")
+        out = np.empty(len(a))
+        for start in range(0, len(a), chunk):
+            rows = self.from_each(a[start:start + chunk], chunk=chunk)
+            out[start:start + chunk] = rows[np.arange(len(rows)), b[start:start + chunk]]
+        return out
+
     def _ids(self, idx) -> np.ndarray:
         idx = np.atleast_1d(np.asarray(idx)).ravel()
         if idx.size and not np.issubdtype(idx.dtype, np.integer):

@@ -1,0 +1,183 @@
+"""Descriptor matching with learned time-scale weights (pure JAX; fitted with optimistix).
+
+The weighted descriptor distance between a point x of shape X and a point y of shape Y is
+
+    d_w(x, y) = sum_c w_c (D_X[x, c] - D_Y[y, c])^2,     w_c = softplus(theta_c) > 0,
+
+one weight per channel (signature and time scale). :func:`fit_time_weights` fits theta on
+training correspondences by minimizing a contrastive cross-entropy: for each anchor x with
+true match y*, the softmax over logits -d_w(x, y) of y* against sampled negatives y should pick
+y*. It is smooth in theta, so a quasi-Newton minimiser (optimistix BFGS) converges in a few
+dozen steps; the weights' overall scale plays the role of the softmax temperature, and a small
+L2 penalty keeps it finite when the training matches are perfect.
+
+Evaluation: nearest-neighbour matching in descriptor space, ranks of the true match (the
+cumulative match characteristic), and geodesic-error curves (Princeton protocol: the fraction of
+matches whose geodesic error divided by sqrt(area) of the target is at most eps).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+
+# ---------------------------------------------------------------------- weights and distances
+def weights_from_params(theta):
+    """w = softplus(theta): positive for every real theta, smooth."""
+    return jax.nn.softplus(theta)
+
+
+def params_from_weights(w):
+    """The inverse of :func:`weights_from_params` (w > 0)."""
+    w = jnp.asarray(w)
+    return w + jnp.log(-jnp.expm1(-w))
+
+
+def uniform_weights(n_channels: int, dtype=None):
+    """w_c = 1 / c: d_w is then the mean squared channel difference."""
+    return jnp.full((n_channels,), 1.0 / n_channels, dtype=dtype)
+
+
+@jax.jit
+def weighted_sq_distance(A, B, w):
+    """(na, nb) d_w between every row of A (na, c) and every row of B (nb, c).
+
+    Expanded as |a|_w^2 + |b|_w^2 - 2 a W b^T: one matrix product, not an (na, nb, c) tensor.
+    """
+    Aw = A * w
+    d = jnp.sum(Aw * A, axis=1)[:, None] + jnp.sum(B * w * B, axis=1)[None, :] - 2.0 * Aw @ B.T
+    return jnp.maximum(d, 0.0)
+
+
+# ---------------------------------------------------------------------- the training loss
+def sample_candidates(key, n_target: int, true_idx, n_negatives: int):
+    """(n, 1 + n_negatives) candidate ids per anchor: the true match first, then negatives
+    drawn uniformly from the other vertices of the target (never the true one)."""
+    true_idx = jnp.asarray(true_idx)
+    offset = jax.random.randint(key, (len(true_idx), n_negatives), 1, n_target)
+    neg = (true_idx[:, None] + offset) % n_target
+    return jnp.concatenate([true_idx[:, None], neg], axis=1)
+
+
+def training_set(pairs: Sequence[tuple], n_anchors: int = 256, n_negatives: int = 127,
+                 seed: int = 0):
+    """Anchors (N, c) and candidates (N, 1 + n_negatives, c) from training pairs.
+
+    ``pairs``: (D_X, D_Y, idx_x, idx_y) with idx_x[j] <-> idx_y[j] known correspondences. Up to
+    ``n_anchors`` correspondences are drawn per pair. Deterministic given ``seed``.
+    """
+    key = jax.random.PRNGKey(seed)
+    anchors, candidates = [], []
+    for DX, DY, ix, iy in pairs:
+        key, k_pick, k_neg = jax.random.split(key, 3)
+        ix, iy = jnp.asarray(ix), jnp.asarray(iy)
+        if len(ix) != len(iy):
+            raise ValueError(f"training pair: {len(ix)} source ids but {len(iy)} targets")
+        pick = jax.random.permutation(k_pick, len(ix))[: min(n_anchors, len(ix))]
+        cand = sample_candidates(k_neg, DY.shape[0], iy[pick], n_negatives)
+        anchors.append(jnp.asarray(DX)[ix[pick]])
+        candidates.append(jnp.asarray(DY)[cand])
+    return jnp.concatenate(anchors), jnp.concatenate(candidates)
+
+
+def matching_loss(theta, anchors, candidates, reg: float = 1e-3):
+    """Mean cross-entropy of picking candidate 0 under logits -d_w, plus reg * |w|^2."""
+    w = weights_from_params(theta)
+    diff = anchors[:, None, :] - candidates  # (N, m, c)
+    logits = -jnp.einsum("nmc,c->nm", diff * diff, w)
+    ce = jax.nn.logsumexp(logits, axis=1) - logits[:, 0]
+    return jnp.mean(ce) + reg * jnp.sum(w * w)
+
+
+@partial(jax.jit, static_argnames=("max_steps",))
+def fit_time_weights(anchors, candidates, w0=None, reg: float = 1e-3, rtol: float = 1e-7,
+                     atol: float = 1e-9, max_steps: int = 256):
+    """Fit channel weights by minimizing :func:`matching_loss` with optimistix BFGS.
+
+    Args:
+        anchors: (N, c) descriptors of training points; candidates: (N, m, c) descriptors of
+            their candidate matches, the true one first (:func:`training_set`).
+        w0: starting weights (c,), default uniform (1 / c).
+    Returns:
+        the ``optimistix.Solution``: ``fitted_weights(sol)`` gives w, ``sol.result`` says
+        whether it converged (it does not raise: check ``sol.result == optx.RESULTS.successful``).
+    """
+    c = anchors.shape[1]
+    w0 = uniform_weights(c, anchors.dtype) if w0 is None else jnp.asarray(w0, anchors.dtype)
+    solver = optx.BFGS(rtol=rtol, atol=atol)
+
+    def fn(theta, args):
+        return matching_loss(theta, *args)
+
+    return optx.minimise(fn, solver, params_from_weights(w0), args=(anchors, candidates, reg),
+                         max_steps=max_steps, throw=False)
+
+
+def fitted_weights(solution) -> jax.Array:
+    """The positive weights of a :func:`fit_time_weights` solution."""
+    return weights_from_params(solution.value)
+
+
+def converged(solution) -> bool:
+    return bool(solution.result == optx.RESULTS.successful)
+
+
+# ---------------------------------------------------------------------- evaluation
+@jax.jit
+def _nearest_block(Q, D, w):
+    return jnp.argmin(weighted_sq_distance(Q, D, w), axis=1)
+
+
+@jax.jit
+def _rank_block(Q, D, w, true_idx):
+    d = weighted_sq_distance(Q, D, w)
+    d_true = jnp.take_along_axis(d, true_idx[:, None], axis=1)
+    return jnp.sum(d < d_true, axis=1)
+
+
+def _blocks(n: int, chunk: int):
+    return [(s, min(s + chunk, n)) for s in range(0, n, chunk)]
+
+
+def nearest_neighbours(queries, targets, w, chunk: int = 2048) -> np.ndarray:
+    """(nq,) id of the target row nearest to each query row under d_w."""
+    Q, D = jnp.asarray(queries), jnp.asarray(targets)
+    w = jnp.asarray(w, Q.dtype)
+    return np.concatenate([np.asarray(_nearest_block(Q[a:b], D, w))
+                           for a, b in _blocks(len(Q), chunk)]).astype(np.int64)
+
+
+def true_match_ranks(queries, targets, w, true_idx, chunk: int = 2048) -> np.ndarray:
+    """(nq,) rank of the true match among all targets (0 = nearest: a top-1 hit)."""
+    Q, D = jnp.asarray(queries), jnp.asarray(targets)
+    w, t = jnp.asarray(w, Q.dtype), jnp.asarray(true_idx)
+    return np.concatenate([np.asarray(_rank_block(Q[a:b], D, w, t[a:b]))
+                           for a, b in _blocks(len(Q), chunk)]).astype(np.int64)
+
+
+def cmc(ranks, max_rank: int = 10) -> np.ndarray:
+    """Cumulative match characteristic: hit rate in the top r, for r = 1 .. max_rank."""
+    ranks = np.asarray(ranks)
+    return np.array([(ranks < r).mean() for r in range(1, max_rank + 1)])
+
+
+EPSILONS = np.linspace(0.0, 0.25, 51)
+
+
+def error_curve(normalized_errors, eps=EPSILONS) -> np.ndarray:
+    """Fraction of matches with geodesic error / sqrt(area) <= eps, for each eps."""
+    e = np.asarray(normalized_errors)
+    return np.array([(e <= x).mean() for x in np.asarray(eps)])
+
+
+def curve_area(curve, eps=EPSILONS) -> float:
+    """Normalized area under an error curve (1 = every match exact; trapezoid rule)."""
+    eps = np.asarray(eps)
+    c = np.asarray(curve)
+    return float(np.sum((c[1:] + c[:-1]) * np.diff(eps)) / 2.0 / (eps[-1] - eps[0]))

@@ -1,0 +1,143 @@
+"""Descriptors, weighted distances, the optimistix weight fit and the matching metrics."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jghks
+from jghks import descriptors as desc, matching as M, shapes, signatures as sig
+from jghks.geodesics import HeatGeodesics
+from jghks.cli import packaged_mesh
+
+
+def synthetic(seed=0, N=3000, m=16, sig_=(0.5, 1.0, 2.0), tau=3.0):
+    """Anchors and candidates where the model is exactly right: the true candidate is the anchor
+    plus N(0, sigma_c^2) noise, negatives the anchor plus N(0, tau^2): the Bayes logits are
+    -sum_c (1/(2 sigma_c^2) - 1/(2 tau^2)) (x_c - y_c)^2, so those are the weights to recover."""
+    rng = np.random.default_rng(seed)
+    s = np.asarray(sig_)
+    X = rng.normal(0, 1, (N, len(s)))
+    C = np.concatenate([X[:, None] + s * rng.normal(size=(N, 1, len(s))),
+                        X[:, None] + tau * rng.normal(size=(N, m - 1, len(s)))], axis=1)
+    return jnp.asarray(X), jnp.asarray(C), 1 / (2 * s**2) - 1 / (2 * tau**2)
+
+
+def test_fit_recovers_known_weights():
+    X, C, w_true = synthetic()
+    sol = M.fit_time_weights(X, C, reg=0.0)
+    assert M.converged(sol)
+    w = np.asarray(M.fitted_weights(sol))
+    print("fitted", w, "true", w_true)
+    np.testing.assert_allclose(w, w_true, rtol=0.15)
+
+
+def test_loss_decreases_and_jit_equals_eager():
+    X, C, _ = synthetic(N=500)
+    theta0 = M.params_from_weights(M.uniform_weights(3, X.dtype))
+    sol = M.fit_time_weights(X, C)
+    assert M.matching_loss(sol.value, X, C) < M.matching_loss(theta0, X, C)
+    eager = M.fit_time_weights.__wrapped__(X, C)  # the same function without the outer jit
+    np.testing.assert_allclose(np.asarray(eager.value), np.asarray(sol.value), rtol=1e-6)
+
+
+def test_gradient_matches_finite_differences():
+    X, C, _ = synthetic(N=200, m=8)
+    theta = jnp.array([0.3, -0.2, 1.1])
+    g = jax.grad(M.matching_loss)(theta, X, C, 1e-2)
+    h = 1e-6
+    for i in range(3):
+        e = jnp.zeros(3).at[i].set(h)
+        fd = (M.matching_loss(theta + e, X, C, 1e-2) - M.matching_loss(theta - e, X, C, 1e-2)) / (2 * h)
+        assert abs(float(g[i]) - float(fd)) < 1e-6 * max(1.0, abs(float(fd)))
+
+
+def test_params_and_weights_invert():
+    w = jnp.array([1e-3, 0.1, 1.0, 30.0])
+    np.testing.assert_allclose(M.weights_from_params(M.params_from_weights(w)), w, rtol=1e-10)
+
+
+def test_training_set_deterministic_and_never_picks_true_as_negative():
+    rng = np.random.default_rng(0)
+    DX, DY = rng.normal(size=(50, 4)), rng.normal(size=(60, 4))
+    ix, iy = np.arange(40), rng.permutation(60)[:40]
+    A1, C1 = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=3)
+    A2, C2 = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=3)
+    A3, _ = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=4)
+    np.testing.assert_array_equal(A1, A2) and np.testing.assert_array_equal(C1, C2)
+    assert not np.array_equal(np.asarray(A1), np.asarray(A3))
+    assert A1.shape == (30, 4) and C1.shape == (30, 21, 4)
+    cand = M.sample_candidates(jax.random.PRNGKey(0), 60, jnp.asarray(iy), 50)
+    assert np.all(np.asarray(cand[:, 0]) == iy)
+    assert not np.any(np.asarray(cand[:, 1:]) == iy[:, None])
+
+
+def test_weighted_distance_is_brute_force():
+    rng = np.random.default_rng(1)
+    A, B, w = rng.normal(size=(7, 5)), rng.normal(size=(9, 5)), rng.uniform(0.1, 2, 5)
+    brute = ((A[:, None] - B[None]) ** 2 * w).sum(-1)
+    np.testing.assert_allclose(M.weighted_sq_distance(A, B, w), brute, atol=1e-12)
+
+
+def test_metrics_on_a_hand_made_case():
+    np.testing.assert_allclose(M.cmc([0, 1, 5], 6), [1 / 3, 2 / 3, 2 / 3, 2 / 3, 2 / 3, 1.0])
+    np.testing.assert_allclose(M.error_curve([0.0, 0.1, 0.3], [0.0, 0.1, 0.25]),
+                               [1 / 3, 2 / 3, 2 / 3])
+    assert M.curve_area(np.ones(51)) == pytest.approx(1.0)
+    assert M.curve_area(np.linspace(0, 1, 51)) == pytest.approx(0.5)
+    D = np.array([[0.0, 0], [1, 0], [0, 1]])
+    Q = np.array([[0.9, 0.1], [0.1, 0.0]])
+    np.testing.assert_array_equal(M.nearest_neighbours(Q, D, np.ones(2)), [1, 0])
+    np.testing.assert_array_equal(M.true_match_ranks(Q, D, np.ones(2), [1, 2]), [0, 2])
+
+
+def test_descriptors_agree_with_the_signature_kernels():
+    mesh = shapes.torus(16, 8)
+    s0, s1 = jghks.spectrum0(mesh, 20), jghks.spectrum1(mesh, 20)
+    ts = sig.time_scales(jnp.asarray(s1.evals), 6)
+    d = desc.mesh_descriptors(mesh, s0, s1, ts, log=False)
+    np.testing.assert_allclose(d["hks"], np.asarray(sig.hks(s0.evals, s0.evecs, ts)).T)
+    assert d["ghks"].shape == (mesh.n_verts, 4 * 6)
+    tr = np.asarray(d["ghks"])[:, 12:18]  # invariant-major: smaller, larger, trace, det
+    res = jghks.compute_signatures(mesh, k=20, ts=np.asarray(ts))
+    ref = sig.face_to_vertex(res["ghks_trace"], mesh.faces, mesh.areas, mesh.n_verts).T
+    np.testing.assert_allclose(tr, ref, rtol=1e-8)
+    assert desc.channel_labels("ghks", 6)[12] == ("ghks_trace", 0)
+    logd = desc.log_transform(d["ghks"])
+    assert np.all(np.isfinite(np.asarray(logd)))
+    st = desc.channel_stats([logd[:100], logd[100:]])
+    z = np.asarray(desc.standardize(logd, st))
+    np.testing.assert_allclose(z.mean(0), 0, atol=1e-9)
+    np.testing.assert_allclose(z.std(0), 1, rtol=1e-9)
+
+
+def test_permuted_copy_matches_perfectly():
+    """A relabelled copy has the same descriptors at corresponding vertices: nearest-neighbour
+    matching must recover the permutation (100% top-1), for HKS and GHKS alike."""
+    mesh = packaged_mesh("spot_low_resolution.obj")
+    perm = np.random.default_rng(0).permutation(mesh.n_verts)
+    inv = np.argsort(perm)
+    copy = jghks.Mesh.from_arrays(mesh.verts[perm], inv[mesh.faces])  # copy vertex i = mesh perm[i]
+    ts = None
+    out = []
+    for m in (mesh, copy):
+        s0, s1 = jghks.spectrum0(m, 40), jghks.spectrum1(m, 40)
+        ts = sig.time_scales(jnp.asarray(s1.evals), 8) if ts is None else ts
+        out.append(desc.mesh_descriptors(m, s0, s1, ts))
+    for kind in ("hks", "ghks"):
+        st = desc.channel_stats(out[0][kind])
+        A, B = (desc.standardize(o[kind], st) for o in out)
+        w = M.uniform_weights(A.shape[1])
+        nn = M.nearest_neighbours(A, B, w)
+        assert np.mean(nn == inv) == 1.0, kind  # mesh vertex j sits at copy index inv[j]
+        assert np.all(M.true_match_ranks(A, B, w, inv) == 0)
+
+
+def test_geodesic_between_pairs():
+    m = shapes.icosphere(2)
+    hg = HeatGeodesics(m)
+    a, b = np.array([0, 5, 9]), np.array([3, 5, 100])
+    d = hg.between(a, b, chunk=2)
+    for i in range(3):
+        assert d[i] == pytest.approx(hg.distance([a[i]])[b[i]])
+    assert d[1] == 0

@@ -40,6 +40,35 @@ def mesh_hash(mesh: Mesh) -> str:
     return h.hexdigest()
 
 
+def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absolute",
+            hodge0: str = "auto", stiffness_star1: str = "whitney",
+            progress: Callable[[str], None] | None = None, timings: bool = False):
+    """The Delta0 and Delta1 spectra (k pairs each, fewer on tiny meshes) as a pair.
+
+    Delta1 reuses Delta0 for its exact part when the boundary conditions pair up (Neumann with
+    absolute, Dirichlet with relative) and the Whitney star is on both sides: that needs
+    k + beta0 Delta0 pairs (the zero modes give no exact form), of which the first k are kept.
+    With ``timings``, also returns the seconds spent on each.
+    """
+    say = progress or (lambda msg: None)
+    hodge0 = resolve_hodge0(mesh, hodge0)
+    k0, k1 = min(k, mesh.n_verts), min(k, mesh.n_edges)
+    shared = stiffness_star1 == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
+                                                             ("dirichlet", "relative"))
+    k0_solve = min(k0 + mesh.n_components, mesh.n_verts) if shared else k0
+    t = time.perf_counter()
+    say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
+    s0_full = spectrum0(mesh, k0_solve, bc=bc0, hodge0=hodge0)
+    s0 = Spectrum(s0_full.evals[:k0], s0_full.evecs[:, :k0], 0, s0_full.info)
+    t0 = time.perf_counter() - t
+    say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
+    t = time.perf_counter()
+    s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1,
+                   spectrum0_hint=s0_full if shared else None)
+    t1 = time.perf_counter() - t
+    return (s0, s1, (t0, t1)) if timings else (s0, s1)
+
+
 def compute_signatures(
     mesh: Mesh,
     k: int = 100,
@@ -60,23 +89,9 @@ def compute_signatures(
     """
     say = progress or (lambda msg: None)
     hodge0 = resolve_hodge0(mesh, hodge0)
-    k0 = min(k, mesh.n_verts)
-    # Delta1 reuses Delta0 for its exact part when the boundary conditions pair up; it needs
-    # k + beta0 pairs for that (the zero modes give no exact form).
-    shared = stiffness_star1 == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
-                                                             ("dirichlet", "relative"))
-    k0_solve = min(k0 + mesh.n_components, mesh.n_verts) if shared else k0
-    t = time.perf_counter()
-    say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
-    s0_full = spectrum0(mesh, k0_solve, bc=bc0, hodge0=hodge0)
-    s0 = Spectrum(s0_full.evals[:k0], s0_full.evecs[:, :k0], 0, s0_full.info)
-    t0 = time.perf_counter() - t
-    k1 = min(k, mesh.n_edges)
-    say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
-    t = time.perf_counter()
-    s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1,
-                   spectrum0_hint=s0_full if shared else None)
-    t1 = time.perf_counter() - t
+    k0, k1 = min(k, mesh.n_verts), min(k, mesh.n_edges)
+    s0, s1, (t0, t1) = spectra(mesh, k, bc0=bc0, bc1=bc1, hodge0=hodge0,
+                               stiffness_star1=stiffness_star1, progress=say, timings=True)
     say(f"signatures: kernels on {mesh.n_faces} faces")
     t = time.perf_counter()
     if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area

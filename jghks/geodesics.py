@@ -2,10 +2,20 @@
 
 Three steps on the P1 (hat-function) discretization:
 
-1. heat flow for a short time t = h^2 (h the mean edge length): (M + t L) u = M delta_S;
+1. heat flow for a short time t = 10 h^2 (h the mean edge length): (M + t L) u = M delta_S;
 2. the normalized negative gradient X = -grad u / |grad u|, one vector per face;
 3. the potential whose gradient best fits X: L phi = G^T A X (a Poisson problem), shifted so
    that phi = 0 on the sources.
+
+Why 10 h^2 rather than the paper's h^2: far from the source the heat of one implicit step
+decays below the rounding error of the solve, and the gradient direction there is noise. On the
+unit-area TOSCA centaur0, t = h^2 gave a largest distance of 0.12 from vertex 4854 against 1.21
+by Dijkstra on the edge graph (an upper bound); t = 10 h^2 gave 1.23 there and a median ratio to
+Dijkstra of 0.98, and it was also the more accurate on the unit sphere (mean error 0.0053 against
+0.0086 at 10242 vertices). ``t_factor`` sets the multiple. The price: where the heat of
+several sources meets, a larger t smooths the distance (on a 642-vertex sphere, 0.28 of error
+for two sources against 0.085 with t_factor=1): pass ``t_factor=1`` for source sets on regular
+meshes.
 
 M is the barycentric lumped mass, L the cotangent stiffness, G the per-face gradient. Both
 systems are factored once (:class:`HeatGeodesics`), so distances from many sources cost two
@@ -35,7 +45,7 @@ class HeatGeodesics:
     Distances in components without a source are ``inf``.
     """
 
-    def __init__(self, mesh: Mesh, t_factor: float = 1.0):
+    def __init__(self, mesh: Mesh, t_factor: float = 10.0):
         if t_factor <= 0 or not np.isfinite(t_factor):
             raise ValueError(f"t_factor must be positive and finite, got {t_factor}")
         self.mesh = mesh
@@ -131,6 +141,6 @@ class HeatGeodesics:
                              f"{idx.min()}..{idx.max()}")
         return idx
 
-def geodesic_distance(mesh: Mesh, sources, t_factor: float = 1.0) -> np.ndarray:
+def geodesic_distance(mesh: Mesh, sources, t_factor: float = 10.0) -> np.ndarray:
     """(v,) heat-method geodesic distance from each vertex to the nearest source vertex."""
     return HeatGeodesics(mesh, t_factor).distance(sources)

@@ -28,7 +28,7 @@ def test_sphere_distance_converges_under_refinement():
 def test_flat_square_is_euclidean():
     m = shapes.square(21)
     centre = int(np.argmin(np.linalg.norm(m.verts - [0.5, 0.5, 0], axis=1)))
-    d = geodesic_distance(m, [centre])
+    d = geodesic_distance(m, [centre], t_factor=1.0)  # see the next test
     exact = np.linalg.norm(m.verts - m.verts[centre], axis=1)
     assert d[centre] == 0.0
     assert np.abs(d - exact).max() < 0.05
@@ -49,7 +49,9 @@ def test_from_each_rows_equal_single_source_and_keep_order():
 
 def test_source_set_distance_is_the_minimum_over_sources():
     m = shapes.icosphere(3)
-    hg = HeatGeodesics(m)
+    # A larger t smooths where the heat of two sources meets: the paper's t = h^2 is the better
+    # choice for source sets on regular meshes (the default 10 h^2 is for far fields, below).
+    hg = HeatGeodesics(m, t_factor=1.0)
     both = hg.distance([0, 100])
     single = np.minimum(hg.distance([0]), hg.distance([100]))
     assert np.abs(both - single).max() < 0.1  # 3% of the diameter, 642 vertices
@@ -103,3 +105,25 @@ def test_submesh_cleans_pinched_vertices():
     np.testing.assert_array_equal(out.verts, m.verts[vmap])
     with pytest.raises(ValueError, match="keeps no face"):
         submesh(m, np.zeros(m.n_faces, dtype=bool))
+
+
+def test_far_field_on_a_real_mesh_is_not_lost():
+    """Regression: with t = h^2 the heat from this vertex of the unit-area centaur fell below the
+    solve's rounding error and distances stopped at 0.12; Dijkstra on the edge graph is an upper
+    bound that a correct geodesic distance approaches from below by a few percent."""
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
+    from helpers import shared_mesh
+
+    m = shared_mesh("poses/tosca/centaur0.off")
+    m = jghks.Mesh.from_arrays(m.verts / np.sqrt(m.total_area), m.faces)
+    e = m.edges
+    lengths = np.linalg.norm(m.verts[e[:, 0]] - m.verts[e[:, 1]], axis=1)
+    graph = sp.coo_matrix((lengths, (e[:, 0], e[:, 1])), shape=(m.n_verts,) * 2)
+    for source in (4854, 10):
+        dj = csgraph.dijkstra(graph, directed=False, indices=source)
+        d = geodesic_distance(m, [source])
+        ratio = np.median(d[dj > 0] / dj[dj > 0])
+        assert 0.9 < ratio < 1.02, (source, ratio)
+        assert d.max() > 0.8 * dj.max()

@@ -215,7 +215,7 @@ def fit(train_pairs, stats, parts, seed):
     # stays near 160 MB in float64 for the 80-channel combined descriptor
     per_pair = max(16, 4000 // max(1, len(data)))
     anchors, cand = M.training_set(data, n_anchors=per_pair, n_negatives=63, seed=seed)
-    sol = M.fit_time_weights(anchors, cand, reg=1e-3)
+    sol = M.fit_time_weights(anchors, cand, reg=1e-3, rtol=1e-6, atol=1e-8, max_steps=1000)
     return np.asarray(M.fitted_weights(sol)), M.converged(sol), int(sol.stats["num_steps"])
 
 

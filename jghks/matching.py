@@ -70,20 +70,24 @@ def training_set(pairs: Sequence[tuple], n_anchors: int = 256, n_negatives: int 
     """Anchors (N, c) and candidates (N, 1 + n_negatives, c) from training pairs.
 
     ``pairs``: (D_X, D_Y, idx_x, idx_y) with idx_x[j] <-> idx_y[j] known correspondences. Up to
-    ``n_anchors`` correspondences are drawn per pair. Deterministic given ``seed``.
+    ``n_anchors`` correspondences are drawn per pair, negatives uniformly among the other
+    vertices of the target. Deterministic given ``seed``. Data preparation, so it runs in numpy
+    on the host (JAX would compile one gather per mesh size); :func:`sample_candidates` is the
+    jit-able equivalent for use inside JAX code.
     """
-    key = jax.random.PRNGKey(seed)
+    rng = np.random.default_rng(seed)
     anchors, candidates = [], []
     for DX, DY, ix, iy in pairs:
-        key, k_pick, k_neg = jax.random.split(key, 3)
-        ix, iy = jnp.asarray(ix), jnp.asarray(iy)
+        DX, DY = np.asarray(DX), np.asarray(DY)
+        ix, iy = np.asarray(ix), np.asarray(iy)
         if len(ix) != len(iy):
             raise ValueError(f"training pair: {len(ix)} source ids but {len(iy)} targets")
-        pick = jax.random.permutation(k_pick, len(ix))[: min(n_anchors, len(ix))]
-        cand = sample_candidates(k_neg, DY.shape[0], iy[pick], n_negatives)
-        anchors.append(jnp.asarray(DX)[ix[pick]])
-        candidates.append(jnp.asarray(DY)[cand])
-    return jnp.concatenate(anchors), jnp.concatenate(candidates)
+        pick = rng.permutation(len(ix))[: min(n_anchors, len(ix))]
+        offset = rng.integers(1, DY.shape[0], size=(len(pick), n_negatives))
+        cand = np.concatenate([iy[pick, None], (iy[pick, None] + offset) % DY.shape[0]], axis=1)
+        anchors.append(DX[ix[pick]])
+        candidates.append(DY[cand])
+    return jnp.asarray(np.concatenate(anchors)), jnp.asarray(np.concatenate(candidates))
 
 
 def matching_loss(theta, anchors, candidates, reg: float = 1e-3):

@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.sparse import csgraph
 
 try:  # optional at run time: installed by default, but the code must work without it
     import cholespy as _cholespy
@@ -35,22 +36,54 @@ class FactorizationError(RuntimeError):
     """A sparse factorization failed (singular or not positive definite)."""
 
 
-def symmetric_lu(A: sp.spmatrix, ordering: str = "COLAMD") -> spla.SuperLU:
+class SymmetricLU:
+    """A SuperLU factorization of ``P A P^T`` for a fixed symmetric pre-permutation ``P``:
+    ``solve`` works in the original numbering; ``U``, ``perm_r`` and ``perm_c`` are those of the
+    permuted matrix (inertia does not change under a symmetric permutation)."""
+
+    def __init__(self, lu: spla.SuperLU, perm: np.ndarray | None):
+        self.lu = lu
+        self.perm = perm
+        self.inverse = None if perm is None else np.argsort(perm)
+        self.U, self.perm_r, self.perm_c = lu.U, lu.perm_r, lu.perm_c
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.perm is None:
+            return self.lu.solve(b)
+        return self.lu.solve(np.ascontiguousarray(np.asarray(b)[self.perm]))[self.inverse]
+
+
+ORDERINGS = ("RCM+MMD", "COLAMD", "MMD_AT_PLUS_A")
+
+
+def symmetric_lu(A: sp.spmatrix, ordering: str = "RCM+MMD") -> SymmetricLU:
     """SuperLU with a fill-reducing ordering applied symmetrically and diagonal pivots only:
     P A P^T = L U.
 
     For symmetric A this is a sparse LDL^T in disguise (U = D L^T): several times faster than
     partial pivoting (which breaks the ordering's symmetry), and its pivots give the inertia.
-    COLAMD is the default ordering: MMD on A + A^T gives less fill but its ordering step alone
-    took 7.6 s on the 30k-edge co-exact matrix of a 10k-vertex sphere, against 0.2 s in all.
+
+    Ordering: minimum degree on A + A^T after a reverse Cuthill-McKee pre-permutation
+    (``"RCM+MMD"``, the default). SuperLU's MMD alone gives the least fill but its ordering step
+    is slow from the meshes' own numbering (7.6 s on the 30k-edge co-exact matrix of a 10k-vertex
+    sphere); from the banded RCM numbering it is fast, and the factorization took 0.15-0.20 s
+    against 0.22-0.29 s with COLAMD for Delta0 (10-12k vertices) and 3.9-5.2 s against 10-16 s
+    for the assembled Delta1 (30-35k edges), with 30-40% less fill.
     """
+    if ordering not in ORDERINGS:
+        raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
+    A = sp.csc_matrix(A)
+    perm = None
+    if ordering == "RCM+MMD":
+        perm = csgraph.reverse_cuthill_mckee(A.tocsr(), symmetric_mode=True)
+        A = A[perm][:, perm].tocsc()
+        ordering = "MMD_AT_PLUS_A"
     try:
-        return spla.splu(
-            sp.csc_matrix(A), permc_spec=ordering, diag_pivot_thresh=0.0,
-            options={"SymmetricMode": True},
-        )
+        lu = spla.splu(A, permc_spec=ordering, diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
     except RuntimeError as exc:
         raise FactorizationError(str(exc)) from exc
+    return SymmetricLU(lu, perm)
 
 
 def factorize(A: sp.spmatrix, backend: str = "auto") -> tuple[Callable, str]:

@@ -138,3 +138,23 @@ def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works(monkeypatch):
     c = jghks.eigenpairs(K, M, 40, solver="shift-invert", info=c_info)
     assert c_info["driver"].startswith("arpack")
     np.testing.assert_allclose(c[0], b[0], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("ordering", factor.ORDERINGS)
+def test_symmetric_lu_orderings_agree_on_solves_and_inertia(ordering):
+    """Every ordering solves K - tau M and counts the eigenvalues below tau (Sylvester) alike;
+    the count is checked against a dense eigensolve."""
+    import scipy.linalg
+
+    mesh = shapes.square(12, jitter=0.3)
+    K, M = jghks.laplacian0(mesh, hodge0="mixed")
+    lam = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    tau = 0.5 * (lam[30] + lam[31])
+    A = (K - tau * M).tocsc()
+    lu = factor.symmetric_lu(A, ordering)
+    b = np.random.default_rng(0).normal(size=(A.shape[0], 3))
+    np.testing.assert_allclose(A @ lu.solve(b), b, atol=1e-9)
+    assert int(np.sum(lu.U.diagonal() < 0)) == 31
+    assert jghks.count_below(K, M, tau) == 31
+    with pytest.raises(ValueError, match="ordering"):
+        factor.symmetric_lu(A, "AMD")

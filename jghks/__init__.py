@@ -38,6 +38,8 @@ from .spectra import (
 from .frames import FaceGeometry as FaceGeometry, face_frames as face_frames
 from .frames import face_geometry as face_geometry
 from .pipeline import compute_signatures as compute_signatures
+from .batch import run_batch as run_batch
+from .store import list_signatures as list_signatures, load_signatures as load_signatures
 from .signatures import (
     Invariants as Invariants,
     face_to_vertex as face_to_vertex,

@@ -231,6 +231,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-k", type=int, default=100, help="eigenpairs per operator (default 100)")
     p.set_defaults(run=_cmd_demo, bc0="neumann", bc1="absolute", hodge0="auto",
                    stiffness_star1="whitney")
+
+    from . import batch  # `jghks batch`: its own module (jghks/batch.py)
+
+    batch.add_parser(sub, _add_operator_options, _parse_times)
     return ap
 
 

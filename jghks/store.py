@@ -1,0 +1,156 @@
+"""The result store of ``jghks batch``: a folder of per-mesh ``.npz`` files and a JSON index.
+
+Layout::
+
+    STORE/
+      index.json            what was computed: per name the status, cache key, source, timings,
+                            or the failure message (rewritten atomically, by one process only)
+      entries/<name>.npz    one mesh's result: exactly the keys of ``jghks compute``
+                            (:data:`jghks.pipeline.OUTPUT_KEYS`), plus the cache key in its
+                            metadata, so ``jghks render`` reads it as it is
+      .lock                 held (flock) by the running batch; a second one refuses to start
+
+Why a folder of ``.npz`` files rather than one zarr or HDF5 store: every mesh has its own number
+of vertices and faces, so a chunked array store would hold one group per mesh anyway (no shared
+array axis to chunk over); one file per mesh is written by the worker that computed it, in
+parallel and with no shared writer (HDF5 has no safe concurrent writes; zarr would add a
+dependency for the same layout); each entry is complete or absent (written to a temporary name
+and moved into place with ``os.replace``, atomic on POSIX); and an entry is self-describing
+(its metadata holds the cache key), so the index can be rebuilt from the entries if it is lost.
+The entries are written uncompressed: on signature arrays zlib saves about 6 % of the space and
+costs more time than the whole computation (TOSCA cat0, k=50: 6 s against 4 s).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .viz import atomic_path
+
+#: Version of the store layout, written into the index.
+STORE_FORMAT = "jghks-store/1"
+INDEX = "index.json"
+ENTRIES = "entries"
+
+
+def entry_path(store: str | os.PathLike, name: str) -> Path:
+    """Where the result of mesh ``name`` lives (``name`` may contain ``/`` for subfolders)."""
+    return Path(store) / ENTRIES / (name + ".npz")
+
+
+def options_key(options: dict) -> str:
+    """SHA-256 of the computation's options (canonical JSON; arrays as lists)."""
+    def plain(v):
+        return np.asarray(v).tolist() if isinstance(v, np.ndarray) else v
+
+    text = json.dumps({k: plain(v) for k, v in sorted(options.items())}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def cache_key(mesh_sha256: str, options: dict, version: str) -> str:
+    """The key an entry is stored under: mesh content, options and library version.
+
+    The version is part of it so that results of an older jghks are recomputed, not mixed in.
+    """
+    text = json.dumps([mesh_sha256, options_key(options), version])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's bytes (the cheap first check of a re-run: no parsing)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_entry(store: str | os.PathLike, name: str, result: dict) -> Path:
+    """Write one mesh's result atomically: a temporary file beside it, then ``os.replace``."""
+    path = entry_path(store, name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp, commit, discard = atomic_path(path, suffix=".npz")
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **result)
+            f.flush()
+            os.fsync(f.fileno())  # the data is on disk before the name points at it
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; others (cluster users) read the store
+        commit()
+    finally:
+        discard()
+    return path
+
+
+def entry_key(path: str | os.PathLike) -> str | None:
+    """The cache key recorded in an entry, or None when the file is missing or unreadable."""
+    try:
+        with np.load(path) as data:  # reads only the metadata member
+            return json.loads(str(data["metadata"]))["batch"]["key"]
+    except (OSError, ValueError, KeyError, TypeError, EOFError):
+        return None
+
+
+def read_index(store: str | os.PathLike) -> dict:
+    """The store's index (``{"format", "entries": {name: record}}``); empty when absent."""
+    path = Path(store) / INDEX
+    if not path.exists():
+        return {"format": STORE_FORMAT, "entries": {}}
+    try:
+        index = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: unreadable store index ({exc}); delete it to rebuild it from "
+                         "the entries on the next batch run") from exc
+    if index.get("format") != STORE_FORMAT:
+        raise ValueError(f"{path}: not a {STORE_FORMAT} index (format {index.get('format')!r})")
+    return index
+
+
+def write_index(store: str | os.PathLike, index: dict) -> None:
+    """Rewrite the index atomically (temporary file, fsync, ``os.replace``)."""
+    tmp, commit, discard = atomic_path(Path(store) / INDEX, suffix=".json")
+    try:
+        with open(tmp, "w") as f:
+            json.dump(index, f, indent=1, sort_keys=True)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        commit()
+    finally:
+        discard()
+
+
+def list_signatures(store: str | os.PathLike) -> dict[str, dict]:
+    """Every mesh the store's index knows: name -> record (``status`` "done" or "failed",
+    ``source``, ``key``, ``seconds``, ``error`` for failures)."""
+    store = Path(store)
+    if not (store / ENTRIES).is_dir() and not (store / INDEX).exists():
+        raise ValueError(f"{store}: not a jghks store (no {INDEX}); write one with `jghks batch`")
+    return read_index(store)["entries"]
+
+
+def load_signatures(store: str | os.PathLike, name: str, keys=None) -> dict:
+    """One mesh's result from a ``jghks batch`` store: a dict of numpy arrays (the keys of
+    ``jghks compute``, :data:`jghks.pipeline.OUTPUT_KEYS`) with ``"metadata"`` parsed into a
+    dict (parameters, library versions, mesh SHA-256, timings, cache key).
+
+    ``keys`` loads only those arrays (an entry of a 5k-vertex mesh at 100 time scales is ~90 MB).
+    """
+    path = entry_path(store, name)
+    if not path.exists():
+        names = sorted(n for n, r in list_signatures(store).items() if r["status"] == "done")
+        shown = ", ".join(names[:10]) + (" ..." if len(names) > 10 else "")
+        raise ValueError(f"{store}: no entry {name!r} (computed: {shown or 'none'})")
+    with np.load(path) as data:
+        wanted = data.files if keys is None else list(keys) + ["metadata"]
+        missing = [k for k in wanted if k not in data.files]
+        if missing:
+            raise ValueError(f"{path}: no array {missing} (has {', '.join(data.files)})")
+        out = {k: data[k] for k in dict.fromkeys(wanted)}
+    out["metadata"] = json.loads(str(out["metadata"]))
+    return out

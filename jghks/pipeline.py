@@ -17,6 +17,7 @@ from . import __version__, signatures as sig
 from .frames import face_geometry
 from .laplacians import resolve_hodge0
 from .mesh import Mesh
+from .sharding import ghks_invariants_sharded
 from .spectra import Spectrum, spectrum0, spectrum1
 
 #: The invariants of K1 in the order the files and figures use.
@@ -91,7 +92,8 @@ def compute_signatures(
             raise ValueError("time scales must be positive")
         geometry = face_geometry(mesh)
         vectors = sig.whitney_vectors(jnp.asarray(s1.evecs), geometry)
-        inv = sig.ghks_invariants(ev1, vectors, times, chunk=chunk)
+        # faces split over the local devices when there are several (the plain kernel on one)
+        inv = ghks_invariants_sharded(ev1, vectors, times, chunk=chunk)
         areas = jnp.asarray(mesh.areas)
         norm = sig.normalize_by_trace(inv, areas)
         ev0, phi = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)

@@ -1,0 +1,75 @@
+"""The signature kernels split over several JAX devices (GPUs, or CPU devices forced with
+``XLA_FLAGS=--xla_force_host_platform_device_count=N``).
+
+Every face's heat kernel depends only on that face's Whitney vectors and on the (replicated)
+spectrum and time scales, so the face axis splits across devices with no communication at all:
+``shard_map`` runs the ordinary kernel (:func:`jghks.ghks_invariants`, chunked) on each device's
+block of faces. The HKS splits the same way along the vertex axis. With one device these
+functions are the plain kernels. They are pure and work inside ``jax.jit``; nothing here
+changes JAX's configuration.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec as P
+
+from . import signatures as sig
+
+
+def _devices(devices) -> tuple:
+    return tuple(jax.local_devices() if devices is None else devices)
+
+
+@lru_cache(maxsize=None)
+def _ghks_fn(devices: tuple, chunk: int | None):
+    mesh = Mesh(np.array(devices), ("faces",))
+
+    def block(evals, vectors, ts, weights):  # one device's faces
+        return jnp.stack(sig.ghks_invariants(evals, vectors, ts, weights, chunk=chunk))
+
+    return jax.jit(jax.shard_map(block, mesh=mesh,
+                                 in_specs=(P(), P(None, "faces", None), P(), P()),
+                                 out_specs=P(None, None, "faces")))
+
+
+@lru_cache(maxsize=None)
+def _hks_fn(devices: tuple):
+    mesh = Mesh(np.array(devices), ("verts",))
+    return jax.jit(jax.shard_map(sig.hks, mesh=mesh, in_specs=(P(), P("verts", None), P(), P()),
+                                 out_specs=P(None, "verts")))
+
+
+def _pad(x, axis: int, n: int):
+    """Pad ``axis`` with zeros to a multiple of n (zero vectors give zero kernels, cut off)."""
+    widths = [(0, 0)] * x.ndim
+    widths[axis] = (0, (-x.shape[axis]) % n)
+    return jnp.pad(x, widths)
+
+
+def ghks_invariants_sharded(evals, vectors, ts, weights=None, *, chunk: int | None = None,
+                            devices=None) -> sig.Invariants:
+    """:func:`jghks.ghks_invariants` with the faces split evenly over ``devices`` (default: all
+    local devices of the default backend); ``chunk`` bounds the memory on each device. Equal to
+    the unsharded kernel (the same arithmetic per face)."""
+    devices = _devices(devices)
+    if len(devices) == 1:
+        return sig.ghks_invariants(evals, vectors, ts, weights, chunk=chunk)
+    f = vectors.shape[1]
+    w = jnp.ones_like(evals) if weights is None else weights  # x * 1 is exact
+    out = _ghks_fn(devices, chunk)(evals, _pad(vectors, 1, len(devices)), ts, w)
+    return sig.Invariants(*out[:, :, :f])
+
+
+def hks_sharded(evals, evecs, ts, weights=None, *, devices=None):
+    """:func:`jghks.hks` with the vertices split evenly over ``devices``."""
+    devices = _devices(devices)
+    if len(devices) == 1:
+        return sig.hks(evals, evecs, ts, weights)
+    v = evecs.shape[0]
+    w = jnp.ones_like(evals) if weights is None else weights
+    return _hks_fn(devices)(evals, _pad(evecs, 0, len(devices)), ts, w)[:, :v]

@@ -99,23 +99,30 @@ def find_meshes(inputs) -> list[tuple[str, Path]]:
 
 
 # ---------------------------------------------------------------------- worker side
-def _limit_threads(threads: int) -> None:
-    """Keep each worker to ``threads`` BLAS/OpenMP/XLA threads.
+#: XLA flag that keeps XLA's CPU kernels (the signature products) on one thread.
+XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 
-    N workers each running a BLAS or XLA pool as wide as the machine oversubscribe it N-fold
-    (on 2 shared cores, a second BLAS thread made solves several times slower). The environment
-    variables cover libraries that read them when loaded and any subprocess; threadpoolctl caps
-    the BLAS pools already loaded with numpy/scipy; XLA reads XLA_FLAGS when its CPU backend
-    starts, which is at the first JAX computation (not at import), so setting it here, before any
-    job ran, takes effect (on a worker whose JAX is already running it changes nothing, harmlessly).
+
+def init_worker(threads: int) -> None:
+    """Start-up of a local worker process: keep it to ``threads`` BLAS/OpenMP/XLA threads.
+
+    N workers each running BLAS and XLA thread pools as wide as the machine oversubscribe it
+    N-fold (on 2 shared cores, a second BLAS thread made solves several times slower). The
+    environment variables reach libraries that read them when loaded and any subprocess;
+    threadpoolctl caps the BLAS pools numpy/scipy already started (the worker imported them to
+    unpickle this function); XLA reads XLA_FLAGS when its CPU backend starts, at the first JAX
+    computation rather than at import, so setting it here, before any job, takes effect.
+    Dask workers get the same from the cluster: its nannies set OMP/MKL/OPENBLAS_NUM_THREADS=1
+    by default (``distributed.nanny.pre-spawn-environ``); pass XLA_FLAGS in the workers'
+    environment (``LocalCluster(env=...)``, or exported before ``dask worker``).
     """
     from threadpoolctl import threadpool_limits
 
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, str(threads))
+        os.environ[var] = str(threads)
     flags = os.environ.get("XLA_FLAGS", "")
     if threads == 1 and "xla_cpu_multi_thread_eigen" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false").strip()
+        os.environ["XLA_FLAGS"] = f"{flags} {XLA_ONE_THREAD}".strip()
     threadpool_limits(threads)
 
 
@@ -135,16 +142,17 @@ def run_job(job: Job) -> dict:
     """Compute one mesh and write its entry; never raises for a bad mesh: returns the record
     (``status`` done, skipped or failed, ``error``, ``remembered`` for failures that a re-run
     would repeat: input and solver errors)."""
+    from threadpoolctl import threadpool_limits
+
     from .mesh import load_mesh
     from .pipeline import compute_signatures, mesh_hash
     from .spectra import SolverError
 
-    _limit_threads(job.threads)
     t = time.perf_counter()
     record = {"source": job.source, "file_sha256": job.file_sha256, "version": __version__,
               "options_key": st.options_key(job.options)}
-    try:
-        with warnings.catch_warnings(record=True) as caught:
+    try:  # BLAS limit also where no init_worker ran (Dask), restored afterwards (workers=0)
+        with warnings.catch_warnings(record=True) as caught, threadpool_limits(job.threads):
             warnings.simplefilter("always")
             mesh = load_mesh(job.source)
             mesh_sha = mesh_hash(mesh)
@@ -180,7 +188,7 @@ def _local_results(jobs, workers: int, threads: int):
             yield job, run_job(job)
         return
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_limit_threads,
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
                                initargs=(threads,))
     try:
         futures = {pool.submit(run_job, job): job for job in jobs}
@@ -193,6 +201,17 @@ def _local_results(jobs, workers: int, threads: int):
                 yield futures[fut], {"status": "failed", "remembered": False,
                                      "error": "worker process died (out of memory or killed); "
                                               "re-run to retry"}
+    except BaseException:
+        # Ctrl-C or an error here: stop the workers now, or they would go on through the jobs
+        # already queued to them after this process has saved the index (what a killed worker
+        # was writing is a temporary file, removed by the next run; no entry is ever partial)
+        terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+        if terminate is not None:
+            terminate()
+        else:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
+        raise
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
 

@@ -25,6 +25,8 @@ def _devices(devices) -> tuple:
     return tuple(jax.local_devices() if devices is None else devices)
 
 
+# Padding, cutting and unstacking happen inside the jitted function, so the results stay split
+# over the devices (eager indexing would gather them onto one).
 @lru_cache(maxsize=None)
 def _ghks_fn(devices: tuple, chunk: int | None):
     mesh = Mesh(np.array(devices), ("faces",))
@@ -32,16 +34,26 @@ def _ghks_fn(devices: tuple, chunk: int | None):
     def block(evals, vectors, ts, weights):  # one device's faces
         return jnp.stack(sig.ghks_invariants(evals, vectors, ts, weights, chunk=chunk))
 
-    return jax.jit(jax.shard_map(block, mesh=mesh,
-                                 in_specs=(P(), P(None, "faces", None), P(), P()),
-                                 out_specs=P(None, None, "faces")))
+    split = jax.shard_map(block, mesh=mesh, in_specs=(P(), P(None, "faces", None), P(), P()),
+                          out_specs=P(None, None, "faces"))
+
+    def run(evals, vectors, ts, weights):
+        f = vectors.shape[1]
+        return sig.Invariants(*split(evals, _pad(vectors, 1, len(devices)), ts, weights)[:, :, :f])
+
+    return jax.jit(run)
 
 
 @lru_cache(maxsize=None)
 def _hks_fn(devices: tuple):
     mesh = Mesh(np.array(devices), ("verts",))
-    return jax.jit(jax.shard_map(sig.hks, mesh=mesh, in_specs=(P(), P("verts", None), P(), P()),
-                                 out_specs=P(None, "verts")))
+    split = jax.shard_map(sig.hks, mesh=mesh, in_specs=(P(), P("verts", None), P(), P()),
+                          out_specs=P(None, "verts"))
+
+    def run(evals, evecs, ts, weights):
+        return split(evals, _pad(evecs, 0, len(devices)), ts, weights)[:, :evecs.shape[0]]
+
+    return jax.jit(run)
 
 
 def _pad(x, axis: int, n: int):
@@ -59,10 +71,8 @@ def ghks_invariants_sharded(evals, vectors, ts, weights=None, *, chunk: int | No
     devices = _devices(devices)
     if len(devices) == 1:
         return sig.ghks_invariants(evals, vectors, ts, weights, chunk=chunk)
-    f = vectors.shape[1]
     w = jnp.ones_like(evals) if weights is None else weights  # x * 1 is exact
-    out = _ghks_fn(devices, chunk)(evals, _pad(vectors, 1, len(devices)), ts, w)
-    return sig.Invariants(*out[:, :, :f])
+    return _ghks_fn(devices, chunk)(evals, vectors, ts, w)
 
 
 def hks_sharded(evals, evecs, ts, weights=None, *, devices=None):
@@ -70,6 +80,5 @@ def hks_sharded(evals, evecs, ts, weights=None, *, devices=None):
     devices = _devices(devices)
     if len(devices) == 1:
         return sig.hks(evals, evecs, ts, weights)
-    v = evecs.shape[0]
     w = jnp.ones_like(evals) if weights is None else weights
-    return _hks_fn(devices)(evals, _pad(evecs, 0, len(devices)), ts, w)[:, :v]
+    return _hks_fn(devices)(evals, evecs, ts, w)

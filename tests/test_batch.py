@@ -1,0 +1,273 @@
+"""`jghks batch`: the store, the cache, failures, resumption after a kill, Dask, sharding."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+import jghks
+from jghks import batch, cli, shapes
+from jghks import store as st
+
+ROOT = Path(__file__).resolve().parents[1]
+OPTS = dict(k=8, times=6)  # tiny: the tests are about the machinery, not the numbers
+ARGS = ["-k", "8", "--times", "6", "--no-progress"]
+BROKEN = "v 0 0 0\nv 1 0 0\nf 1 2 3\n"  # a face on a vertex that does not exist
+
+
+def write_obj(mesh: jghks.Mesh, path: Path) -> None:
+    trimesh.Trimesh(mesh.verts, mesh.faces, process=False).export(path)
+
+
+def small_meshes() -> list[jghks.Mesh]:
+    return [shapes.icosphere(1), shapes.torus(10, 6), shapes.square(6)]
+
+
+@pytest.fixture
+def folder(tmp_path) -> Path:
+    """Three small meshes (one with boundary, one of genus 1) and one broken file."""
+    d = tmp_path / "meshes"
+    d.mkdir()
+    for m in small_meshes():
+        write_obj(m, d / f"{m.name}.obj")
+    (d / "broken.obj").write_text(BROKEN)
+    return d
+
+
+def entries(store: Path) -> dict[str, int]:
+    return {p.relative_to(store / "entries").with_suffix("").as_posix(): p.stat().st_mtime_ns
+            for p in (store / "entries").rglob("*.npz") if not p.name.startswith(".")}
+
+
+def temporaries(store: Path) -> list[Path]:
+    return [p for p in store.rglob(".jghks-*")]
+
+
+def run_cli(argv, capsys):
+    rc = cli.main(argv)
+    return rc, capsys.readouterr().err
+
+
+def test_three_done_one_failed_then_second_run_does_no_work(folder, tmp_path, capsys,
+                                                            monkeypatch):
+    store = tmp_path / "store"
+    rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "2", *ARGS], capsys)
+    assert rc == batch.EXIT_FAILED == 1
+    assert "3 done, 0 skipped, 1 failed" in err and "failed broken: ValueError" in err
+    index = jghks.list_signatures(store)
+    assert {n: r["status"] for n, r in index.items()} == {
+        "broken": "failed", "icosphere1": "done", "torus10x6": "done", "square6": "done"}
+    assert "could not be read" in index["broken"]["error"]
+    first = entries(store)
+    assert sorted(first) == ["icosphere1", "square6", "torus10x6"]
+    assert not temporaries(store)
+
+    # the stored numbers are those of compute_signatures with the same options
+    torus = shapes.torus(10, 6)
+    ref = jghks.compute_signatures(jghks.load_mesh(folder / "torus10x6.obj"), k=8, ts=6)
+    got = jghks.load_signatures(store, "torus10x6")
+    assert set(got) == set(ref)
+    for key in ("evals0", "evals1", "ts", "hks", "ghks_trace", "ghks_det_vertex"):
+        np.testing.assert_allclose(got[key], ref[key], rtol=1e-9, atol=1e-12 * abs(ref[key]).max())
+    np.testing.assert_allclose(got["verts"], torus.verts, atol=1e-6)  # OBJ keeps ~8 digits
+    meta = got["metadata"]
+    assert meta["parameters"]["k"] == 8 and meta["batch"]["key"] == index["torus10x6"]["key"]
+    assert set(jghks.load_signatures(store, "square6", keys=["ghks_trace"])) == {
+        "ghks_trace", "metadata"}
+    with pytest.raises(ValueError, match=r"no entry 'broken' \(computed: icosphere1, square6"):
+        jghks.load_signatures(store, "broken")
+
+    # second run: nothing is sent to a worker, no entry rewritten, the failure reported again
+    def no_work(jobs, workers, threads):
+        assert not jobs, f"re-run dispatched {[j.name for j in jobs]}"
+        return iter(())
+
+    monkeypatch.setattr(batch, "_local_results", no_work)
+    rc, err = run_cli(["batch", str(folder), "-o", str(store), *ARGS], capsys)
+    assert rc == 1
+    assert "0 done, 3 skipped, 1 failed" in err and "recorded earlier" in err
+    assert entries(store) == first
+
+
+def test_options_and_content_decide_what_is_recomputed(folder, tmp_path):
+    store = tmp_path / "store"
+    (folder / "broken.obj").unlink()
+    r = jghks.run_batch([folder], store, workers=0, progress=False, **OPTS)
+    assert (len(r.done), len(r.skipped), r.failed, r.exit_status) == (3, 0, {}, 0)
+    # other options: everything again, and the entries say so
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, times=6)
+    assert len(r.done) == 3
+    assert jghks.load_signatures(store, "square6")["metadata"]["parameters"]["k"] == 7
+    # the same mesh written differently (new file bytes, same content): recognised, not redone
+    m = jghks.load_mesh(folder / "square6.obj")
+    text = "# rewritten\n" + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in m.verts.tolist()) + \
+        "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces.tolist())
+    (folder / "square6.obj").write_text(text)
+    before = entries(store)["square6"]
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, times=6)
+    assert (len(r.done), sorted(r.skipped)) == (0, ["icosphere1", "square6", "torus10x6"])
+    assert entries(store)["square6"] == before
+    # a changed mesh is recomputed
+    write_obj(shapes.square(7), folder / "square6.obj")
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, times=6)
+    assert r.done == ["square6"]
+    assert jghks.load_signatures(store, "square6")["verts"].shape == (49, 3)
+
+
+def test_retry_failed_and_a_fixed_file(folder, tmp_path):
+    store = tmp_path / "store"
+    jghks.run_batch([folder / "broken.obj"], store, workers=0, progress=False, **OPTS)
+    r = jghks.run_batch([folder / "broken.obj"], store, workers=0, progress=False,
+                        retry_failed=True, **OPTS)
+    assert "recorded earlier" not in r.failed["broken"] and r.exit_status == 1
+    write_obj(shapes.icosphere(1), folder / "broken.obj")  # fixed: new bytes, so retried
+    r = jghks.run_batch([folder / "broken.obj"], store, workers=0, progress=False, **OPTS)
+    assert (r.done, r.failed, r.exit_status) == (["broken"], {}, 0)
+    assert jghks.list_signatures(store)["broken"]["status"] == "done"
+
+
+def test_inputs_and_store_errors(folder, tmp_path, capsys):
+    (folder / "sub").mkdir()
+    write_obj(shapes.square(3), folder / "sub" / "a.obj")
+    (folder / ".hidden.obj").write_text(BROKEN)
+    names = [n for n, _ in batch.find_meshes([folder])]
+    assert names == ["broken", "icosphere1", "square6", "sub/a", "torus10x6"]
+    write_obj(shapes.square(3), folder / "square6.off")
+    with pytest.raises(ValueError, match="share the entry name 'square6'"):
+        batch.find_meshes([folder])
+    rc, err = run_cli(["batch", str(tmp_path / "nothing"), "-o", str(tmp_path / "s")], capsys)
+    assert rc == 2 and "no such file or folder" in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(ValueError, match="not a jghks store"):
+        jghks.load_signatures(tmp_path / "s", "nope")
+    # a second batch on a store in use refuses instead of interleaving writes
+    store = tmp_path / "locked"
+    store.mkdir()
+    holder = batch._lock(store)
+    try:
+        with pytest.raises(ValueError, match="another `jghks batch` is writing"):
+            jghks.run_batch([folder / "sub"], store, workers=0, progress=False, **OPTS)
+    finally:
+        holder.close()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    n = 6
+    for i in range(n):  # distinct sizes: every mesh compiles its own kernels, ~1 s each
+        write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
+    store = tmp_path / "store"
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jghks", "batch", str(folder), "-o", str(store), "--workers",
+         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        while not entries(store) and proc.poll() is None:
+            time.sleep(0.01)
+        os.killpg(proc.pid, sig)  # the whole group, as Ctrl-C in a terminal does
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert 1 <= len(entries(store)) < n, "the run was not stopped in the middle"
+    if sig == signal.SIGINT:
+        assert proc.returncode == batch.EXIT_INTERRUPTED and "(interrupted)" in err
+        finished = [name for name, r in jghks.list_signatures(store).items()
+                    if r["status"] == "done"]
+        assert set(finished) <= set(entries(store))  # the index was saved on the way out
+    else:
+        assert proc.returncode == -signal.SIGKILL
+    (store / "entries" / ".jghks-stale.npz").write_bytes(b"half a file")  # as a kill leaves
+    rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "1", *ARGS], capsys)
+    assert rc == 0 and "0 failed" in err
+    assert sorted(entries(store)) == [f"t{i}" for i in range(n)]
+    assert not temporaries(store)
+    index = jghks.list_signatures(store)
+    for name in entries(store):
+        assert st.entry_key(st.entry_path(store, name)) == index[name]["key"]
+        data = jghks.load_signatures(store, name)
+        assert np.all(np.isfinite(data["ghks_trace"])) and data["ghks_trace"].shape[0] == 6
+
+
+def test_dask_local_cluster_gives_the_local_numbers(folder, tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    (folder / "broken.obj").unlink()
+    local = jghks.run_batch([folder], tmp_path / "local", workers=0, progress=False, **OPTS)
+    assert len(local.done) == 3
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        rc, err = run_cli(["batch", str(folder), "-o", str(tmp_path / "dask"), "--scheduler",
+                           cluster.scheduler_address, *ARGS], capsys)
+    assert rc == 0 and "3 done" in err
+    for name in local.done:
+        a = jghks.load_signatures(tmp_path / "local", name)
+        b = jghks.load_signatures(tmp_path / "dask", name)
+        assert a["metadata"]["batch"]["key"] == b["metadata"]["batch"]["key"]
+        for key in a:
+            if key != "metadata":
+                np.testing.assert_allclose(b[key], a[key], rtol=1e-12, atol=0)
+
+
+def test_scheduler_without_dask_says_how_to_install(folder, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    rc, err = run_cli(["batch", str(folder), "-o", str(tmp_path / "s"), "--scheduler",
+                       "tcp://127.0.0.1:8786", *ARGS], capsys)
+    assert rc == 2 and "pip install 'jghks[dask]'" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "s").exists()  # refused before touching anything
+
+
+SHARDED = textwrap.dedent("""
+    import sys, jax
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp, numpy as np, jghks
+    from jghks import sharding, shapes
+    assert len(jax.devices()) == 2, jax.devices()
+    mesh = shapes.torus(15, 7)  # 210 faces, 105 vertices: the vertex axis needs padding
+    s1, s0 = jghks.spectrum1(mesh, 12), jghks.spectrum0(mesh, 12)
+    ev, ev0, phi = jnp.asarray(s1.evals), jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
+    vec = jghks.whitney_vectors(jnp.asarray(s1.evecs), jghks.face_geometry(mesh))
+    ts = jghks.time_scales(ev, 7)
+    w = jnp.linspace(0.5, 1.5, 12)
+    plain = jghks.ghks_invariants(ev, vec, ts, w)
+    sharded = sharding.ghks_invariants_sharded(ev, vec, ts, w, chunk=32)
+    assert len(sharded.trace.sharding.device_set) == 2, sharded.trace.sharding
+    hks = sharding.hks_sharded(ev0, phi, ts)
+    inside_jit = jax.jit(lambda v: sharding.ghks_invariants_sharded(ev, v, ts).det)(vec)
+    out = {f"inv_{i}": np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(a).max()
+           for i, (a, b) in enumerate(zip(plain, sharded))}
+    out["hks"] = np.abs(hks - jghks.hks(ev0, phi, ts)).max() / np.abs(hks).max()
+    out["jit"] = np.abs(inside_jit - jghks.ghks_invariants(ev, vec, ts).det).max()
+    result = jghks.compute_signatures(jghks.load_mesh(sys.argv[1]), k=8, ts=6)
+    np.savez(sys.argv[2], **out, **{"pipeline_" + k: v for k, v in result.items()})
+""")
+
+
+def test_sharded_kernels_equal_unsharded(tmp_path):
+    path = tmp_path / "torus.obj"
+    write_obj(shapes.torus(10, 6), path)
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+           "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run([sys.executable, "-c", SHARDED, str(path), str(tmp_path / "o.npz")],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with np.load(tmp_path / "o.npz") as out:
+        for key in ("inv_0", "inv_1", "inv_2", "inv_3", "hks", "jit"):
+            assert out[key] < 1e-12, (key, out[key])
+        # compute_signatures on two devices (sharded GHKS) equals this one-device process
+        ref = jghks.compute_signatures(jghks.load_mesh(path), k=8, ts=6)
+        for key in ("ghks_smaller", "ghks_trace_normalized", "ghks_det_vertex", "hks"):
+            np.testing.assert_allclose(out["pipeline_" + key], ref[key], rtol=1e-10,
+                                       atol=1e-12 * np.abs(ref[key]).max())
+        assert json.loads(str(out["pipeline_metadata"]))["mesh"]["n_faces"] == 120

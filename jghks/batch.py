@@ -18,6 +18,7 @@ import json
 import os
 import sys
 import time
+import uuid
 import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -46,6 +47,7 @@ class BatchReport:
     failed: dict[str, str] = field(default_factory=dict)
     seconds: float = 0.0
     interrupted: bool = False
+    warned: list[str] = field(default_factory=list)  # computed with warnings (see the index)
 
     @property
     def exit_status(self) -> int:
@@ -59,6 +61,9 @@ class BatchReport:
         lines = [f"batch: {n} done, {len(self.skipped)} skipped, {len(self.failed)} failed in "
                  f"{self.seconds:.1f} s{rate}{' (interrupted)' if self.interrupted else ''}"
                  f" -> {self.store}"]
+        if self.warned:
+            lines.append(f"  {len(self.warned)} computed with warnings (e.g. the mixed-star "
+                         "fallback): see 'warnings' in index.json")
         lines += [f"  failed {name}: {msg}" for name, msg in sorted(self.failed.items())]
         return "\n".join(lines)
 
@@ -230,8 +235,11 @@ def _dask_results(jobs, scheduler):
     """Yield (job, record) as a Dask cluster finishes them."""
     distributed = _require_distributed()
     client = distributed.Client(scheduler) if isinstance(scheduler, str) else scheduler
+    run = uuid.uuid4().hex[:8]  # task keys unique to this run: a key the scheduler still
+    # remembers from an earlier run would hand back that run's result
+    futures = []
     try:
-        futures = [client.submit(run_job, job, pure=False, key=f"jghks-{i}-{job.name}")
+        futures = [client.submit(run_job, job, pure=False, key=f"jghks-{run}-{i}-{job.name}")
                    for i, job in enumerate(jobs)]
         by_key = {f.key: job for f, job in zip(futures, jobs)}
         for fut in distributed.as_completed(futures):
@@ -242,6 +250,9 @@ def _dask_results(jobs, scheduler):
                 yield job, {"status": "failed", "remembered": False,
                             "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
             fut.release()
+    except BaseException:
+        client.cancel(futures)  # Ctrl-C: nothing left running on the cluster for this run
+        raise
     finally:
         if isinstance(scheduler, str):
             client.close()
@@ -351,6 +362,8 @@ def _drain(results, jobs, records, report, store, index, progress) -> None:
                     records[job.name] = rec
             else:
                 (report.done if status == "done" else report.skipped).append(job.name)
+                if rec.get("warnings"):
+                    report.warned.append(job.name)
                 rec["status"] = "done"
                 if status == "skipped" and job.name in records and "seconds" in records[job.name]:
                     rec["seconds"] = records[job.name]["seconds"]

@@ -201,7 +201,7 @@ def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
 
 
 def test_dask_local_cluster_gives_the_local_numbers(folder, tmp_path, capsys):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # in the [test] extra: a missing one should fail, not skip
     (folder / "broken.obj").unlink()
     local = jghks.run_batch([folder], tmp_path / "local", workers=0, progress=False, **OPTS)
     assert len(local.done) == 3

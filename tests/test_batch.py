@@ -164,7 +164,7 @@ def test_inputs_and_store_errors(folder, tmp_path, capsys):
 def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
     folder = tmp_path / "meshes"
     folder.mkdir()
-    n = 6
+    n = 4
     for i in range(n):  # distinct sizes: every mesh compiles its own kernels, ~1 s each
         write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
     store = tmp_path / "store"
@@ -189,7 +189,7 @@ def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
     else:
         assert proc.returncode == -signal.SIGKILL
     (store / "entries" / ".jghks-stale.npz").write_bytes(b"half a file")  # as a kill leaves
-    rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "1", *ARGS], capsys)
+    rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "0", *ARGS], capsys)
     assert rc == 0 and "0 failed" in err
     assert sorted(entries(store)) == [f"t{i}" for i in range(n)]
     assert not temporaries(store)

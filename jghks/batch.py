@@ -99,7 +99,8 @@ def find_meshes(inputs) -> list[tuple[str, Path]]:
                                  f"and {f}; rename one or batch them into separate stores")
             found[name] = f
     if not found:
-        raise ValueError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in {', '.join(map(str, inputs))}")
+        raise ValueError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in "
+                         f"{', '.join(map(str, inputs))}")
     return sorted(found.items())
 
 
@@ -294,7 +295,8 @@ def run_batch(inputs, store, *, k: int = 100, times=100, bc0: str = "neumann",
     ``KeyboardInterrupt`` carrying the report); a re-run resumes.
     """
     t_start = time.perf_counter()
-    options = {"k": int(k), "ts": times if isinstance(times, int) else [float(x) for x in times],
+    options = {"k": int(k),
+               "ts": int(times) if np.ndim(times) == 0 else [float(x) for x in np.ravel(times)],
                "bc0": bc0, "bc1": bc1, "hodge0": hodge0, "stiffness_star1": stiffness_star1}
     meshes = find_meshes(inputs)
     if scheduler is not None:
@@ -325,7 +327,8 @@ def run_batch(inputs, store, *, k: int = 100, times=100, bc0: str = "neumann",
                     and not retry_failed:
                 report.failed[name] = old["error"] + " (recorded earlier; --retry-failed)"
             else:
-                jobs.append(Job(name, str(path.resolve()), str(store.resolve()), options, fsha, threads))
+                jobs.append(Job(name, str(path.resolve()), str(store.resolve()), options, fsha,
+                                threads))
         results = (_dask_results(jobs, scheduler) if scheduler is not None
                    else _local_results(jobs, workers, threads))
         _drain(results, jobs, records, report, store, index, progress)

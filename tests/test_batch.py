@@ -271,3 +271,19 @@ def test_sharded_kernels_equal_unsharded(tmp_path):
             np.testing.assert_allclose(out["pipeline_" + key], ref[key], rtol=1e-10,
                                        atol=1e-12 * np.abs(ref[key]).max())
         assert json.loads(str(out["pipeline_metadata"]))["mesh"]["n_faces"] == 120
+
+
+def test_local_workers_keep_to_one_thread():
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from threadpoolctl import threadpool_info
+
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=batch.init_worker,
+                             initargs=(1,)) as pool:
+        blas = pool.submit(threadpool_info).result()
+        xla = pool.submit(os.getenv, "XLA_FLAGS").result()
+        omp = pool.submit(os.getenv, "OMP_NUM_THREADS").result()
+    assert blas and all(d["num_threads"] == 1 for d in blas), blas
+    assert batch.XLA_ONE_THREAD in xla and omp == "1"

@@ -61,9 +61,11 @@ def run_cli(argv, capsys):
 def test_three_done_one_failed_then_second_run_does_no_work(folder, tmp_path, capsys,
                                                             monkeypatch):
     store = tmp_path / "store"
-    rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "2", *ARGS], capsys)
+    rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "2", *ARGS[:-1]],
+                      capsys)
     assert rc == batch.EXIT_FAILED == 1
     assert "3 done, 0 skipped, 1 failed" in err and "failed broken: ValueError" in err
+    assert "4/4" in err and "done=3 skipped=0 failed=1" in err  # the progress bar's last state
     index = jghks.list_signatures(store)
     assert {n: r["status"] for n, r in index.items()} == {
         "broken": "failed", "icosphere1": "done", "torus10x6": "done", "square6": "done"}
@@ -147,6 +149,9 @@ def test_inputs_and_store_errors(folder, tmp_path, capsys):
         batch.find_meshes([folder])
     rc, err = run_cli(["batch", str(tmp_path / "nothing"), "-o", str(tmp_path / "s")], capsys)
     assert rc == 2 and "no such file or folder" in err and len(err.strip().splitlines()) == 1
+    (tmp_path / "afile").write_text("x")
+    rc, err = run_cli(["batch", str(folder / "sub"), "-o", str(tmp_path / "afile")], capsys)
+    assert rc == 2 and "is not a folder" in err
     with pytest.raises(ValueError, match="not a jghks store"):
         jghks.load_signatures(tmp_path / "s", "nope")
     # a second batch on a store in use refuses instead of interleaving writes

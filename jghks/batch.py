@@ -13,7 +13,6 @@ workers share, as on the usual HPC clusters.
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import sys
@@ -261,8 +260,13 @@ def _dask_results(jobs, scheduler):
 
 # ---------------------------------------------------------------------- the batch
 def _lock(store: Path):
-    """An exclusive lock on the store for this run (released by the OS even on SIGKILL)."""
+    """An exclusive lock on the store for this run (released by the OS even on SIGKILL).
+    POSIX only: where there is no ``fcntl`` (Windows) the store is not locked."""
     f = open(store / ".lock", "w")
+    try:
+        import fcntl
+    except ImportError:
+        return f
     try:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:

@@ -183,9 +183,19 @@ def run_job(job: Job) -> dict:
 
 
 # ---------------------------------------------------------------------- executors
+#: Pool breaks a mesh may be in flight for before it is reported as failed (not remembered).
+MAX_CRASHES = 2
+
+
 def _local_results(jobs, workers: int, threads: int):
     """Yield (job, record) as local worker processes finish them (spawned, not forked: a forked
-    JAX runtime can deadlock)."""
+    JAX runtime can deadlock).
+
+    A worker that dies (out of memory, killed) breaks the whole pool: then a fresh pool takes the
+    unfinished jobs. The executor hands jobs out in order, at most ``workers + 1`` at a time, so
+    the first ``workers + 1`` unfinished ones are the suspects; a job suspected ``MAX_CRASHES``
+    times is reported as failed (not remembered: a re-run retries it) and the others go on.
+    """
     import multiprocessing
 
     if workers == 0:  # in this process: for debugging
@@ -193,32 +203,43 @@ def _local_results(jobs, workers: int, threads: int):
             yield job, run_job(job)
         return
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
-                               initargs=(threads,))
-    try:
-        futures = {pool.submit(run_job, job): job for job in jobs}
-        for fut in as_completed(futures):
-            try:
-                yield futures[fut], fut.result()
-            except BrokenProcessPool:
-                # a worker died (killed, out of memory); its pool is gone, so are the queued
-                # jobs: they are reported as failed but not remembered, a re-run retries them
-                yield futures[fut], {"status": "failed", "remembered": False,
-                                     "error": "worker process died (out of memory or killed); "
-                                              "re-run to retry"}
-    except BaseException:
-        # Ctrl-C or an error here: stop the workers now, or they would go on through the jobs
-        # already queued to them after this process has saved the index (what a killed worker
-        # was writing is a temporary file, removed by the next run; no entry is ever partial)
-        terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-        if terminate is not None:
-            terminate()
-        else:
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                proc.terminate()
-        raise
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+    crashes: dict[str, int] = {}
+    pending = list(jobs)
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
+                                   initargs=(threads,))
+        try:
+            futures = {pool.submit(run_job, job): job for job in pending}
+            finished, broken = set(), False
+            for fut in as_completed(futures):
+                try:
+                    record = fut.result()
+                except BrokenProcessPool:
+                    broken = True
+                    continue
+                finished.add(futures[fut].name)
+                yield futures[fut], record
+        except BaseException:
+            # Ctrl-C or an error here: stop the workers now, or they would go on through the
+            # jobs already queued to them after this process has saved the index (what a killed
+            # worker was writing is a temporary file, removed by the next run)
+            terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+            if terminate is not None:
+                terminate()
+            else:
+                for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                    proc.terminate()
+            raise
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+        pending = [job for job in pending if job.name not in finished] if broken else []
+        for job in pending[:workers + 1]:
+            crashes[job.name] = crashes.get(job.name, 0) + 1
+        for job in [j for j in pending if crashes.get(j.name, 0) >= MAX_CRASHES]:
+            pending.remove(job)
+            yield job, {"status": "failed", "remembered": False,
+                        "error": f"the worker process died {MAX_CRASHES} times while this mesh "
+                                 "was being computed (out of memory?); re-run to retry"}
 
 
 def _require_distributed():

@@ -292,3 +292,47 @@ def test_local_workers_keep_to_one_thread():
         omp = pool.submit(os.getenv, "OMP_NUM_THREADS").result()
     assert blas and all(d["num_threads"] == 1 for d in blas), blas
     assert batch.XLA_ONE_THREAD in xla and omp == "1"
+
+
+def _pool_workers(parent: int) -> list[int]:
+    """PIDs of the spawned pool workers under ``parent`` (not multiprocessing's resource
+    tracker), from /proc."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (stat.parent / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and b"spawn_main" in cmd:
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_a_dead_worker_is_replaced_and_its_mesh_retried(tmp_path):
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    n = 4
+    for i in range(n):
+        write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
+    store = tmp_path / "store"
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jghks", "batch", str(folder), "-o", str(store), "--workers",
+         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        while not entries(store) and proc.poll() is None:
+            time.sleep(0.01)
+        victims = _pool_workers(proc.pid)
+        assert len(victims) == 1, victims
+        os.kill(victims[0], signal.SIGKILL)  # as the kernel's OOM killer would
+        left = n - len(entries(store))
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert left >= 2, "the worker was not killed in the middle of the run"
+    assert proc.returncode == 0, err[-2000:]  # without a fresh pool, the rest would fail
+    assert "0 failed" in err and sorted(entries(store)) == [f"t{i}" for i in range(n)]
+    assert not temporaries(store)

@@ -328,7 +328,8 @@ def run_batch(inputs, store, *, k: int = 100, times=100, bc0: str = "neumann",
         _require_distributed()  # before any work
     store = Path(store)
     if store.exists() and not store.is_dir():
-        raise ValueError(f"{store}: exists and is not a folder; give a new or existing store folder")
+        raise ValueError(f"{store}: exists and is not a folder; give a new or an existing "
+                         "store folder")
     (store / st.ENTRIES).mkdir(parents=True, exist_ok=True)
     lock = _lock(store)
     report = BatchReport(store=str(store))

@@ -252,10 +252,22 @@ def _require_distributed():
     return distributed
 
 
-def _dask_results(jobs, scheduler):
+def _connect(scheduler):
+    """A ``distributed.Client`` for an address (or the client given)."""
+    distributed = _require_distributed()
+    if not isinstance(scheduler, str):
+        return scheduler
+    try:
+        return distributed.Client(scheduler)
+    except (OSError, TimeoutError) as exc:
+        raise ValueError(f"cannot reach a Dask scheduler at {scheduler} ({exc}); start one "
+                         "(`dask scheduler`, then `dask worker ADDRESS`) or fix "
+                         "--scheduler") from None
+
+
+def _dask_results(jobs, client):
     """Yield (job, record) as a Dask cluster finishes them."""
     distributed = _require_distributed()
-    client = distributed.Client(scheduler) if isinstance(scheduler, str) else scheduler
     run = uuid.uuid4().hex[:8]  # task keys unique to this run: a key the scheduler still
     # remembers from an earlier run would hand back that run's result
     futures = []
@@ -274,9 +286,6 @@ def _dask_results(jobs, scheduler):
     except BaseException:
         client.cancel(futures)  # Ctrl-C: nothing left running on the cluster for this run
         raise
-    finally:
-        if isinstance(scheduler, str):
-            client.close()
 
 
 # ---------------------------------------------------------------------- the batch
@@ -357,9 +366,17 @@ def run_batch(inputs, store, *, k: int = 100, times=100, bc0: str = "neumann",
             else:
                 jobs.append(Job(name, str(path.resolve()), str(store.resolve()), options, fsha,
                                 threads))
-        results = (_dask_results(jobs, scheduler) if scheduler is not None
-                   else _local_results(jobs, workers, threads))
-        _drain(results, jobs, records, report, store, index, progress)
+        if scheduler is not None and jobs:
+            client = _connect(scheduler)  # before the progress bar: a wrong address says so
+            try:
+                _drain(_dask_results(jobs, client), jobs, records, report, store, index,
+                       progress)
+            finally:
+                if client is not scheduler:
+                    client.close()
+        else:
+            _drain(_local_results(jobs, workers, threads), jobs, records, report, store, index,
+                   progress)
     except KeyboardInterrupt:
         report.interrupted = True
         report.seconds = time.perf_counter() - t_start

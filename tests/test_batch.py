@@ -336,3 +336,17 @@ def test_a_dead_worker_is_replaced_and_its_mesh_retried(tmp_path):
     assert proc.returncode == 0, err[-2000:]  # without a fresh pool, the rest would fail
     assert "0 failed" in err and sorted(entries(store)) == [f"t{i}" for i in range(n)]
     assert not temporaries(store)
+
+
+def test_an_unreachable_scheduler_is_one_line(folder, tmp_path, capsys):
+    import dask
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        rc, err = run_cli(["batch", str(folder), "-o", str(tmp_path / "s"), "--scheduler",
+                           f"tcp://127.0.0.1:{port}", *ARGS], capsys)
+    assert rc == 2 and "cannot reach a Dask scheduler" in err
+    assert len(err.strip().splitlines()) == 1

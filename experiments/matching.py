@@ -205,7 +205,7 @@ class Geodesics:
         return self._rows[key]
 
 
-def fit(train_pairs, stats, parts, seed):
+def fit(train_pairs, stats, parts, seed, n_hard=0):
     """Fitted weights for one descriptor variant (training pairs: (dA, dB, ia, ib))."""
     from jghks import matching as M
 
@@ -214,7 +214,8 @@ def fit(train_pairs, stats, parts, seed):
     # about 4000 anchors in all, 63 negatives each: the (anchors, candidates, channels) block
     # stays near 160 MB in float64 for the 80-channel combined descriptor
     per_pair = max(16, 4000 // max(1, len(data)))
-    anchors, cand = M.training_set(data, n_anchors=per_pair, n_negatives=63, seed=seed)
+    anchors, cand = M.training_set(data, n_anchors=per_pair, n_negatives=63, seed=seed,
+                                   n_hard=n_hard)
     sol = M.fit_time_weights(anchors, cand, reg=1e-3, rtol=1e-6, atol=1e-8, max_steps=1000)
     return np.asarray(M.fitted_weights(sol)), M.converged(sol), int(sol.stats["num_steps"])
 
@@ -227,7 +228,7 @@ def channel_stats(descs, parts):
 
 def run(train: dict[str, Shape], test: dict[str, Shape], train_pairs, test_pairs, *, k: int,
         n_times: int, n_queries: int, cache: Path | None, seed: int = 0,
-        partial_train: int = 8, log=print) -> dict:
+        partial_train: int = 8, n_hard: int = 0, log=print) -> dict:
     """The whole experiment on given shapes and pairs; returns every number (see main)."""
     import jax.numpy as jnp
 
@@ -255,7 +256,7 @@ def run(train: dict[str, Shape], test: dict[str, Shape], train_pairs, test_pairs
     full_train = [(desc[a], desc[b], train[a].gt, train[b].gt) for a, b in train_pairs]
     for vname, parts in FULL_VARIANTS.items():
         stats = channel_stats([desc[n] for n in train], parts)
-        w_fit, ok, steps = fit(full_train, stats, parts, seed)
+        w_fit, ok, steps = fit(full_train, stats, parts, seed, n_hard)
         results["weights"][f"full/{vname}"] = {"w": w_fit.tolist(), "parts": parts,
                                                "converged": ok, "steps": steps}
         for wname, w in (("uniform", M.uniform_weights(len(w_fit))), ("fitted", w_fit)):
@@ -322,7 +323,7 @@ def run(train: dict[str, Shape], test: dict[str, Shape], train_pairs, test_pairs
                 qa = inv_a[train[a].gt]
                 keep = qa >= 0
                 tr.append((d_a, desc[b], qa[keep], train[b].gt[keep]))
-        w_fit, ok, steps = fit(tr, stats, parts, seed)
+        w_fit, ok, steps = fit(tr, stats, parts, seed, n_hard)
         results["weights"][f"partial/{vname}"] = {"w": w_fit.tolist(), "parts": parts,
                                                   "converged": ok, "steps": steps}
         for wname, w in (("uniform", M.uniform_weights(len(w_fit))), ("fitted", w_fit)):
@@ -432,6 +433,8 @@ def main(argv=None) -> int:
     ap.add_argument("--train", default="cat,centaur")
     ap.add_argument("--test", default="dog,horse,wolf")
     ap.add_argument("--no-sumner", action="store_true")
+    ap.add_argument("--hard", type=int, default=0,
+                    help="hard negatives (of 63) per training anchor (default 0: all random)")
     args = ap.parse_args(argv)
 
     import warnings
@@ -461,11 +464,11 @@ def main(argv=None) -> int:
     print(f"{len(train)} training shapes ({len(train_pairs)} pairs), {len(test)} test shapes "
           f"({len(test_pairs)} pairs)", flush=True)
     res = run(train, test, train_pairs, test_pairs, k=args.k, n_times=args.times,
-              n_queries=args.queries, cache=args.out / "cache",
+              n_queries=args.queries, cache=args.out / "cache", n_hard=args.hard,
               log=lambda m: print(m, flush=True))
     res["seconds_total"] = time.perf_counter() - t
     res["setup"] = {"train": train_cls, "test": test_cls, "k": args.k, "times": args.times,
-                    "queries": args.queries}
+                    "queries": args.queries, "hard_negatives": args.hard}
     full, partial = table(res, "full"), table(res, "partial")
     (args.out / "full.md").write_text(full + "\n")
     (args.out / "partial.md").write_text(partial + "\n")

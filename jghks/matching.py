@@ -66,12 +66,15 @@ def sample_candidates(key, n_target: int, true_idx, n_negatives: int):
 
 
 def training_set(pairs: Sequence[tuple], n_anchors: int = 256, n_negatives: int = 127,
-                 seed: int = 0):
+                 seed: int = 0, n_hard: int = 0):
     """Anchors (N, c) and candidates (N, 1 + n_negatives, c) from training pairs.
 
     ``pairs``: (D_X, D_Y, idx_x, idx_y) with idx_x[j] <-> idx_y[j] known correspondences. Up to
     ``n_anchors`` correspondences are drawn per pair, negatives uniformly among the other
-    vertices of the target. Deterministic given ``seed``. Data preparation, so it runs in numpy
+    vertices of the target; of those, ``n_hard`` are instead the target vertices nearest to the
+    anchor under uniform weights (hard negatives: random ones are mostly far in descriptor
+    space, so a fit on them alone learns little about the near confusions that decide a
+    nearest-neighbour match). Deterministic given ``seed``. Data preparation, so it runs in numpy
     on the host (JAX would compile one gather per mesh size); :func:`sample_candidates` is the
     jit-able equivalent for use inside JAX code.
     """
@@ -82,9 +85,16 @@ def training_set(pairs: Sequence[tuple], n_anchors: int = 256, n_negatives: int 
         ix, iy = np.asarray(ix), np.asarray(iy)
         if len(ix) != len(iy):
             raise ValueError(f"training pair: {len(ix)} source ids but {len(iy)} targets")
+        if not 0 <= n_hard <= n_negatives:
+            raise ValueError(f"n_hard must lie in [0, n_negatives={n_negatives}], got {n_hard}")
         pick = rng.permutation(len(ix))[: min(n_anchors, len(ix))]
-        offset = rng.integers(1, DY.shape[0], size=(len(pick), n_negatives))
-        cand = np.concatenate([iy[pick, None], (iy[pick, None] + offset) % DY.shape[0]], axis=1)
+        offset = rng.integers(1, DY.shape[0], size=(len(pick), n_negatives - n_hard))
+        parts = [iy[pick, None], (iy[pick, None] + offset) % DY.shape[0]]
+        if n_hard:
+            d = np.array(weighted_sq_distance(DX[ix[pick]], DY, np.ones(DX.shape[1])))
+            d[np.arange(len(pick)), iy[pick]] = np.inf  # never the true match
+            parts.append(np.argpartition(d, n_hard, axis=1)[:, :n_hard])
+        cand = np.concatenate(parts, axis=1)
         anchors.append(DX[ix[pick]])
         candidates.append(DY[cand])
     return jnp.asarray(np.concatenate(anchors)), jnp.asarray(np.concatenate(candidates))

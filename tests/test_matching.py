@@ -141,3 +141,18 @@ def test_geodesic_between_pairs():
     for i in range(3):
         assert d[i] == pytest.approx(hg.distance([a[i]])[b[i]])
     assert d[1] == 0
+
+
+def test_hard_negatives_are_the_nearest_wrong_vertices():
+    rng = np.random.default_rng(2)
+    DX, DY = rng.normal(size=(30, 3)), rng.normal(size=(40, 3))
+    ix, iy = np.arange(30), np.arange(30)
+    A, C = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=10, n_hard=4, seed=0)
+    d = ((np.asarray(A)[:, None] - DY[None]) ** 2).sum(-1)
+    for a in range(30):
+        true = int(np.flatnonzero((DY == np.asarray(C)[a, 0]).all(1))[0])
+        d[a, true] = np.inf
+        hard = {int(np.flatnonzero((DY == c).all(1))[0]) for c in np.asarray(C)[a, -4:]}
+        assert hard == set(np.argsort(d[a])[:4].tolist())
+    with pytest.raises(ValueError, match="n_hard"):
+        M.training_set([(DX, DY, ix, iy)], n_negatives=3, n_hard=4)

@@ -43,16 +43,29 @@ class Mesh:
         verts: (v, 3) float64 vertex positions, in the order of the input.
         faces: (f, 3) int64 vertex indices, consistently oriented.
         name: a label used in messages and metadata (the file name for loaded meshes).
+        vertex_map: (v,) int64, for each vertex the index of the input vertex it came from
+            (the identity unless the mesh was repaired or cut to a component), or None.
+        face_map: (f,) int64, for each face the index of the input triangle it came from
+            (triangles as trimesh gives them, polygons fan-triangulated), or None.
+        repairs: what was changed on the way from the input, one line each (empty if nothing).
     """
 
     verts: np.ndarray
     faces: np.ndarray
     name: str = "mesh"
+    vertex_map: np.ndarray | None = None
+    face_map: np.ndarray | None = None
+    repairs: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_arrays(cls, verts, faces, name: str = "mesh") -> Mesh:
-        """Build and validate a mesh from a (v, 3) array of positions and (f, 3) of indices."""
+    def from_arrays(cls, verts, faces, name: str = "mesh", *, vertex_map=None, face_map=None,
+                    repairs=()) -> Mesh:
+        """Build and validate a mesh from a (v, 3) array of positions and (f, 3) of indices.
+
+        ``vertex_map`` / ``face_map`` / ``repairs`` record provenance (see the attributes); they
+        are stored, not checked beyond their lengths.
+        """
         verts = np.array(verts, dtype=np.float64)  # a copy: the caller's array stays theirs
         faces_in = np.asarray(faces)
         if verts.ndim != 2 or verts.shape[1] != 3:
@@ -67,9 +80,26 @@ class Mesh:
         if not np.issubdtype(faces_in.dtype, np.integer):
             if not np.all(np.mod(faces_in, 1) == 0):
                 raise ValueError(f"{name}: face indices must be integers.")
-        mesh = cls(_readonly(verts), _readonly(faces_in.astype(np.int64)), name)
+        maps = []
+        for what, m, n in (("vertex_map", vertex_map, len(verts)),
+                           ("face_map", face_map, len(faces_in))):
+            if m is not None:
+                m = np.asarray(m, dtype=np.int64)
+                if m.shape != (n,):
+                    raise ValueError(f"{name}: {what} must have shape ({n},), got {m.shape}.")
+                m = _readonly(m)
+            maps.append(m)
+        mesh = cls(_readonly(verts), _readonly(faces_in.astype(np.int64)), name, maps[0],
+                   maps[1], tuple(repairs))
         mesh._validate()
         return mesh
+
+    @classmethod
+    def _unchecked(cls, verts, faces, name: str = "mesh") -> Mesh:
+        """A Mesh that skips validation: only for diagnosing and repairing defective input
+        (jghks.diagnose, jghks.repair), whose combinatorial properties work on any faces."""
+        return cls(_readonly(np.asarray(verts, np.float64)),
+                   _readonly(np.asarray(faces, np.int64).reshape(-1, 3)), name)
 
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
@@ -414,14 +444,54 @@ class Mesh:
 _FORMATS = {".obj", ".off", ".ply", ".stl"}
 
 
-def load_mesh(path: str | os.PathLike) -> Mesh:
-    """Load an OBJ, OFF, PLY or STL file through trimesh, keeping the file's vertex order.
+@dataclasses.dataclass(frozen=True)
+class RawMesh:
+    """What a file holds, before any validation: positions, triangles, and how many of the
+    file's faces were polygons (fan-triangulated by trimesh)."""
 
-    Vertices are not merged, reordered or split at texture seams (``process=False``,
-    ``maintain_order=True``, materials skipped), so indices refer to the file's vertices.
-    STL stores every triangle with its own corners; for it alone, coincident corners are merged.
-    Polygons are triangulated by trimesh. The result is validated like
-    :meth:`Mesh.from_arrays`.
+    verts: np.ndarray
+    faces: np.ndarray
+    name: str
+    n_polygons: int = 0  # faces with more than three corners in the file (OBJ/OFF; 0 if unknown)
+    n_file_faces: int = 0  # faces in the file as written (OBJ/OFF; triangles otherwise)
+
+
+def _count_polygons(path: str, ext: str) -> tuple[int, int]:
+    """(faces with > 3 corners, faces) as written in an OBJ or OFF file; (0, 0) otherwise.
+
+    trimesh triangulates polygons silently; this counts them so that the report can say so.
+    """
+    sizes = []
+    try:
+        with open(path, "rb") as fh:
+            if ext == ".obj":
+                for line in fh:
+                    if line.startswith(b"f ") or line.startswith(b"f\t"):
+                        sizes.append(len(line.split()) - 1)
+            elif ext == ".off":
+                tokens = [ln.split(b"#")[0].split() for ln in fh]
+                tokens = [t for t in tokens if t]
+                head = 1 if tokens and tokens[0][0].upper().endswith(b"OFF") else 0
+                if tokens and len(tokens[0]) > 1 and head:  # "OFF v f e" on one line
+                    counts = tokens[0][1:]
+                    head = 1
+                else:
+                    counts = tokens[head]
+                    head += 1
+                nv, nf = int(counts[0]), int(counts[1])
+                sizes = [int(t[0]) for t in tokens[head + nv: head + nv + nf]]
+    except (OSError, ValueError, IndexError):
+        return 0, 0
+    sizes = np.asarray(sizes, dtype=np.int64)
+    return int(np.sum(sizes > 3)), int(len(sizes))
+
+
+def read_raw(path: str | os.PathLike) -> RawMesh:
+    """Read a mesh file's arrays through trimesh, validating nothing but readability.
+
+    ``process=False, maintain_order=True``: vertices are neither merged, reordered nor split at
+    texture seams. STL stores every triangle with its own corners; for it alone, coincident
+    corners are merged (that is the format, not a defect).
     """
     import trimesh
 
@@ -436,13 +506,39 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
         loaded = trimesh.load(
             path, process=False, maintain_order=True, skip_materials=True, force="mesh"
         )
+        verts = np.asarray(loaded.vertices, dtype=np.float64).reshape(-1, 3)
+        faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise ValueError(f"{name}: could not be read as {ext[1:].upper()}: {exc}") from exc
-    verts = np.asarray(loaded.vertices, dtype=np.float64)
-    faces = np.asarray(loaded.faces, dtype=np.int64)
-    if len(faces) == 0:
-        raise ValueError(f"{name}: the file contains no triangles.")
-    if ext == ".stl":
+    if ext == ".stl" and len(verts):
         verts, inverse = np.unique(verts, axis=0, return_inverse=True)
         faces = inverse.reshape(-1)[faces]
-    return Mesh.from_arrays(verts, faces, name=name)
+    n_poly, n_file = _count_polygons(path, ext)
+    return RawMesh(verts, faces, name, n_poly, n_file or len(faces))
+
+
+def load_mesh(path: str | os.PathLike, repair: bool = False,
+              report=None) -> Mesh:
+    """Load an OBJ, OFF, PLY or STL file through trimesh, keeping the file's vertex order.
+
+    Vertices are not merged, reordered or split at texture seams (``process=False``,
+    ``maintain_order=True``, materials skipped), so indices refer to the file's vertices.
+    STL stores every triangle with its own corners; for it alone, coincident corners are merged.
+    Polygons are triangulated by trimesh. The result is validated like
+    :meth:`Mesh.from_arrays`.
+
+    ``repair=True`` first runs :func:`jghks.repair.repair_arrays` (merge duplicate vertices,
+    drop degenerate / duplicate faces and unreferenced vertices, cut non-manifold edges, split
+    pinched vertices, make the orientation consistent); every change is reported through
+    ``report`` (a callable taking one line; default: a :class:`jghks.repair.RepairWarning`) and
+    kept in ``mesh.repairs``, and ``mesh.vertex_map`` maps the result back to the file.
+    """
+    raw = read_raw(path)
+    if len(raw.faces) == 0:
+        raise ValueError(f"{raw.name}: the file contains no triangles"
+                         + (f" (only {len(raw.verts)} vertices)." if len(raw.verts) else "."))
+    if repair:
+        from .repair import repair_raw
+
+        return repair_raw(raw, report=report)
+    return Mesh.from_arrays(raw.verts, raw.faces, name=raw.name)

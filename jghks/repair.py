@@ -1,0 +1,263 @@
+"""Repair on request: turn a defective triangle soup into a mesh the operators accept.
+
+Only :func:`jghks.load_mesh` with ``repair=True`` (``--repair``) and :func:`repair_arrays` call
+this; nothing here runs silently. Every step that changes something adds one line to the
+report (what, how many), and the result carries ``vertex_map`` / ``face_map`` back to the input.
+
+The steps, in order (each on the output of the previous one):
+
+1. refuse non-finite coordinates and out-of-range indices (nothing sensible to repair);
+2. merge vertices at bitwise-equal positions (exact duplicates only: merging within a
+   tolerance could glue parts that merely touch);
+3. drop faces that repeat a vertex (after the merge) and zero-area faces (collinear corners,
+   the same threshold the validator uses). A dropped face in the middle of a surface leaves a
+   hole: that is reported, and it is what the repaired surface is;
+4. drop duplicate faces (the same three vertices, in any order), keeping the first;
+5. drop vertices referenced by no face;
+6. cut the surface along non-manifold edges (more than two faces) and split non-manifold
+   (pinched) vertices: corners around a vertex are kept together only when their faces share an
+   edge of exactly two faces, and each such fan gets its own copy of the vertex. A non-manifold
+   edge thus becomes boundary on every sheet that met there (no sheet is preferred);
+7. make the orientation consistent per component (flipping the smaller set of faces); a
+   non-orientable component (a Moebius strip) is refused: the 1-form signature needs an
+   orientation.
+
+numpy's ``unique`` and scipy's ``csgraph.connected_components`` do the work; trimesh is used for
+reading and polygon triangulation only (its ``fix_winding`` does not detect non-orientable
+input, and its ``merge_vertices`` rounds positions).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+
+from .mesh import _DEGENERATE_RATIO, Mesh, RawMesh
+
+
+class RepairWarning(UserWarning):
+    """A repair changed the mesh (one per change; the message says what and how many)."""
+
+
+def _warn(msg: str) -> None:
+    warnings.warn(msg, RepairWarning, stacklevel=3)
+
+
+def _compact_faces(faces: np.ndarray, keep: np.ndarray, face_map: np.ndarray):
+    return faces[keep], face_map[keep]
+
+
+def _zero_area(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    p = verts[faces]
+    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    twice_area = np.linalg.norm(cross, axis=1)
+    longest2 = np.max(
+        np.stack([np.sum((p[:, (j + 1) % 3] - p[:, j]) ** 2, axis=1) for j in range(3)], 1), 1
+    )
+    return twice_area <= _DEGENERATE_RATIO * longest2
+
+
+def fan_labels(faces: np.ndarray, n_verts: int) -> np.ndarray:
+    """(3f,) a new vertex id per face corner: corners at one vertex share an id when their faces
+    are joined, around that vertex, through edges that have exactly two faces.
+
+    The number of distinct ids at a vertex is its number of fans (1 on a manifold vertex);
+    relabelling corners by these ids cuts non-manifold edges and splits pinched vertices.
+    """
+    m = Mesh._unchecked(np.zeros((n_verts, 3)), faces)
+    _, a, b = m._edge_face_pairs  # slots of the two half-edges of every two-face edge
+    he = m._halfedges
+
+    def nxt(s):
+        return 3 * (s // 3) + (s % 3 + 1) % 3
+
+    same = he[a, 0] == he[b, 0]  # misoriented pair: tails coincide
+    r = np.concatenate([a, nxt(a)])
+    c = np.concatenate([np.where(same, b, nxt(b)), np.where(same, nxt(b), b)])
+    n = 3 * len(faces)
+    g = sp.coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
+    _, label = csgraph.connected_components(g, directed=False)
+    # number the fans in order of their vertex, then of first appearance, so that an
+    # already-manifold mesh keeps its vertex order exactly
+    first = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, label, np.arange(n))
+    vert_of_label = faces.ravel()[first]
+    order = np.lexsort((first, vert_of_label))
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return rank[label], vert_of_label[order]
+
+
+def orientation_flips(faces: np.ndarray, n_verts: int) -> tuple[np.ndarray, int]:
+    """(faces to flip (bool, f), number of non-orientable components) for a manifold mesh.
+
+    The orientation double cover (as in Mesh._orientable): node f means "face f kept", f + nf
+    "face f flipped"; a consistently oriented edge joins equal states, a misoriented one opposite
+    states. In each component the sheet holding more "kept" nodes wins, so the fewest faces flip.
+    """
+    m = Mesh._unchecked(np.zeros((n_verts, 3)), faces)
+    e, a, b = m._edge_face_pairs
+    fa, fb = a // 3, b // 3
+    nf = len(faces)
+    mis = m._misoriented_edges[e]
+    rows = np.concatenate([fa, fa + nf])
+    cols = np.concatenate([np.where(mis, fb + nf, fb), np.where(mis, fb, fb + nf)])
+    g = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(2 * nf, 2 * nf))
+    _, label = csgraph.connected_components(g, directed=False)
+    keep_label, flip_label = label[:nf], label[nf:]
+    bad = keep_label == flip_label
+    n_bad = len(np.unique(keep_label[bad]))
+    kept_nodes = np.bincount(keep_label, minlength=label.max() + 1)
+    flip = (kept_nodes[flip_label] > kept_nodes[keep_label]) | (
+        (kept_nodes[flip_label] == kept_nodes[keep_label]) & (flip_label < keep_label))
+    return flip & ~bad, n_bad
+
+
+def repair_arrays(
+    verts, faces, name: str = "mesh", *, report: Callable[[str], None] | None = None,
+    n_polygons: int = 0,
+) -> Mesh:
+    """Repair (see the module docstring) and validate; returns a :class:`Mesh` whose
+    ``vertex_map`` / ``face_map`` index the input arrays and whose ``repairs`` list the changes.
+
+    ``report`` receives each change as one line (default: a :class:`RepairWarning`).
+    Raises ValueError for what cannot be repaired (non-finite coordinates, indices out of range,
+    a non-orientable surface, nothing left).
+    """
+    say = report or _warn
+    log: list[str] = []
+
+    def note(msg: str) -> None:
+        log.append(msg)
+        say(f"{name}: repair: {msg}")
+
+    verts = np.array(verts, dtype=np.float64)
+    faces = np.asarray(faces)
+    if verts.ndim != 2 or verts.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"{name}: need (v, 3) positions and (f, 3) triangles, got "
+                         f"{verts.shape} and {faces.shape}.")
+    faces = faces.astype(np.int64)
+    if len(faces) == 0:
+        raise ValueError(f"{name}: the mesh has no faces; nothing to repair.")
+    bad = ~np.isfinite(verts).all(axis=1)
+    if bad.any():
+        raise ValueError(f"{name}: {bad.sum()} vertices have NaN or infinite coordinates "
+                         f"(first: {np.flatnonzero(bad)[:5].tolist()}); repair cannot guess "
+                         "positions: fix or remove them in the file.")
+    if faces.min() < 0 or faces.max() >= len(verts):
+        raise ValueError(f"{name}: face indices outside [0, {len(verts) - 1}] (found "
+                         f"[{faces.min()}, {faces.max()}]); the face list does not match the "
+                         "vertex list, which repair cannot fix.")
+    if n_polygons:
+        note(f"triangulated {n_polygons} polygons (faces with more than three corners; fan "
+             "triangulation by trimesh)")
+    vmap = np.arange(len(verts))  # current vertex -> input vertex
+    fmap = np.arange(len(faces))  # current face -> input face
+
+    # 2. exact duplicates; -0.0 and 0.0 are the same point
+    _, first, inverse = np.unique(verts + 0.0, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    n_dup = len(verts) - len(first)
+    if n_dup:
+        # keep the first occurrence of each position, in input order
+        rep = first[inverse]
+        faces = rep[faces]
+        note(f"merged {n_dup} duplicate vertices (bitwise-equal positions)")
+
+    # 3. collapsed and zero-area faces
+    collapsed = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (
+        faces[:, 2] == faces[:, 0])
+    if collapsed.any():
+        faces, fmap = _compact_faces(faces, ~collapsed, fmap)
+        note(f"dropped {collapsed.sum()} faces that repeat a vertex")
+    thin = _zero_area(verts, faces) if len(faces) else np.zeros(0, bool)
+    if thin.any():
+        faces, fmap = _compact_faces(faces, ~thin, fmap)
+        note(f"dropped {thin.sum()} zero-area faces (collinear corners; a hole where they were)")
+
+    # 4. duplicate faces
+    if len(faces):
+        _, keep = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+        if len(keep) < len(faces):
+            mask = np.zeros(len(faces), bool)
+            mask[keep] = True
+            note(f"dropped {len(faces) - len(keep)} duplicate faces")
+            faces, fmap = _compact_faces(faces, mask, fmap)
+    if len(faces) == 0:
+        raise ValueError(f"{name}: no faces are left after dropping degenerate and duplicate "
+                         "ones.")
+
+    # 5. unreferenced vertices (before the split, while indices are still input vertices). Vertices merged away
+    # in step 2 are not counted again; vertices left without faces by steps 3-4 are.
+    used = np.zeros(len(verts), bool)
+    used[faces.ravel()] = True
+    if not used.all():
+        merged_away = np.zeros(len(verts), bool)
+        if n_dup:
+            merged_away = rep != np.arange(len(verts))
+        new = np.cumsum(used) - 1
+        faces = new[faces]
+        n_unused = int((~used & ~merged_away).sum())
+        verts, vmap = verts[used], vmap[used]
+        if n_unused:
+            note(f"dropped {n_unused} unreferenced vertices")
+
+    # 6. non-manifold edges and vertices: one vertex copy per fan
+    probe = Mesh._unchecked(verts, faces)
+    n_nm_edges = int((probe._edge_face_count > 2).sum())
+    label, label_vert = fan_labels(faces, len(verts))
+    fans = np.bincount(label_vert, minlength=len(verts))
+    n_split = int((fans > 1).sum())
+    if n_split:
+        faces = label.reshape(-1, 3)
+        vmap = vmap[label_vert]
+        verts = verts[label_vert]
+        if n_nm_edges:
+            note(f"cut {n_nm_edges} non-manifold edges (more than two faces) into boundary")
+        note(f"split {n_split} non-manifold vertices into {int(fans[fans > 1].sum())} copies "
+             "(one per fan of faces)")
+
+    # 7. orientation
+    flip, n_bad = orientation_flips(faces, len(verts))
+    if n_bad:
+        raise ValueError(f"{name}: {n_bad} components are non-orientable (a Moebius strip or "
+                         "similar); the 1-form signature needs an orientation, and repair "
+                         "cannot make one.")
+    if flip.any():
+        faces = faces.copy()
+        faces[flip] = faces[flip][:, ::-1]
+        note(f"reoriented {int(flip.sum())} faces for a consistent orientation")
+
+    return Mesh.from_arrays(verts, faces, name=name, vertex_map=vmap, face_map=fmap,
+                            repairs=tuple(log))
+
+
+def repair_raw(raw: RawMesh, report=None) -> Mesh:
+    """:func:`repair_arrays` on what :func:`jghks.mesh.read_raw` read."""
+    return repair_arrays(raw.verts, raw.faces, raw.name, report=report,
+                         n_polygons=raw.n_polygons)
+
+
+def largest_component(mesh: Mesh, report: Callable[[str], None] | None = None) -> Mesh:
+    """The connected component of largest area (maps composed with the input's), reported."""
+    if mesh.n_components == 1:
+        return mesh
+    comp = mesh.vertex_components
+    face_comp = comp[mesh.faces[:, 0]]
+    area = np.bincount(face_comp, weights=mesh.areas, minlength=mesh.n_components)
+    best = int(np.argmax(area))
+    keep_f = face_comp == best
+    keep_v = comp == best
+    new = np.cumsum(keep_v) - 1
+    vmap = np.arange(mesh.n_verts) if mesh.vertex_map is None else mesh.vertex_map
+    fmap = np.arange(mesh.n_faces) if mesh.face_map is None else mesh.face_map
+    msg = (f"kept the largest of {mesh.n_components} components ({int(keep_v.sum())} of "
+           f"{mesh.n_verts} vertices, {area[best] / area.sum():.1%} of the area)")
+    (report or _warn)(f"{mesh.name}: {msg}")
+    return Mesh.from_arrays(mesh.verts[keep_v], new[mesh.faces[keep_f]], name=mesh.name,
+                            vertex_map=vmap[keep_v], face_map=fmap[keep_f],
+                            repairs=mesh.repairs + (msg,))

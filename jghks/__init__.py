@@ -55,3 +55,11 @@ from .signatures import (
     whitney_barycenter as whitney_barycenter,
     whitney_vectors as whitney_vectors,
 )
+
+# Robustness: diagnosis and repair of defective input.
+from .diagnose import MeshReport as MeshReport, check_mesh as check_mesh
+from .repair import (
+    RepairWarning as RepairWarning,
+    largest_component as largest_component,
+    repair_arrays as repair_arrays,
+)

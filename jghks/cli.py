@@ -1,6 +1,12 @@
 """The ``jghks`` command (also ``python -m jghks``).
 
-Errors are reported as one line on stderr with a non-zero exit status, never a traceback.
+Errors are reported as one line on stderr, never a traceback. Exit status:
+
+- 0: done (``check``: the mesh is usable as it is, or with ``--repair`` when that was given);
+- 1: ``check`` only: the mesh is refused as it is, but ``--repair`` would make it usable;
+- 2: bad input or usage (unreadable or defective mesh, bad option, too large for memory);
+- 3: internal failure (the eigensolver failed a check, or an unexpected error: please report);
+- 130: interrupted (Ctrl-C); no output file is left half-written.
 """
 
 from __future__ import annotations
@@ -16,9 +22,13 @@ import numpy as np
 
 from . import __version__, viz
 from .laplacians import HodgeFallbackWarning, resolve_hodge0
+from .diagnose import check_mesh
 from .mesh import Mesh, load_mesh
 from .pipeline import OUTPUT_KEYS, compute_signatures
+from .repair import largest_component
 from .spectra import SolverError, spectrum0, spectrum1
+
+EXIT_OK, EXIT_NEEDS_REPAIR, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 # Meshes shipped in the package (credits in jghks/data/CREDITS.txt).
 DEFAULT_MESHES = ("spot_low_resolution.obj", "hand_lowres.obj")
@@ -71,8 +81,46 @@ def _add_operator_options(p: argparse.ArgumentParser) -> None:
                    help="1-form star on the stiffness side of Delta1 (default whitney)")
 
 
+def _add_input_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--repair", action="store_true",
+                   help="repair the mesh first (merge duplicate vertices, drop degenerate and "
+                        "duplicate faces and unreferenced vertices, cut non-manifold edges, "
+                        "split pinched vertices, fix the orientation); each change is reported")
+    p.add_argument("--largest-component", action="store_true",
+                   help="keep only the connected component of largest area")
+
+
+def _memory_gib(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"--memory-limit takes a positive number of GiB, "
+                                         f"got {text!r}")
+    return value * 2**30
+
+
+def _load(args) -> Mesh:
+    report = lambda msg: _progress(f"warning: {msg}")  # noqa: E731
+    mesh = load_mesh(args.mesh, repair=args.repair, report=report)
+    if args.largest_component:
+        mesh = largest_component(mesh, report=report)
+    return mesh
+
+
+def _cmd_check(args) -> int:
+    report = check_mesh(args.mesh)
+    print(report)
+    if report.ok:
+        return EXIT_OK
+    if report.repairable:
+        return EXIT_OK if args.repair else EXIT_NEEDS_REPAIR
+    return EXIT_BAD_INPUT
+
+
 def _cmd_spectra(args) -> int:
-    mesh = load_mesh(args.mesh)
+    mesh = _load(args)
     print(_spectra_summary(mesh, args.k, args.bc0, args.bc1, args.hodge0, args.stiffness_star1))
     return 0
 
@@ -108,6 +156,7 @@ def _compute(mesh: Mesh, args) -> dict:
     return compute_signatures(
         mesh, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1, hodge0=args.hodge0,
         stiffness_star1=args.stiffness_star1, progress=_progress,
+        memory_limit=getattr(args, "memory_limit", None),
     )
 
 
@@ -118,7 +167,7 @@ def _cmd_compute(args) -> int:
         if path and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
             raise ValueError(f"{path}: the folder {os.path.dirname(os.path.abspath(path))} "
                              "does not exist")
-    mesh = load_mesh(args.mesh)
+    mesh = _load(args)
     _progress(mesh.summary())
     t = time.perf_counter()
     result = _compute(mesh, args)
@@ -187,9 +236,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--version", action="version", version=f"jghks {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser(
+        "check", help="diagnose a mesh: every defect, topology, and what --repair would do",
+        description="Report everything the operators care about (non-manifold edges and "
+                    "vertices, orientation, components, boundary loops, degenerate and duplicate "
+                    "faces, duplicate and unreferenced vertices, non-finite coordinates, "
+                    "polygons, non-positive circumcentric star0, non-Delaunay edges, genus and "
+                    "beta1). Exit 0: usable as it is (with --repair: usable after repair); "
+                    "1: usable only after --repair; 2: not usable.")
+    p.add_argument("mesh", help="OBJ, OFF, PLY or STL file")
+    p.add_argument("--repair", action="store_true",
+                   help="exit 0 also when the mesh is usable after repair")
+    p.set_defaults(run=_cmd_check)
     p = sub.add_parser("spectra", help="summarize the Delta0 and Delta1 spectra of a mesh")
     p.add_argument("mesh", help="OBJ, OFF, PLY or STL file")
     _add_operator_options(p)
+    _add_input_options(p)
     p.set_defaults(run=_cmd_spectra)
     p = sub.add_parser(
         "compute", help="compute HKS and GHKS and write them to an .npz file",
@@ -202,6 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mesh", help="OBJ, OFF, PLY or STL file")
     p.add_argument("-o", "--output", required=True, help="the .npz file to write")
     _add_operator_options(p)
+    _add_input_options(p)
+    p.add_argument("--memory-limit", type=_memory_gib, default=None, metavar="GIB",
+                   help="refuse when the up-front memory estimate exceeds this many GiB "
+                        "(default: the memory available on this machine)")
     p.add_argument("--times", type=_parse_times, default=100,
                    help="number of time scales (Sun et al. rule on the Delta1 spectrum) or a "
                         "comma-separated list (default 100)")
@@ -244,12 +310,27 @@ def main(argv: list[str] | None = None) -> int:
             warnings.simplefilter("always", HodgeFallbackWarning)
             warnings.showwarning = lambda msg, *a, **k: _progress(f"warning: {msg}")
             return args.run(args)
-    except (ValueError, SolverError, OSError) as exc:
-        print(f"jghks: error: {exc}", file=sys.stderr)
-        return 2
+    except (ValueError, OSError) as exc:
+        print(f"jghks: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SolverError as exc:
+        print(f"jghks: solver error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INTERNAL
     except KeyboardInterrupt:
         print("jghks: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except MemoryError:
+        print("jghks: error: out of memory; lower k or the number of time scales",
+              file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception as exc:  # the last line of defence: one line, never a traceback
+        print(f"jghks: internal error: {type(exc).__name__}: {_one_line(exc)} (please report "
+              "this with the mesh)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

@@ -13,9 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import scipy
 
-from . import __version__, signatures as sig
+from . import __version__, resources, signatures as sig
 from .frames import face_geometry
-from .laplacians import resolve_hodge0
+from .laplacians import free_dofs, resolve_hodge0
 from .mesh import Mesh
 from .spectra import Spectrum, spectrum0, spectrum1
 
@@ -51,27 +51,44 @@ def compute_signatures(
     stiffness_star1: str = "whitney",
     chunk: int | None = 16384,
     progress: Callable[[str], None] | None = None,
+    memory_limit: float | None = None,
 ) -> dict[str, np.ndarray]:
     """Spectra of Delta0 and Delta1, HKS and GHKS (raw, normalized, per vertex) as numpy arrays.
 
     ``ts`` is a count (time scales by the Sun et al. rule on the Delta1 spectrum, shared by both
     signatures so they can be compared at the same t) or an explicit array. Computed in float64
     (x64 switched on for these calls only). Keys: see :data:`OUTPUT_KEYS`.
+
+    Every parameter is checked before any solve, with one ValueError each: k in
+    [1, degrees of freedom], time scales positive and finite, option values known, and the
+    memory estimate (:mod:`jghks.resources`) within ``memory_limit`` bytes (default: the memory
+    this machine has available; ``float('inf')`` skips the check).
+
+    Disconnected meshes: each component contributes its own zero modes (beta0 of Delta0, its
+    harmonic forms to Delta1); the count rule for ``ts`` uses the smallest *nonzero* Delta1
+    eigenvalue over all components, so the zero modes do not shift it. The signatures of small
+    components are then sampled at the time scales of the largest; to study one component, cut
+    the mesh first (:func:`jghks.largest_component`, ``--largest-component``).
     """
     say = progress or (lambda msg: None)
+    ts = _check_parameters(mesh, k, ts, bc0, bc1, hodge0, stiffness_star1, chunk)
+    n_times = ts if np.ndim(ts) == 0 else len(ts)
+    need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
+                                chunk=chunk, limit=memory_limit, name=mesh.name)
+    say(f"memory estimate {resources.gib(need)}")
     hodge0 = resolve_hodge0(mesh, hodge0)
-    k0 = min(k, mesh.n_verts)
+    k0 = k
     # Delta1 reuses Delta0 for its exact part when the boundary conditions pair up; it needs
     # k + beta0 pairs for that (the zero modes give no exact form).
     shared = stiffness_star1 == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
                                                              ("dirichlet", "relative"))
-    k0_solve = min(k0 + mesh.n_components, mesh.n_verts) if shared else k0
+    k0_solve = min(k0 + mesh.n_components, len(free_dofs(mesh, 0, bc0))) if shared else k0
     t = time.perf_counter()
     say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
     s0_full = spectrum0(mesh, k0_solve, bc=bc0, hodge0=hodge0)
     s0 = Spectrum(s0_full.evals[:k0], s0_full.evecs[:, :k0], 0, s0_full.info)
     t0 = time.perf_counter() - t
-    k1 = min(k, mesh.n_edges)
+    k1 = k
     say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
     t = time.perf_counter()
     s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1,
@@ -105,6 +122,9 @@ def compute_signatures(
             "verts": mesh.verts,
             "faces": mesh.faces,
             "areas": mesh.areas,
+            "vertex_map": (np.arange(mesh.n_verts) if mesh.vertex_map is None
+                           else mesh.vertex_map),
+            "face_map": np.arange(mesh.n_faces) if mesh.face_map is None else mesh.face_map,
         }
         for name in GHKS_INVARIANTS:
             out[f"ghks_{name}"] = getattr(inv, name)
@@ -122,7 +142,8 @@ def compute_signatures(
         "python": platform.python_version(),
         "mesh": {"name": mesh.name, "sha256": mesh_hash(mesh), "n_verts": mesh.n_verts,
                  "n_faces": mesh.n_faces, "genus": mesh.genus, "betti1": mesh.betti1,
-                 "boundary_loops": mesh.n_boundary_loops},
+                 "boundary_loops": mesh.n_boundary_loops, "components": mesh.n_components,
+                 "repairs": list(mesh.repairs)},
         "parameters": {"k": k, "k0": k0, "k1": k1, "bc0": bc0, "bc1": bc1,
                        "hodge0": hodge0, "stiffness_star1": stiffness_star1,
                        "n_times": int(len(out["ts"]))},
@@ -132,6 +153,49 @@ def compute_signatures(
     }
     out["metadata"] = np.array(json.dumps(meta, default=str))
     return out
+
+
+_OPTIONS = {
+    "bc0": ("neumann", "dirichlet"),
+    "bc1": ("absolute", "relative"),
+    "hodge0": ("auto", "dec", "mixed", "barycentric"),
+    "stiffness_star1": ("whitney", "dec"),
+}
+
+
+def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, stiffness_star1, chunk):
+    """One clear ValueError per bad parameter, before anything is solved; returns ts checked
+    (an int count or a sorted float64 array)."""
+    for opt, value in (("bc0", bc0), ("bc1", bc1), ("hodge0", hodge0),
+                       ("stiffness_star1", stiffness_star1)):
+        if value not in _OPTIONS[opt]:
+            raise ValueError(f"{opt} must be one of {list(_OPTIONS[opt])}, got {value!r}")
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"k must be a whole number >= 1, got {k!r}")
+    n0 = len(free_dofs(mesh, 0, bc0))
+    n1 = len(free_dofs(mesh, 1, bc1))
+    if k > min(n0, n1):
+        which = "Delta0" if n0 <= n1 else "Delta1"
+        raise ValueError(
+            f"k={k} exceeds the {min(n0, n1)} degrees of freedom of {which} on {mesh.name} "
+            f"({n0} for Delta0 with bc0={bc0!r}, {n1} for Delta1 with bc1={bc1!r}); use "
+            f"k <= {min(n0, n1)}."
+        )
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer))
+                              or chunk < 1):
+        raise ValueError(f"chunk must be None or a whole number >= 1, got {chunk!r}")
+    if np.ndim(ts) == 0:
+        if isinstance(ts, bool) or not isinstance(ts, (int, np.integer)) or ts < 1:
+            raise ValueError(f"ts must be a count >= 1 or an array of time scales, got {ts!r}")
+        return int(ts)
+    arr = np.asarray(ts, dtype=np.float64)
+    if arr.ndim != 1 or len(arr) == 0:
+        raise ValueError(f"ts must be a non-empty 1-D array of time scales, got shape {arr.shape}")
+    bad = ~np.isfinite(arr) | (arr <= 0)
+    if bad.any():
+        raise ValueError(f"time scales must be positive and finite; {bad.sum()} are not "
+                         f"(first: {arr[bad][:3].tolist()})")
+    return np.sort(arr)
 
 
 #: What :func:`compute_signatures` returns (and ``jghks compute`` writes), with shapes.
@@ -149,5 +213,7 @@ OUTPUT_KEYS = {
     "ghks_<inv>_vertex": "(t, v) normalized invariant, area-weighted average of incident faces",
     "ghks_integrated_trace": "(t,) int tr K1(t) (-> beta1 for large t)",
     "verts": "(v, 3)", "faces": "(f, 3)", "areas": "(f,)",
+    "vertex_map": "(v,) index of the input file's vertex each vertex came from (repairs)",
+    "face_map": "(f,) index of the input triangle each face came from (repairs)",
     "metadata": "JSON string: parameters, stars used, library versions, mesh SHA-256, timings",
 }

@@ -1,0 +1,106 @@
+"""Memory: an up-front estimate of what :func:`jghks.compute_signatures` needs, and what the
+machine has, so that a too-large request is refused with numbers instead of being killed.
+
+The estimate is deliberately on the high side (a refusal can be overridden with
+``memory_limit=``; an out-of-memory kill cannot be caught):
+
+- sparse factors: fill of a nested-dissection / COLAMD factor of a surface mesh grows like
+  n log2 n; measured (L + U) nonzeros were 4.6 to 8.1 n log2 n on 0.8k-35k unknowns (spot, bob),
+  taken as 12 n log2 n at 16 bytes each (value and index), for the Delta0 pencil, the co-exact
+  pencil, the grounded cotan matrix and the inertia-count factorizations alive beside them;
+- dense solves (n <= 1500): the two dense matrices and LAPACK's workspace, 4 n^2 doubles;
+- Lanczos: up to three bases of ncv = 2 (k + margin) + 1 vectors per attempt, times the
+  retry factor 3, plus the eigenvectors kept;
+- signatures: every (t, f) and (t, v) output array in float64, the Whitney vectors, and the
+  chunked kernel's (t, chunk * 4) blocks.
+
+Everything is multiplied by 1.5 for temporaries.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+DENSE_MAX = 1500  # the dense-solve threshold of jghks.spectra
+SAFETY = 1.5
+
+
+def _factor_bytes(n: int) -> float:
+    return 12.0 * n * max(math.log2(max(n, 2)), 1.0) * 16.0
+
+
+def _solve_bytes(n: int, k: int) -> float:
+    if n <= DENSE_MAX:
+        return 4.0 * n * n * 8.0
+    margin = max(8, k // 5)
+    ncv = 2 * (k + margin) + 1
+    return 2 * _factor_bytes(n) + 3.0 * n * ncv * 8.0 + n * (k + margin) * 8.0
+
+
+def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int,
+                   chunk: int | None = 16384) -> float:
+    """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak."""
+    spectra = _solve_bytes(n_verts, k) + _solve_bytes(n_edges, k) + _factor_bytes(n_verts)
+    per_face_outputs = 8 * n_times * n_faces * 8.0  # 4 invariants, raw and normalized
+    per_vertex_outputs = 6 * n_times * n_verts * 8.0  # hks, hks_scaled, 4 per-vertex averages
+    vectors = k * n_faces * 2 * 8.0
+    block = n_times * min(chunk or n_faces, n_faces) * 4 * 8.0 * 3
+    kernels = per_face_outputs + per_vertex_outputs + vectors + block
+    return SAFETY * (spectra + kernels + n_edges * k * 8.0)
+
+
+def available_bytes() -> int | None:
+    """Memory this process may still use: MemAvailable from /proc/meminfo, capped by a cgroup
+    (container) limit when there is one; None where neither can be read."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            avail = None
+    for limit_file, used_file in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+                                  ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                                   "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+        try:
+            with open(limit_file) as fh:
+                text = fh.read().strip()
+            if text == "max":
+                continue
+            limit = int(text)
+            with open(used_file) as fh:
+                used = int(fh.read().strip())
+            if limit < 1 << 60:  # cgroup v1 writes a huge number for "no limit"
+                room = max(limit - used, 0)
+                avail = room if avail is None else min(avail, room)
+        except (OSError, ValueError):
+            continue
+    return avail
+
+
+def gib(x: float) -> str:
+    return f"{x / 2**30:.2f} GiB"
+
+
+def check_fits(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int, *,
+               chunk: int | None = 16384, limit: float | None = None, name: str = "mesh") -> float:
+    """Refuse (ValueError, with the estimate and the memory available) when the computation
+    would not fit; return the estimate otherwise. ``limit`` (bytes) overrides the machine's
+    available memory; ``limit=float('inf')`` disables the check."""
+    need = estimate_bytes(n_verts, n_edges, n_faces, k, n_times, chunk)
+    have = available_bytes() if limit is None else limit
+    if have is not None and need > have:
+        raise ValueError(
+            f"{name}: k={k} with {n_times} time scales on {n_verts} vertices / {n_faces} faces "
+            f"needs about {gib(need)} but {gib(have)} is available; lower k or the number of "
+            "time scales, or simplify the mesh (memory_limit= / --memory-limit overrides)."
+        )
+    return need

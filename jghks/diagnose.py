@@ -122,14 +122,16 @@ class MeshReport:
         return "\n".join(lines)
 
 
-def _boundary_loop_count(edges: np.ndarray, boundary: np.ndarray, n: int) -> int:
-    """Components of the graph of boundary edges: the loops, on a manifold mesh."""
+def _boundary_loops(edges: np.ndarray, boundary: np.ndarray, n: int) -> np.ndarray:
+    """One vertex per boundary loop: the components of the graph of boundary edges (the loops,
+    on a manifold mesh; independent of the orientation, unlike Mesh.boundary_loops)."""
     b = edges[boundary]
     if len(b) == 0:
-        return 0
+        return np.zeros(0, np.int64)
     g = sp.coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
     _, label = csgraph.connected_components(g, directed=False)
-    return len(np.unique(label[b[:, 0]]))
+    _, first = np.unique(label[b[:, 0]], return_index=True)
+    return b[first, 0]
 
 
 def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
@@ -194,14 +196,20 @@ def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
         rep.orientable = m._orientable
         rep.components = m.n_components
         manifold = rep.non_manifold_edges == 0 and rep.non_manifold_vertices == 0
-        loops = _boundary_loop_count(m.edges, counts == 1, len(ids))
+        loop_verts = _boundary_loops(m.edges, counts == 1, len(ids))
         chi = len(ids) - len(m.edges) + len(fc)
         rep.euler_characteristic = chi
         if manifold:
-            rep.boundary_loops = loops
+            rep.boundary_loops = len(loop_verts)
         if manifold and rep.orientable:
-            rep.genus = m.genus
-            rep.betti1 = m.betti1
+            # per component: chi_c = 2 - 2 g_c - b_c, beta1_c = 2 g_c + max(b_c - 1, 0)
+            comp, nc = m.vertex_components, m.n_components
+            chi_c = (np.bincount(comp, minlength=nc) - np.bincount(comp[m.edges[:, 0]], minlength=nc)
+                     + np.bincount(comp[m.faces[:, 0]], minlength=nc))
+            b_c = np.bincount(comp[loop_verts], minlength=nc)
+            g_c = (2 - b_c - chi_c) // 2
+            rep.genus = int(g_c.sum())
+            rep.betti1 = int(np.sum(2 * g_c + np.maximum(b_c - 1, 0)))
         # geometry on the faces with an area
         fg = fv[good & ~thin]
         if len(fg):

@@ -76,6 +76,8 @@ def compute_signatures(
     need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
                                 chunk=chunk, limit=memory_limit, name=mesh.name)
     say(f"memory estimate {resources.gib(need)}")
+    if np.ndim(ts) == 0 and bc1 == "absolute" and k <= mesh.betti1:
+        raise ValueError(_all_zero_message(mesh, k))  # known from the topology: do not solve
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0 = k
     # Delta1 reuses Delta0 for its exact part when the boundary conditions pair up; it needs
@@ -97,10 +99,7 @@ def compute_signatures(
     say(f"signatures: kernels on {mesh.n_faces} faces")
     t = time.perf_counter()
     if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
-        raise ValueError(
-            f"all {k1} Delta1 eigenvalues are zero (k <= beta1 = {mesh.betti1}): the time-scale "
-            "rule needs a nonzero one; raise k or give explicit time scales."
-        )
+        raise ValueError(_all_zero_message(mesh, k1))
     with _x64():
         ev1 = jnp.asarray(s1.evals)
         times = sig.time_scales(ev1, int(ts)) if np.ndim(ts) == 0 else jnp.asarray(ts, float)
@@ -153,6 +152,14 @@ def compute_signatures(
     }
     out["metadata"] = np.array(json.dumps(meta, default=str))
     return out
+
+
+def _all_zero_message(mesh: Mesh, k: int) -> str:
+    hint = (f"; or keep one of the {mesh.n_components} components (largest_component(), "
+            "--largest-component)" if mesh.n_components > 1 else "")
+    return (f"all {k} Delta1 eigenvalues are zero (k <= beta1 = {mesh.betti1}): the time-scale "
+            f"rule needs a nonzero one; raise k above {mesh.betti1} or give explicit time "
+            f"scales{hint}.")
 
 
 _OPTIONS = {

@@ -135,11 +135,15 @@ def _canonical_signs(X: np.ndarray) -> np.ndarray:
 
 
 def _clean(
-    evals: np.ndarray, evecs: np.ndarray, M: sp.spmatrix, info: dict
+    evals: np.ndarray, evecs: np.ndarray, M: sp.spmatrix, info: dict, K: sp.spmatrix | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     order = np.argsort(evals, kind="stable")
     evals, evecs = evals[order], evecs[:, order]
-    top = max(float(np.abs(evals).max()), np.finfo(float).tiny)
+    # Round-off is judged against the largest computed eigenvalue and, when K is given, the
+    # pencil's own scale: when every computed eigenvalue is a zero mode (k <= the kernel
+    # dimension, e.g. many components), the largest one is itself round-off.
+    ref = _scale(K, M) * K.shape[0] if K is not None else 0.0
+    top = max(float(np.abs(evals).max()), ref, np.finfo(float).tiny)
     if np.any(~np.isfinite(evals)) or np.any(~np.isfinite(evecs)):
         raise SolverError("the eigensolver returned NaN or infinite values.")
     if evals[0] < -ZERO_RTOL * top:
@@ -234,7 +238,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
             )
         evals, evecs = _dense(K, M, k)
         info["count_check"] = "not needed (dense)"
-        return _clean(evals, evecs, M, info)
+        return _clean(evals, evecs, M, info, K)
     if solver not in ("shift-invert", "scipy"):
         raise ValueError(
             f"solver must be 'auto', 'shift-invert', 'dense' or 'scipy', got {solver!r}"
@@ -249,7 +253,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
                                       maxiter=maxiter)
         except (spla.ArpackNoConvergence, RuntimeError) as exc:
             raise SolverError(f"scipy eigsh failed: {exc}") from exc
-        return _clean(evals, evecs, M, info)
+        return _clean(evals, evecs, M, info, K)
     solve = _factor_shifted(K, M, sigma, factorization, info)
     return shift_invert(
         K, M, k, sigma, solve, margin=margin, tol=tol, maxiter=maxiter, info=info,
@@ -336,7 +340,7 @@ def shift_invert(
                     "mesh."
                 ) from exc
         info["driver"] = used
-        evals, evecs = _clean(evals, evecs, M, info)
+        evals, evecs = _clean(evals, evecs, M, info, K)
         if count is None:
             info["count_check"] = "skipped"
             return evals[:k], evecs[:, :k]
@@ -502,5 +506,5 @@ def _dense_coexact(prob, kc, info):
     Q = scipy.linalg.null_space(prob.B.T.toarray())
     ev, Y = scipy.linalg.eigh(Q.T @ S @ Q, Q.T @ M @ Q)
     X = Q @ Y
-    ev, X = _clean(ev, X, prob.M, info)
+    ev, X = _clean(ev, X, prob.M, info, prob.S)
     return ev[:kc], X[:, :kc]

@@ -1,0 +1,525 @@
+"""Robustness (issue 7): diagnosis, repair on request, disconnected meshes, parameter errors,
+exit codes. The bad-input zoo is built in code; the real defective meshes are in
+../shared/meshes/defects (skipped when absent)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+
+import jghks
+from jghks import cli, resources
+from jghks.shapes import icosphere, square
+from helpers import DATA, shared_dir
+
+SPHERE = str(DATA / "sphere.obj")
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "jghks", *args], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+def repaired(verts, faces, name="zoo"):
+    lines = []
+    mesh = jghks.repair_arrays(verts, faces, name, report=lines.append)
+    return mesh, lines
+
+
+def write_obj(path, verts, faces=(), polys=()):
+    text = "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n"
+                   for x, y, z in np.asarray(verts, float))
+    text += "".join("f " + " ".join(str(i + 1) for i in face) + "\n"
+                    for face in list(faces) + list(polys))
+    path.write_text(text)
+    return path
+
+
+# ---------------------------------------------------------------------------- zoo builders
+def octahedron():
+    verts = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    faces = []
+    for sx, sy, sz in itertools.product((1, -1), repeat=3):
+        f = [0 if sx > 0 else 1, 2 if sy > 0 else 3, 4 if sz > 0 else 5]
+        faces.append(f if sx * sy * sz > 0 else f[::-1])
+    return verts, np.array(faces)
+
+
+def moebius(n=12, w=0.3):
+    u = 2 * np.pi * np.arange(n) / n
+
+    def p(s):
+        r = 1 + s * w * np.cos(u / 2)
+        return np.stack([r * np.cos(u), r * np.sin(u), s * w * np.sin(u / 2)], axis=1)
+
+    verts = np.concatenate([p(-1.0), p(1.0)])
+    b, t = np.arange(n), n + np.arange(n)
+    faces = []
+    for i in range(n):
+        bn, tn = (b[i + 1], t[i + 1]) if i < n - 1 else (t[0], b[0])
+        faces += [[b[i], bn, tn], [b[i], tn, t[i]]]
+    return verts, np.array(faces)
+
+
+def closed_cone(n=10, sign=1.0):
+    """A closed cone: apex 0 at the origin, a ring of n at z = sign, the base centre last."""
+    u = 2 * np.pi * np.arange(n) / n
+    ring = np.stack([np.cos(u), np.sin(u), np.full(n, sign)], axis=1)
+    verts = np.concatenate([[[0.0, 0, 0]], ring, [[0, 0, sign]]])
+    r = 1 + np.arange(n)
+    rn = 1 + (np.arange(n) + 1) % n
+    side = np.stack([np.zeros(n, int), rn, r], 1)
+    base = np.stack([np.full(n, n + 1), r, rn], 1)
+    faces = np.concatenate([side, base])
+    return verts, faces if sign > 0 else faces[:, ::-1]
+
+
+def double_cone(n=10):
+    """Two closed cones glued at their apex: one pinched vertex, two fans."""
+    v1, f1 = closed_cone(n, 1.0)
+    v2, f2 = closed_cone(n, -1.0)
+    f2 = np.where(f2 == 0, 0, f2 + len(v1) - 1)  # the second apex is vertex 0 too
+    return np.concatenate([v1, v2[1:]]), np.concatenate([f1, f2])
+
+
+def sphere_pair(r1=1.0, r2=2.0, s1=1, s2=1):
+    a, b = icosphere(s1, radius=r1), icosphere(s2, radius=r2)
+    verts = np.concatenate([a.verts, b.verts + [3 * (r1 + r2), 0, 0]])
+    return jghks.Mesh.from_arrays(verts, np.concatenate([a.faces, b.faces + a.n_verts]),
+                                  name="two-spheres"), a, b
+
+
+# ---------------------------------------------------------------------------- first principles
+def betti1_from_ranks(mesh: jghks.Mesh) -> int:
+    """beta1 = e - rank d0 - rank d1 (absolute homology), with the ranks from the graphs:
+    rank d0 = v - (components of the edge graph); rank d1 = f - (components of the face
+    adjacency graph with no boundary edge), each such closed orientable piece carrying the one
+    2-cycle in ker d1^T. Neither uses the Euler characteristic or the boundary-loop count."""
+    n = mesh.n_verts
+    e = mesh.edges
+    g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    n_comp = csgraph.connected_components(g, directed=False)[0]
+    fe = mesh.face_edges
+    rows = np.repeat(np.arange(mesh.n_faces), 3)
+    inc = sp.coo_matrix((np.ones(rows.size), (rows, fe.ravel())),
+                        shape=(mesh.n_faces, mesh.n_edges)).tocsr()
+    adj = inc @ inc.T
+    n_fc, label = csgraph.connected_components(adj, directed=False)
+    per_edge = np.asarray(inc.sum(axis=0)).ravel()
+    open_pieces = np.unique(label[inc[:, per_edge == 1].nonzero()[0]])
+    closed = n_fc - len(open_pieces)
+    return mesh.n_edges - (n - n_comp) - (mesh.n_faces - closed)
+
+
+# ============================================================================ the zoo
+def test_empty_file(tmp_path):
+    p = tmp_path / "empty.obj"
+    p.write_text("")
+    with pytest.raises(ValueError, match="empty.obj"):
+        jghks.load_mesh(p)
+    with pytest.raises(ValueError, match="empty.obj"):
+        jghks.load_mesh(p, repair=True)
+    res = run_cli("check", str(p))
+    assert res.returncode == 2 and "Traceback" not in res.stderr + res.stdout
+    assert "no faces" in res.stdout and "not repairable" in res.stdout
+
+
+def test_only_vertices(tmp_path):
+    p = write_obj(tmp_path / "points.obj", np.eye(3))
+    with pytest.raises(ValueError, match=r"no triangles|no faces"):
+        jghks.load_mesh(p)
+    rep = jghks.check_mesh(p)
+    assert not rep.ok and rep.n_faces == 0 and "no faces" in rep.problems
+    assert rep.repairable is False and "no faces" in str(rep)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_coordinates(value):
+    v, f = octahedron()
+    v[2, 1] = value
+    rep = jghks.check_mesh((v, f))
+    assert rep.nonfinite_vertices == 1 and not rep.ok
+    assert rep.repairable is False and "NaN or infinite" in rep.repair_refusal
+    with pytest.raises(ValueError, match=r"(?i)\b1\b.*(nan|infinite)"):
+        jghks.Mesh.from_arrays(v, f)
+    with pytest.raises(ValueError, match=r"(?i)nan or infinite"):
+        jghks.repair_arrays(v, f)
+
+
+def test_non_finite_in_a_file_is_one_line(tmp_path):
+    v, f = octahedron()
+    p = tmp_path / "nan.obj"
+    write_obj(p, v, f)
+    p.write_text(p.read_text().replace("v 1.0 0.0 0.0", "v nan 0.0 0.0"))
+    for args in (["check", str(p)], ["compute", str(p), "-o", str(tmp_path / "o.npz"),
+                                     "--repair"]):
+        res = run_cli(*args)
+        assert res.returncode == 2, res.stderr
+        assert "Traceback" not in res.stderr
+        assert re.search(r"(?i)nan|infinite|could not be read", res.stderr + res.stdout)
+    assert not (tmp_path / "o.npz").exists()
+
+
+def test_moebius_refused_with_and_without_repair():
+    v, f = moebius()
+    with pytest.raises(ValueError, match="non-orientable"):
+        jghks.Mesh.from_arrays(v, f)
+    with pytest.raises(ValueError, match="non-orientable"):
+        jghks.repair_arrays(v, f)
+    rep = jghks.check_mesh((v, f))
+    assert rep.orientable is False and rep.genus is None and rep.betti1 is None
+    assert rep.repairable is False and "non-orientable surface" in rep.problems
+
+
+def test_moebius_on_the_command_line(tmp_path):
+    v, f = moebius()
+    p = write_obj(tmp_path / "moebius.obj", v, f)
+    res = run_cli("check", str(p), "--repair")
+    assert res.returncode == 2 and "not repairable" in res.stdout
+    res = run_cli("compute", str(p), "--repair", "-o", str(tmp_path / "m.npz"))
+    assert res.returncode == 2 and "non-orientable" in res.stderr
+    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
+
+
+def test_pinched_double_cone():
+    v, f = double_cone(10)
+    with pytest.raises(ValueError, match=r"(?i)\b1\b.*non-manifold vert"):
+        jghks.Mesh.from_arrays(v, f)
+    rep = jghks.check_mesh((v, f))
+    assert rep.non_manifold_vertices == 1 and rep.repairable
+    m, lines = repaired(v, f)
+    # each cone is a closed disk-capped cone: a sphere; the apex becomes two vertices
+    assert (m.n_verts, m.n_components, m.genus, m.betti1, m.n_boundary_loops) == (
+        len(v) + 1, 2, 0, 0, 0)
+    assert any("split 1 non-manifold vertices into 2" in ln for ln in lines)
+    assert m.vertex_map.tolist().count(0) == 2  # both apex copies map back to vertex 0
+    np.testing.assert_array_equal(m.verts, v[m.vertex_map])
+    s0 = jghks.spectrum0(m, 6)
+    assert s0.n_zero() == 2  # one constant per component
+
+
+def test_non_manifold_edge_fin_is_detached():
+    """An octahedron with a third face (a fin) on one of its edges."""
+    v, f = octahedron()
+    a, b = f[0][0], f[0][1]
+    v = np.concatenate([v, [[2.0, 2.0, 2.0]]])
+    f = np.concatenate([f, [[a, b, 6]]])
+    with pytest.raises(ValueError, match=r"(?i)\b1\b.*non-manifold edge"):
+        jghks.Mesh.from_arrays(v, f)
+    m, lines = repaired(v, f)
+    # the octahedron's two faces stay joined (through their other edges); the fin becomes a
+    # triangle of its own: a closed sphere and a disk
+    assert m.n_components == 2 and m.n_boundary_loops == 1 and m.betti1 == 0
+    assert m.n_verts == 7 + 2 and m.n_faces == 9
+    assert any("cut 1 non-manifold edges" in ln for ln in lines)
+    assert betti1_from_ranks(m) == m.betti1
+
+
+def test_three_faces_on_one_edge_only():
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1]])
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    m, _ = repaired(v, f)
+    assert (m.n_components, m.n_faces, m.n_verts, m.n_boundary_loops) == (3, 3, 9, 3)
+
+
+def test_zero_area_face_dropped():
+    sq = square(4)
+    v, f = np.asarray(sq.verts), np.asarray(sq.faces)
+    f2 = np.concatenate([f, [[0, 2, 1]]])  # vertices 0, 1, 2 lie on the bottom edge
+    with pytest.raises(ValueError, match=r"(?i)\b1\b.*zero area"):
+        jghks.Mesh.from_arrays(v, f2)
+    assert jghks.check_mesh((v, f2)).zero_area_faces == 1
+    m, lines = repaired(v, f2)
+    assert any("dropped 1 zero-area faces" in ln for ln in lines)
+    np.testing.assert_array_equal(m.faces, f)  # exactly the square again
+    np.testing.assert_array_equal(m.face_map, np.arange(len(f)))
+
+
+def test_duplicated_vertex_merged():
+    v, f = octahedron()
+    v2 = np.concatenate([v, v[:1]])  # vertex 6 duplicates vertex 0
+    f2 = f.copy()
+    f2[:2][f2[:2] == 0] = 6  # two of the faces at vertex 0 use the copy: a slit
+    plain = jghks.Mesh.from_arrays(v2, f2)  # accepted as it is: a sphere with a slit
+    assert plain.n_boundary_loops == 1
+    rep = jghks.check_mesh((v2, f2))
+    assert rep.duplicate_vertices == 1 and rep.ok
+    with pytest.warns(jghks.RepairWarning, match="merged 1 duplicate"):
+        m = jghks.repair_arrays(v2, f2, "dup")
+    assert m.is_closed and m.n_verts == 6 and m.genus == 0
+    np.testing.assert_array_equal(m.faces, f)
+    np.testing.assert_array_equal(m.vertex_map, np.arange(6))
+
+
+def test_quad_mesh(tmp_path):
+    corners = np.array(list(itertools.product((0, 1), repeat=3)), float)
+    quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    p = write_obj(tmp_path / "cube.obj", corners, polys=quads)
+    rep = jghks.check_mesh(p)
+    assert rep.n_polygons == 6 and rep.n_faces == 12 and rep.ok
+    assert "6 polygons in the file" in str(rep)
+    m = jghks.load_mesh(p, repair=True, report=lambda s: None)
+    assert m.is_closed and m.genus == 0 and m.n_faces == 12
+    assert any("triangulated 6 polygons" in r for r in m.repairs)
+
+
+def test_millimetres_and_kilometres_scaling_law():
+    base = icosphere(2)
+    v = np.asarray(base.verts) * [1.0, 0.8, 0.6]  # an ellipsoid: no symmetric degeneracy
+    mm = jghks.Mesh.from_arrays(v * 150.0, base.faces, name="mm")
+    km = jghks.Mesh.from_arrays(v * 150.0e-6, base.faces, name="km")
+    a = jghks.compute_signatures(mm, k=30, ts=8)
+    b = jghks.compute_signatures(km, k=30, ts=8)
+    s2 = 1e-12  # (km / mm)^2
+    np.testing.assert_allclose(b["evals1"] * s2, a["evals1"], rtol=1e-7)
+    np.testing.assert_allclose(b["evals0"][1:] * s2, a["evals0"][1:], rtol=1e-7)
+    np.testing.assert_allclose(b["ts"], a["ts"] * s2, rtol=1e-7)
+    for key in ("hks_scaled", "ghks_trace_normalized", "ghks_det_vertex"):
+        scale = s2 ** 2 if "det" in key else s2  # per-area densities; det is a product of two
+        np.testing.assert_allclose(b[key] * scale, a[key], rtol=1e-6,
+                                   atol=1e-9 * np.abs(a[key]).max())
+    np.testing.assert_allclose(b["ghks_integrated_trace"], a["ghks_integrated_trace"], rtol=1e-7)
+
+
+def test_two_disjoint_spheres():
+    m, a, b = sphere_pair(1.0, 2.0)
+    assert m.n_components == 2
+    k = m.n_verts  # every Delta0 pair: the HKS is exact, no truncation effect
+    res = jghks.compute_signatures(m, k=k, ts=10)
+    ra = jghks.compute_signatures(a, k=a.n_verts, ts=res["ts"])
+    rb = jghks.compute_signatures(b, k=b.n_verts, ts=res["ts"])
+    # the spectrum of a union is the union of the spectra
+    np.testing.assert_allclose(
+        res["evals0"], np.sort(np.concatenate([ra["evals0"], rb["evals0"]])), atol=1e-9)
+    assert np.sum(res["evals0"] < 1e-9) == 2
+    assert res["evals1"].min() > 0.1  # two spheres: no harmonic 1-forms
+    # time scales: from the smallest nonzero Delta1 eigenvalue of either component
+    lam = res["evals1"]
+    np.testing.assert_allclose(res["ts"][-1], 4 * np.log(10) / lam[lam > 1e-9].min(), rtol=1e-12)
+    np.testing.assert_allclose(res["ts"][0], 4 * np.log(10) / lam.max(), rtol=1e-12)
+    # the HKS on each component is that component's own HKS
+    np.testing.assert_allclose(res["hks"][:, : a.n_verts], ra["hks"], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(res["hks"][:, a.n_verts:], rb["hks"], rtol=1e-8, atol=1e-12)
+    for key in res:
+        if key != "metadata":
+            assert np.all(np.isfinite(res[key])), key
+
+
+def test_largest_component():
+    m, a, b = sphere_pair(1.0, 2.0)
+    with pytest.warns(jghks.RepairWarning, match="kept the largest of 2 components"):
+        big = jghks.largest_component(m)
+    assert big.n_verts == b.n_verts and big.n_components == 1
+    np.testing.assert_array_equal(big.vertex_map, np.arange(a.n_verts, m.n_verts))
+    np.testing.assert_allclose(big.verts, m.verts[big.vertex_map])
+
+
+# ============================================================================ parameters
+@pytest.fixture(scope="module")
+def small():
+    return jghks.load_mesh(DATA / "cube_no_bottom.obj")
+
+
+@pytest.mark.parametrize("kw, pattern", [
+    ({"k": 0}, r"k must be a whole number >= 1"),
+    ({"k": -3}, r"k must be a whole number >= 1"),
+    ({"k": 2.5}, r"k must be a whole number >= 1"),
+    ({"k": True}, r"k must be a whole number >= 1"),
+    ({"k": 26}, r"k=26 exceeds the 25 degrees of freedom of Delta0"),
+    # 25 vertices, 8 of them on the boundary loop of the missing bottom: 17 interior
+    ({"k": 20, "bc0": "dirichlet"}, r"exceeds the 17 degrees of freedom of Delta0"),
+    ({"ts": 0}, r"ts must be a count >= 1"),
+    ({"ts": np.array([1.0, 0.0])}, r"positive and finite; 1 are not"),
+    ({"ts": np.array([1.0, np.nan, np.inf])}, r"positive and finite; 2 are not"),
+    ({"ts": np.array([-1.0])}, r"positive and finite"),
+    ({"ts": np.array([])}, r"non-empty 1-D"),
+    ({"bc0": "robin"}, r"bc0 must be one of \['neumann', 'dirichlet'\], got 'robin'"),
+    ({"bc1": "abs"}, r"bc1 must be one of"),
+    ({"hodge0": "whitney"}, r"hodge0 must be one of"),
+    ({"stiffness_star1": "cotan"}, r"stiffness_star1 must be one of"),
+    ({"chunk": 0}, r"chunk must be None or a whole number"),
+    ({"memory_limit": 1000.0}, r"needs about .* GiB but .* GiB is available"),
+])
+def test_parameter_errors(small, kw, pattern, monkeypatch):
+    called = []
+    monkeypatch.setattr(jghks.pipeline, "spectrum0", lambda *a, **k: called.append(1))
+    args = {"k": 5, "ts": 4, **kw}
+    with pytest.raises(ValueError, match=pattern):
+        jghks.compute_signatures(small, **args)
+    assert not called  # refused before any solve
+
+
+def test_k_at_most_beta1_refused_before_solving(monkeypatch):
+    m = jghks.load_mesh(DATA / "torus.obj")
+    monkeypatch.setattr(jghks.pipeline, "spectrum0", lambda *a, **k: pytest.fail("solved"))
+    with pytest.raises(ValueError, match=r"all 2 Delta1 eigenvalues are zero.*beta1 = 2"):
+        jghks.compute_signatures(m, k=2, ts=5)
+
+
+def test_memory_estimate_grows_and_uses_the_machine(monkeypatch):
+    small_need = resources.estimate_bytes(1000, 3000, 2000, 50, 100)
+    big_need = resources.estimate_bytes(1_000_000, 3_000_000, 2_000_000, 500, 100)
+    assert 0 < small_need < big_need and big_need > 50 * 2**30
+    have = resources.available_bytes()
+    assert have is None or have > 0
+    monkeypatch.setattr(resources, "available_bytes", lambda: 10 * 2**20)
+    with pytest.raises(ValueError, match=r"needs about .* but 0.01 GiB is available"):
+        resources.check_fits(100_000, 300_000, 200_000, 100, 100)
+    assert resources.check_fits(100, 300, 200, 10, 10, limit=float("inf")) > 0
+
+
+# ============================================================================ command line
+def test_cli_memory_limit_is_one_line(tmp_path):
+    res = run_cli("compute", SPHERE, "-o", str(tmp_path / "s.npz"), "--memory-limit", "0.0001")
+    assert res.returncode == 2 and "needs about" in res.stderr and "--memory-limit" in res.stderr
+    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("exc, code, text", [
+    (jghks.SolverError("ARPACK skipped eigenvalues"), 3, "solver error: ARPACK skipped"),
+    (RuntimeError("boom\nsecond line"), 3, "internal error: RuntimeError: boom second line"),
+    (KeyboardInterrupt(), 130, "interrupted"),
+    (ValueError("bad mesh"), 2, "error: bad mesh"),
+])
+def test_exit_codes(tmp_path, monkeypatch, capsys, exc, code, text):
+    def fail(*a, **k):
+        raise exc
+
+    monkeypatch.setattr(cli, "compute_signatures", fail)
+    out = tmp_path / "o.npz"
+    assert cli.main(["compute", SPHERE, "-o", str(out), "-k", "5"]) == code
+    err = capsys.readouterr().err
+    assert text in err and "Traceback" not in err
+    assert len([ln for ln in err.splitlines() if not ln.startswith("[jghks]")]) == 1
+    assert not out.exists()
+
+
+def test_check_exit_codes(tmp_path):
+    v, f = double_cone(8)
+    cone = write_obj(tmp_path / "cone.obj", v, f)
+    assert run_cli("check", SPHERE).returncode == 0
+    res = run_cli("check", str(cone))
+    assert res.returncode == 1 and "usable with --repair" in res.stdout
+    assert "split 1 non-manifold vertices" in res.stdout
+    assert run_cli("check", str(cone), "--repair").returncode == 0
+    assert run_cli("check", str(tmp_path / "missing.obj")).returncode == 2
+
+
+def test_compute_repair_writes_the_vertex_map(tmp_path):
+    v, f = octahedron()
+    # a duplicate of vertex 0 used by two faces, and an unreferenced vertex in front
+    v2 = np.concatenate([[[9.0, 9, 9]], v, v[:1]])
+    f2 = f + 1
+    f2[:2][f2[:2] == 1] = 7
+    src = write_obj(tmp_path / "messy.obj", v2, f2)
+    npz = tmp_path / "messy.npz"
+    res = run_cli("compute", str(src), "--repair", "-o", str(npz), "-k", "5", "--times", "3")
+    assert res.returncode == 0, res.stderr
+    assert "merged 1 duplicate vertices" in res.stderr
+    assert "dropped 1 unreferenced vertices" in res.stderr
+    with np.load(npz) as data:
+        vm, fm = data["vertex_map"], data["face_map"]
+        np.testing.assert_array_equal(data["verts"], v2[vm])
+        np.testing.assert_array_equal(np.sort(vm), np.arange(1, 7))
+        np.testing.assert_array_equal(fm, np.arange(8))
+        # every output face is an input face with the input's own vertex indices
+        np.testing.assert_array_equal(np.sort(vm[data["faces"]], axis=1),
+                                      np.sort(np.where(f2 == 7, 1, f2)[fm], axis=1))
+        meta = json.loads(str(data["metadata"]))
+        assert len(meta["mesh"]["repairs"]) == 2
+
+
+def test_strict_load_is_silent_and_repair_of_a_good_mesh_changes_nothing():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = jghks.load_mesh(SPHERE, repair=True)
+    plain = jghks.load_mesh(SPHERE)
+    assert m.repairs == ()
+    np.testing.assert_array_equal(m.faces, plain.faces)
+    np.testing.assert_array_equal(m.vertex_map, np.arange(plain.n_verts))
+
+
+def test_reorientation_is_reported_and_minimal():
+    m0 = icosphere(1)
+    f = np.asarray(m0.faces).copy()
+    f[[3, 7]] = f[[3, 7]][:, ::-1]
+    m, lines = repaired(m0.verts, f)
+    assert lines == ["zoo: repair: reoriented 2 faces for a consistent orientation"]
+    np.testing.assert_array_equal(m.faces, m0.faces)
+
+
+# ============================================================================ real defects
+def _defect_files():
+    root = shared_dir() / "meshes" / "defects"
+    return sorted(root.iterdir())
+
+
+DEFECT_WORDS = r"(?i)non-manifold|orient|zero.area|referenced by no face|repeat a vertex|NaN"
+# counts the README of ../shared/meshes lists, which the repair log must repeat
+README_COUNTS = {
+    "stanford-bunny.obj": ["dropped 1113 unreferenced vertices"],
+    "suzanne.obj": ["triangulated 468 polygons", "dropped 1 duplicate faces",
+                    "cut 1 non-manifold edges"],
+    "ogre.obj": ["dropped 4 zero-area faces"],
+    "beetle.obj": ["cut 47 non-manifold edges"],
+    "truck.obj": ["cut 54 non-manifold edges"],
+}
+BIG = 30000  # vertices: above this only the repair runs, not the spectra
+
+
+def pytest_generate_tests(metafunc):
+    if "defect" in metafunc.fixturenames:
+        try:
+            files = _defect_files()
+        except pytest.skip.Exception:
+            files = []
+        metafunc.parametrize("defect", files or [None], ids=[p.name for p in files] or ["none"])
+
+
+@pytest.mark.slow
+def test_defect_refused_then_repaired(defect):
+    if defect is None:
+        pytest.skip("shared meshes not found")
+    with pytest.raises(ValueError) as info:
+        jghks.load_mesh(defect)
+    msg = str(info.value)
+    assert defect.name in msg and re.search(DEFECT_WORDS, msg) and "\n" not in msg
+    lines = []
+    m = jghks.load_mesh(defect, repair=True, report=lines.append)
+    assert lines and all(ln.startswith(f"{defect.name}: repair: ") for ln in lines)
+    for expected in README_COUNTS.get(defect.name, []):
+        assert any(expected in ln for ln in lines), (expected, lines)
+    # topology of the repaired surface, from the ranks of d0 and d1
+    assert m.betti1 == betti1_from_ranks(m)
+    raw = jghks.mesh.read_raw(defect)
+    np.testing.assert_array_equal(m.verts, raw.verts[m.vertex_map])
+    if m.n_verts > BIG:
+        return
+    # and from the spectra: zero modes of Delta0 = components, of Delta1 = beta1
+    k = m.betti1 + 8
+    s1 = jghks.spectrum1(m, k)
+    assert s1.n_zero(1e-8) == m.betti1
+    assert np.all(s1.evals >= 0) and np.all(np.isfinite(s1.evals))
+    s0 = jghks.spectrum0(m, m.n_components + 4)
+    assert s0.n_zero(1e-8) == m.n_components
+
+
+@pytest.mark.slow
+def test_defect_check_report(defect):
+    if defect is None:
+        pytest.skip("shared meshes not found")
+    rep = jghks.check_mesh(defect)
+    assert not rep.ok and rep.problems and rep.repairable
+    assert rep.refusal and defect.name in rep.refusal
+    text = str(rep)
+    assert "usable with --repair" in text and rep.repaired_summary in text

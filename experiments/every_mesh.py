@@ -33,7 +33,9 @@ def run_one(path: str, out: str, k: int, times: int, keep: bool) -> tuple[str, s
         report = check_mesh(path)
     except ValueError as exc:
         return "refused (unreadable)", str(exc), time.perf_counter() - t
-    args = ["compute", path, "-o", os.path.join(out, "result.npz"), "-k", str(k),
+    # tiny meshes have fewer degrees of freedom than k: ask for what exists (reported)
+    k_used = min(k, report.n_verts - report.unreferenced_vertices)
+    args = ["compute", path, "-o", os.path.join(out, "result.npz"), "-k", str(k_used),
             "--times", str(times)]
     repaired = not report.ok and bool(report.repairable)
     if repaired:
@@ -81,7 +83,9 @@ def run_one(path: str, out: str, k: int, times: int, keep: bool) -> tuple[str, s
     fallback = [ln.split("warning: ", 1)[1] for ln in lines if "HodgeFallback" in ln
                 or "hodge0" in ln and "warning" in ln]
     star = "mixed star0" if fallback else ""
-    detail = ", ".join(x for x in (notes, star, f"{n_zero1} zero Delta1 eigenvalues") if x)
+    small = f"k={k_used} (all vertices)" if k_used < k else ""
+    detail = ", ".join(x for x in (notes, star, small, f"{n_zero1} zero Delta1 eigenvalues")
+                       if x)
     outcome = "ok (repaired)" if repaired else "ok"
     return outcome + (" (largest component)" if cut else ""), detail, seconds
 

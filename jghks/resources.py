@@ -1,20 +1,22 @@
 """Memory: an up-front estimate of what :func:`jghks.compute_signatures` needs, and what the
 machine has, so that a too-large request is refused with numbers instead of being killed.
 
-The estimate is deliberately on the high side (a refusal can be overridden with
+The estimate is meant to be somewhat on the high side (a refusal can be overridden with
 ``memory_limit=``; an out-of-memory kill cannot be caught):
 
-- sparse factors: fill of a nested-dissection / COLAMD factor of a surface mesh grows like
-  n log2 n; measured (L + U) nonzeros were 4.6 to 8.1 n log2 n on 0.8k-35k unknowns (spot, bob),
-  taken as 12 n log2 n at 16 bytes each (value and index), for the Delta0 pencil, the co-exact
-  pencil, the grounded cotan matrix and the inertia-count factorizations alive beside them;
+- sparse factors: fill of a COLAMD / CHOLMOD factor of a surface mesh grows like n log2 n;
+  measured SuperLU (L + U) nonzeros were 4.6 to 8.1 n log2 n on 0.8k-35k unknowns (spot, bob),
+  taken as 8 n log2 n at 12 bytes each (value and index), twice per pencil (the shifted factor
+  and the inertia-count factorization), plus the grounded cotan matrix of the co-exact solve;
 - dense solves (n <= 1500): the two dense matrices and LAPACK's workspace, 4 n^2 doubles;
-- Lanczos: up to three bases of ncv = 2 (k + margin) + 1 vectors per attempt, times the
-  retry factor 3, plus the eigenvectors kept;
+- Lanczos: 1.5 bases of ncv = 2 (k + margin) + 1 vectors, plus the eigenvectors kept;
 - signatures: every (t, f) and (t, v) output array in float64, the Whitney vectors, and the
   chunked kernel's (t, chunk * 4) blocks.
 
-Everything is multiplied by 1.5 for temporaries.
+Everything is multiplied by 1.25 for temporaries. Against the measured peaks of the spectra in
+``experiments/bench_eigensolvers.py --scaling`` (icospheres, k = 100: 1.06 GiB RSS at 41k
+vertices; k = 300: 7.16 GiB at 164k, the interpreter included) this estimate with one time
+scale gives 1.7 and 15.1 GiB: 1.6 to 2.1 times high, a margin that errs on the refusing side.
 """
 
 from __future__ import annotations
@@ -23,11 +25,11 @@ import math
 import os
 
 DENSE_MAX = 1500  # the dense-solve threshold of jghks.spectra
-SAFETY = 1.5
+SAFETY = 1.25
 
 
 def _factor_bytes(n: int) -> float:
-    return 12.0 * n * max(math.log2(max(n, 2)), 1.0) * 16.0
+    return 8.0 * n * max(math.log2(max(n, 2)), 1.0) * 12.0
 
 
 def _solve_bytes(n: int, k: int) -> float:
@@ -35,7 +37,7 @@ def _solve_bytes(n: int, k: int) -> float:
         return 4.0 * n * n * 8.0
     margin = max(8, k // 5)
     ncv = 2 * (k + margin) + 1
-    return 2 * _factor_bytes(n) + 3.0 * n * ncv * 8.0 + n * (k + margin) * 8.0
+    return 2 * _factor_bytes(n) + 1.5 * n * ncv * 8.0 + n * (k + margin) * 8.0
 
 
 def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int,

@@ -524,8 +524,9 @@ def load_mesh(path: str | os.PathLike, repair: bool = False,
     Vertices are not merged, reordered or split at texture seams (``process=False``,
     ``maintain_order=True``, materials skipped), so indices refer to the file's vertices.
     STL stores every triangle with its own corners; for it alone, coincident corners are merged.
-    Polygons are triangulated by trimesh. The result is validated like
-    :meth:`Mesh.from_arrays`.
+    Polygons are fan-triangulated by trimesh; that is reported (``report`` or a
+    :class:`jghks.repair.RepairWarning`) and kept in ``mesh.repairs``. The result is validated
+    like :meth:`Mesh.from_arrays`.
 
     ``repair=True`` first runs :func:`jghks.repair.repair_arrays` (merge duplicate vertices,
     drop degenerate / duplicate faces and unreferenced vertices, cut non-manifold edges, split
@@ -541,4 +542,19 @@ def load_mesh(path: str | os.PathLike, repair: bool = False,
         from .repair import repair_raw
 
         return repair_raw(raw, report=report)
-    return Mesh.from_arrays(raw.verts, raw.faces, name=raw.name)
+    notes = ()
+    if raw.n_polygons:
+        # trimesh has already triangulated them; say so rather than change them silently
+        from .repair import polygon_note
+
+        notes = (polygon_note(raw.n_polygons),)
+        (report or _polygon_warning)(f"{raw.name}: {notes[0]}")
+    return Mesh.from_arrays(raw.verts, raw.faces, name=raw.name, repairs=notes)
+
+
+def _polygon_warning(msg: str) -> None:
+    import warnings
+
+    from .repair import RepairWarning
+
+    warnings.warn(msg, RepairWarning, stacklevel=3)

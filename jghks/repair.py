@@ -47,6 +47,11 @@ def _warn(msg: str) -> None:
     warnings.warn(msg, RepairWarning, stacklevel=3)
 
 
+def polygon_note(n: int) -> str:
+    return f"triangulated {n} polygons (faces with more than three corners; fan triangulation " \
+           "by trimesh)"
+
+
 def _compact_faces(faces: np.ndarray, keep: np.ndarray, face_map: np.ndarray):
     return faces[keep], face_map[keep]
 
@@ -153,8 +158,7 @@ def repair_arrays(
                          f"[{faces.min()}, {faces.max()}]); the face list does not match the "
                          "vertex list, which repair cannot fix.")
     if n_polygons:
-        note(f"triangulated {n_polygons} polygons (faces with more than three corners; fan "
-             "triangulation by trimesh)")
+        note(polygon_note(n_polygons))
     vmap = np.arange(len(verts))  # current vertex -> input vertex
     fmap = np.arange(len(faces))  # current face -> input face
 

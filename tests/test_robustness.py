@@ -523,3 +523,26 @@ def test_defect_check_report(defect):
     assert rep.refusal and defect.name in rep.refusal
     text = str(rep)
     assert "usable with --repair" in text and rep.repaired_summary in text
+
+
+def test_strict_load_reports_triangulated_polygons(tmp_path):
+    p = tmp_path / "quad.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
+    with pytest.warns(jghks.RepairWarning, match="triangulated 1 polygons"):
+        m = jghks.load_mesh(p)
+    assert m.n_faces == 2 and m.repairs == (
+        "triangulated 1 polygons (faces with more than three corners; fan triangulation by "
+        "trimesh)",)
+
+
+def test_spectra_command_with_repair(tmp_path):
+    v, f = double_cone(8)
+    cone = write_obj(tmp_path / "cone.obj", v, f)
+    res = run_cli("spectra", str(cone), "-k", "6")
+    assert res.returncode == 2 and "non-manifold vertices" in res.stderr
+    res = run_cli("spectra", str(cone), "-k", "6", "--repair")
+    assert res.returncode == 0, res.stderr
+    assert "warning: cone.obj: repair: split 1 non-manifold vertices" in res.stderr
+    assert "zero eigenvalues: 2 (components: 2)" in res.stdout
+    res = run_cli("spectra", str(cone), "-k", "6", "--repair", "--largest-component")
+    assert res.returncode == 0 and "zero eigenvalues: 1 (components: 1)" in res.stdout

@@ -546,3 +546,33 @@ def test_spectra_command_with_repair(tmp_path):
     assert "zero eigenvalues: 2 (components: 2)" in res.stdout
     res = run_cli("spectra", str(cone), "-k", "6", "--repair", "--largest-component")
     assert res.returncode == 0 and "zero eigenvalues: 1 (components: 1)" in res.stdout
+
+
+def test_check_mesh_inputs():
+    good = jghks.load_mesh(SPHERE)
+    rep = jghks.check_mesh(good)
+    assert rep.ok and rep.problems == [] and rep.genus == 0 and rep.betti1 == 0
+    assert rep.boundary_loops == 0 and rep.components == 1 and rep.nonpositive_star0 == 0
+    assert "usable as it is" in str(rep)
+    v, f = octahedron()
+    f = f.copy()
+    f[0, 0] = 17
+    rep = jghks.check_mesh((v, f))
+    assert rep.out_of_range_faces == 1 and rep.repairable is False
+    assert "face indices outside [0, 5]" in rep.repair_refusal
+    with pytest.raises(ValueError, match="check_mesh takes"):
+        jghks.check_mesh(42)
+
+
+def test_check_counts_obtuse_star_and_non_delaunay():
+    # a flat rhombus split along its long diagonal: both opposite angles are 157 degrees, and
+    # at the two acute corners the circumcentre lies outside: negative dual area
+    h = 0.1
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, h, 0], [0.5, -h, 0]])
+    f = np.array([[0, 1, 2], [1, 0, 3]])
+    rep = jghks.check_mesh((v, f))
+    assert rep.ok and rep.non_delaunay_share == 1.0
+    assert rep.nonpositive_star0 == 2  # the two acute corners' circumcentric areas
+    # the same rhombus split along its short diagonal is Delaunay
+    rep = jghks.check_mesh((v, np.array([[2, 3, 1], [3, 2, 0]])))
+    assert rep.non_delaunay_share == 0.0

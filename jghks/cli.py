@@ -20,7 +20,7 @@ from importlib import resources
 
 import numpy as np
 
-from . import __version__, viz
+from . import __version__, resources, viz
 from .laplacians import HodgeFallbackWarning, resolve_hodge0
 from .diagnose import check_mesh
 from .mesh import Mesh, load_mesh
@@ -90,6 +90,12 @@ def _add_input_options(p: argparse.ArgumentParser) -> None:
                    help="keep only the connected component of largest area")
 
 
+def _add_memory_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--memory-limit", type=_memory_gib, default=None, metavar="GIB",
+                   help="refuse when the up-front memory estimate exceeds this many GiB "
+                        "(default: the memory available on this machine)")
+
+
 def _memory_gib(text: str) -> float:
     try:
         value = float(text)
@@ -121,6 +127,8 @@ def _cmd_check(args) -> int:
 
 def _cmd_spectra(args) -> int:
     mesh = _load(args)
+    resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, args.k, 0, chunk=None,
+                         limit=args.memory_limit, name=mesh.name)
     print(_spectra_summary(mesh, args.k, args.bc0, args.bc1, args.hodge0, args.stiffness_star1))
     return 0
 
@@ -252,6 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("mesh", help="OBJ, OFF, PLY or STL file")
     _add_operator_options(p)
     _add_input_options(p)
+    _add_memory_option(p)
     p.set_defaults(run=_cmd_spectra)
     p = sub.add_parser(
         "compute", help="compute HKS and GHKS and write them to an .npz file",
@@ -265,9 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="the .npz file to write")
     _add_operator_options(p)
     _add_input_options(p)
-    p.add_argument("--memory-limit", type=_memory_gib, default=None, metavar="GIB",
-                   help="refuse when the up-front memory estimate exceeds this many GiB "
-                        "(default: the memory available on this machine)")
+    _add_memory_option(p)
     p.add_argument("--times", type=_parse_times, default=100,
                    help="number of time scales (Sun et al. rule on the Delta1 spectrum) or a "
                         "comma-separated list (default 100)")

@@ -236,8 +236,12 @@ def repair_arrays(
         faces[flip] = faces[flip][:, ::-1]
         note(f"reoriented {int(flip.sum())} faces for a consistent orientation")
 
-    return Mesh.from_arrays(verts, faces, name=name, vertex_map=vmap, face_map=fmap,
-                            repairs=tuple(log))
+    try:
+        return Mesh.from_arrays(verts, faces, name=name, vertex_map=vmap, face_map=fmap,
+                                repairs=tuple(log))
+    except ValueError as exc:  # e.g. a non-manifold edge whose sheets stay joined elsewhere
+        raise ValueError(f"after repair ({'; '.join(log) or 'no changes'}) the mesh is still "
+                         f"refused: {exc}") from exc
 
 
 def repair_raw(raw: RawMesh, report=None) -> Mesh:

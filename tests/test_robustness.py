@@ -14,6 +14,7 @@ import warnings
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from hypothesis import given, settings, strategies as st
 import scipy.sparse.csgraph as csgraph
 
 import jghks
@@ -576,3 +577,54 @@ def test_check_counts_obtuse_star_and_non_delaunay():
     # the same rhombus split along its short diagonal is Delaunay
     rep = jghks.check_mesh((v, np.array([[2, 3, 1], [3, 2, 0]])))
     assert rep.non_delaunay_share == 0.0
+
+
+def test_spectra_command_memory_and_k(tmp_path):
+    res = run_cli("spectra", SPHERE, "-k", "5", "--memory-limit", "0.00001")
+    assert res.returncode == 2 and "needs about" in res.stderr
+    res = run_cli("spectra", SPHERE, "-k", "100000")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
+
+
+def test_cut_separates_three_sheets_on_one_edge():
+    """Three sheets through one edge, two of them also joined around one end: the cut keeps
+    that pair together at that end and every new edge has at most two faces (at a vertex, the
+    faces joined through two-face edges form a path or cycle of the link, which holds at most
+    two faces of any one edge)."""
+    v = np.array([[0.0, 0, 0], [0, 0, 1], [1, 0, 0.5], [-1, 0.2, 0.5], [0, -1, 0.5],
+                  [0.2, 1, 0]])
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4], [0, 2, 5], [0, 5, 3]])  # A, B, C, A-B ring
+    with pytest.raises(ValueError, match=r"\b1\b non-manifold edges"):
+        jghks.Mesh.from_arrays(v, f)
+    m, lines = repaired(v, f)
+    assert m.n_faces == 5 and int(m._edge_face_count.max()) == 2
+    # C comes off as its own triangle; A, B and the two ring faces stay one piece
+    assert m.n_components == 2
+    assert sorted(np.bincount(m.vertex_components[m.faces[:, 0]])) == [1, 4]
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.integers(4, 9), st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8),
+                                             st.integers(0, 8)), min_size=1, max_size=14),
+       st.integers(0, 2**16))
+def test_repair_of_random_face_soups(n_verts, triples, seed):
+    """Any soup of triangles on a few points: repair either returns a mesh that passes the
+    validator, maps back to the input positions and keeps no more faces than it was given, or
+    refuses with a ValueError; nothing else."""
+    rng = np.random.default_rng(seed)
+    v = rng.standard_normal((n_verts, 3))
+    f = np.array(triples) % n_verts
+    try:
+        m = jghks.repair_arrays(v, f, report=lambda s: None)
+    except ValueError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    again = jghks.Mesh.from_arrays(m.verts, m.faces)  # validates
+    assert again.n_faces == m.n_faces <= len(f)
+    np.testing.assert_array_equal(m.verts, v[m.vertex_map])
+    # every kept face is an input face (up to orientation), through the maps
+    kept = m.vertex_map[m.faces]
+    merged = np.unique(v, axis=0, return_inverse=True)[1].reshape(-1)  # exact duplicates
+    src = np.sort(f[m.face_map], axis=1)
+    np.testing.assert_array_equal(np.sort(merged[kept], axis=1), np.sort(merged[src], axis=1))

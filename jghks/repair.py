@@ -17,7 +17,10 @@ The steps, in order (each on the output of the previous one):
 6. cut the surface along non-manifold edges (more than two faces) and split non-manifold
    (pinched) vertices: corners around a vertex are kept together only when their faces share an
    edge of exactly two faces, and each such fan gets its own copy of the vertex. A non-manifold
-   edge thus becomes boundary on every sheet that met there (no sheet is preferred);
+   edge thus becomes boundary on every sheet that met there (no sheet is preferred), except
+   where two sheets are also joined around an end. One pass suffices: at a vertex, faces joined
+   through two-face edges form a path or a cycle in its link, which holds at most two faces of
+   any one edge, so no new edge has more than two faces;
 7. make the orientation consistent per component (flipping the smaller set of faces); a
    non-orientable component (a Moebius strip) is refused: the 1-form signature needs an
    orientation.

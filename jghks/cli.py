@@ -20,12 +20,13 @@ from importlib import resources
 
 import numpy as np
 
-from . import __version__, resources, viz
-from .laplacians import HodgeFallbackWarning, resolve_hodge0
+from . import __version__, viz
 from .diagnose import check_mesh
+from .laplacians import HodgeFallbackWarning, resolve_hodge0
 from .mesh import Mesh, load_mesh
 from .pipeline import OUTPUT_KEYS, compute_signatures
 from .repair import largest_component
+from .resources import check_fits
 from .spectra import SolverError, spectrum0, spectrum1
 
 EXIT_OK, EXIT_NEEDS_REPAIR, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -127,7 +128,7 @@ def _cmd_check(args) -> int:
 
 def _cmd_spectra(args) -> int:
     mesh = _load(args)
-    resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, args.k, 0, chunk=None,
+    check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, args.k, 0, chunk=None,
                          limit=args.memory_limit, name=mesh.name)
     print(_spectra_summary(mesh, args.k, args.bc0, args.bc1, args.hodge0, args.stiffness_star1))
     return 0

@@ -253,6 +253,13 @@ def submesh(mesh, keep_faces) -> tuple:
     return jghks.Mesh.from_arrays(mesh.verts[used], new[faces], name=mesh.name + "-cut"), used
 
 
+def face_correspondence(mesh, cut, vmap) -> np.ndarray:
+    """(f_cut,) index in ``mesh`` of every face of ``cut`` (through the vertex map: a cleaning
+    submesh may drop more faces than asked, so the kept mask alone is not the map)."""
+    key = {tuple(sorted(f)): i for i, f in enumerate(mesh.faces.tolist())}
+    return np.array([key[tuple(sorted(f))] for f in vmap[cut.faces].tolist()])
+
+
 SIGNATURES_D = [("HKS Neumann", "hks", "N"), ("HKS Dirichlet", "hks", "D")] + [
     (f"{inv} K1 {bc}", inv, bc[0].upper()) for bc in ("absolute", "relative")
     for inv in INVARIANTS]
@@ -286,7 +293,7 @@ def claim_d(cases: dict, k: int = 100, n_t: int = 5, bins=(0.0, 0.05, 0.1, 0.2, 
         full = _signatures(mesh, k, ts=ts)
         cutN = _signatures(cut, k, ts=ts, bc0="neumann", bc1="absolute")
         cutD = _signatures(cut, k, ts=ts, bc0="dirichlet", bc1="relative")
-        face_map = np.flatnonzero(keep)
+        face_map = face_correspondence(mesh, cut, vmap)
         case = {"case": name, "verts": mesh.n_verts, "verts_cut": cut.n_verts,
                 "boundary_verts": len(bnd), "radius": frac, "ts": ts.tolist(),
                 "sqrt_t_over_L": (np.sqrt(ts) / L).tolist(), "rows": []}

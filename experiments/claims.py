@@ -265,23 +265,30 @@ SIGNATURES_D = [("HKS Neumann", "hks", "N"), ("HKS Dirichlet", "hks", "D")] + [
     for inv in INVARIANTS]
 
 
-def cut_disc(mesh, center: int, radius: float):
-    """Remove every face with a corner closer than ``radius`` to ``center``."""
+def cut_disc(mesh, center: int, radius: float) -> np.ndarray:
+    """Keep-faces mask that removes every face with a corner closer than ``radius`` (geodesic)
+    to vertex ``center``."""
     d = distance_from(mesh, [center])
-    keep = ~(d[mesh.faces] < radius).any(axis=1)
-    return keep
+    return ~(d[mesh.faces] < radius).any(axis=1)
+
+
+def cut_halfspace(mesh, axis: int, fraction: float) -> np.ndarray:
+    """Keep-faces mask of the faces whose centroid lies above ``fraction`` of the extent along
+    coordinate ``axis``."""
+    c = mesh.verts[mesh.faces].mean(axis=1)[:, axis]
+    lo, hi = mesh.verts[:, axis].min(), mesh.verts[:, axis].max()
+    return c > lo + fraction * (hi - lo)
 
 
 def claim_d(cases: dict, k: int = 100, n_t: int = 5, bins=(0.0, 0.05, 0.1, 0.2, 0.4, np.inf)):
-    """``cases`` maps a name to (closed Mesh, center vertex, radius as a fraction of
-    sqrt(area)). Returns per case, signature, t and distance bin (in units of sqrt(area) of the
-    uncut mesh) the median relative change |s_cut - s_full| / |s_full| over the points in the
-    bin, raw and normalized, and the 'reach': the smallest bin edge beyond which every bin's
-    median change is below 5%."""
+    """``cases`` maps a name to (closed Mesh, keep-faces mask, description of the cut). Returns
+    per case, signature, t and distance bin (distance to the new boundary in units of sqrt(area)
+    of the uncut mesh) the median relative change |s_cut - s_full| / |s_full| over the points in
+    the bin, raw and normalized, and the 'reach': the smallest bin edge beyond which every bin's
+    median change is below 5%; and the lowest eigenvalues of both meshes, which explain it."""
     out = []
-    for name, (mesh, center, frac) in cases.items():
+    for name, (mesh, keep, what) in cases.items():
         L = np.sqrt(mesh.total_area)
-        keep = cut_disc(mesh, center, frac * L)
         cut, vmap = submesh(mesh, keep)
         bnd = np.flatnonzero(cut.is_boundary_vertex)
         dist_v = distance_from(cut, bnd) / L
@@ -295,7 +302,15 @@ def claim_d(cases: dict, k: int = 100, n_t: int = 5, bins=(0.0, 0.05, 0.1, 0.2, 
         cutD = _signatures(cut, k, ts=ts, bc0="dirichlet", bc1="relative")
         face_map = face_correspondence(mesh, cut, vmap)
         case = {"case": name, "verts": mesh.n_verts, "verts_cut": cut.n_verts,
-                "boundary_verts": len(bnd), "radius": frac, "ts": ts.tolist(),
+                "boundary_verts": len(bnd), "cut": what, "ts": ts.tolist(),
+                "area_ratio": cut.total_area / mesh.total_area,
+                "lowest_evals": {
+                    "delta0 full (2nd)": float(full["evals0"][1]),
+                    "delta0 cut Neumann (2nd)": float(cutN["evals0"][1]),
+                    "delta0 cut Dirichlet (1st)": float(cutD["evals0"][0]),
+                    "delta1 full (1st)": float(full["evals1"][0]),
+                    "delta1 cut absolute (1st)": float(cutN["evals1"][0]),
+                    "delta1 cut relative (1st)": float(cutD["evals1"][0])},
                 "sqrt_t_over_L": (np.sqrt(ts) / L).tolist(), "rows": []}
         for label, key, bc in SIGNATURES_D:
             res = cutN if bc in "NA" else cutD
@@ -332,11 +347,13 @@ def table_d(cases, bins=(0.0, 0.05, 0.1, 0.2, 0.4, np.inf), mode="raw") -> str:
     lines = []
     for case in cases:
         ts = case["ts"]
-        lines += [f"**{case['case']}** ({mode}): {case['verts']} vertices, disc of radius "
-                  f"{case['radius']:g}·√area removed, {case['verts_cut']} left, "
+        ev = "; ".join(f"{k_} {v:.4g}" for k_, v in case["lowest_evals"].items())
+        lines += [f"**{case['case']}** ({mode}): {case['verts']} vertices, {case['cut']}, "
+                  f"{case['verts_cut']} left ({case['area_ratio']:.1%} of the area), "
                   f"{case['boundary_verts']} on the new boundary. Distance to the new boundary in "
                   "units of √area; √t/√area = " + ", ".join(f"{x:.3f}" for x in
-                                                           case["sqrt_t_over_L"]) + ".", "",
+                                                           case["sqrt_t_over_L"]) + ".",
+                  "", f"Lowest eigenvalues: {ev}.", "",
                   "Median relative change |s_cut − s_full| / |s_full| per distance bin; reach = "
                   "the distance beyond which every bin's median is < 5%.", ""]
         head = "| signature | t | " + " | ".join(names) + " | all points | reach |"
@@ -429,11 +446,17 @@ def main(argv=None) -> None:
             md = table_c(rows)
         elif which == "d":
             cases = {}
-            for n, frac in (("closed/spot.obj", 0.1), ("closed/bob_tri.obj", 0.1),
-                            ("closed/koala_low_resolution.obj", 0.1)):
+            for n, frac in (("closed/spot.obj", 0.1), ("closed/spot.obj", 0.25),
+                            ("closed/bob_tri.obj", 0.1), ("closed/koala_low_resolution.obj", 0.1)):
                 m = jghks.load_mesh(D / n)
                 center = int(np.argmax(m.verts[:, 0]))  # the side of the body (x is left-right)
-                cases[f"{n}, disc at vertex {center}"] = (m, center, frac)
+                r = frac * np.sqrt(m.total_area)
+                cases[f"{n}, disc r = {frac}·√area"] = (
+                    m, cut_disc(m, center, r), f"geodesic disc of radius {frac}·√area around "
+                    f"vertex {center} removed")
+            m = jghks.load_mesh(D / "closed/spot.obj")
+            cases["closed/spot.obj, half (x > 0)"] = (
+                m, cut_halfspace(m, 0, 0.5), "the half x < middle of the bounding box removed")
             rows = claim_d(cases, args.k)
             md = (summary_d(rows, "raw") + "\n" + summary_d(rows, "normalized") + "\n"
                   + table_d(rows, mode="raw") + "\n" + table_d(rows, mode="normalized"))

@@ -87,9 +87,15 @@ def test_claim_c_permuted_rigid_copy_matches_exactly():
 
 
 def test_claim_d_dirichlet_vanishes_on_boundary_and_influence_decays():
-    cases = claims.claim_d({"ico": (shapes.icosphere(3), 0, 0.15)}, k=20, n_t=3)
+    ico = shapes.icosphere(3)
+    keep = claims.cut_disc(ico, 0, 0.15 * np.sqrt(ico.total_area))
+    assert 0 < (~keep).sum() < 0.2 * ico.n_faces
+    cases = claims.claim_d({"ico": (ico, keep, "a disc")}, k=20, n_t=3)
     (case,) = cases
     assert case["verts_cut"] < case["verts"] and case["boundary_verts"] > 0
+    # the hole creates a nearly harmonic 1-form: a Delta1 eigenvalue far below the closed one's
+    ev = case["lowest_evals"]
+    assert ev["delta1 cut absolute (1st)"] < 0.5 * ev["delta1 full (1st)"]
     rows = {(r["signature"], r["mode"], r["t_index"]): r for r in case["rows"]}
     assert len(rows) == len(claims.SIGNATURES_D) * 2 * 3
     # HKS with Dirichlet conditions is zero on the boundary: a relative change of 1 there

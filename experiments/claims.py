@@ -16,12 +16,14 @@
     conditions) as a function of the distance to the new boundary.
 
 k = 100 eigenpairs throughout. Signatures are compared raw (the kernels' own values: the local
-quantity the claim is about) and as the paper normalizes them (HKS / heat trace, GHKS / ∫ tr K1),
-which adds a global factor (the cut changes the heat trace).
+quantity the claim is about; but the HKS holds the constant term 1/area, which a cut changes) and
+as the paper normalizes them (HKS / heat trace, GHKS / ∫ tr K1), in (d) multiplied by the area
+of the mesh they are computed on (mean 1 on each mesh: half of a surface would otherwise differ
+by a factor 2 everywhere).
 
     python experiments/claims.py --data ../shared/meshes --out experiments/out [--only a,b,c,d]
 
-Writes OUT/claims/claim_{a,b,c,d}.md and claims.json.
+Writes OUT/claims/claim_{a,b,c,d}.md and .json.
 """
 
 from __future__ import annotations
@@ -144,14 +146,15 @@ def claim_b(meshes: dict, k: int = 100) -> list[dict]:
 
 def table_b(rows) -> str:
     lines = ["| mesh | genus | boundary loops | β1 | zero Δ1 eigenvalues | ∫tr K1 at t_max "
-             "(Sun) | at 10/λ1 | at 100/λ1 | Σ harmonic c_i | HKS·area at 100/λ1(Δ0), min / max |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "(Sun) | at 10/λ1 | at 100/λ1 | |∫tr K1(100/λ1) − β1| | max |HKS·area − 1| at "
+             "100/λ1(Δ0) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        dev = max(abs(r["hks_area_min"] - 1), abs(r["hks_area_max"] - 1))
         lines.append(
             f"| {r['mesh']} | {r['genus']} | {r['boundary_loops']} | {r['beta1']} | "
             f"{r['zero_evals_delta1']} | {r['int_tr_t_sun_max']:.4g} | "
-            f"{r['int_tr_10_over_lam1']:.4g} | {r['int_tr_100_over_lam1']:.6g} | "
-            f"{r['harmonic_norms_sum']:.6g} | {r['hks_area_min']:.6f} / {r['hks_area_max']:.6f} |")
+            f"{r['int_tr_10_over_lam1']:.4g} | {r['int_tr_100_over_lam1']:.4g} | "
+            f"{abs(r['int_tr_100_over_lam1'] - r['beta1']):.1e} | {dev:.1e} |")
     return "\n".join(lines) + "\n"
 
 
@@ -324,6 +327,8 @@ def claim_d(cases: dict, k: int = 100, n_t: int = 5, bins=(0.0, 0.05, 0.1, 0.2, 
                     a = full[f"ghks_{key}{suffix}"][:, face_map]
                     b = res[f"ghks_{key}{suffix}"]
                     dist = dist_f
+                if mode == "normalized":  # x area: mean 1 on each mesh, free of the area change
+                    a, b = a * mesh.total_area, b * cut.total_area
                 rel = np.abs(b - a) / np.maximum(np.abs(a), 1e-300)
                 for j, t in enumerate(ts):
                     meds = []
@@ -342,13 +347,17 @@ def claim_d(cases: dict, k: int = 100, n_t: int = 5, bins=(0.0, 0.05, 0.1, 0.2, 
     return out
 
 
+MODE_LABEL = {"raw": "raw kernels",
+              "normalized": "normalized as the paper (HKS / heat trace, GHKS / ∫tr K1) × area"}
+
+
 def table_d(cases, bins=(0.0, 0.05, 0.1, 0.2, 0.4, np.inf), mode="raw") -> str:
     names = [f"[{lo:g}, {hi:g})" for lo, hi in zip(bins[:-1], bins[1:])]
     lines = []
     for case in cases:
         ts = case["ts"]
         ev = "; ".join(f"{k_} {v:.4g}" for k_, v in case["lowest_evals"].items())
-        lines += [f"**{case['case']}** ({mode}): {case['verts']} vertices, {case['cut']}, "
+        lines += [f"**{case['case']}** ({MODE_LABEL[mode]}): {case['verts']} vertices, {case['cut']}, "
                   f"{case['verts_cut']} left ({case['area_ratio']:.1%} of the area), "
                   f"{case['boundary_verts']} on the new boundary. Distance to the new boundary in "
                   "units of √area; √t/√area = " + ", ".join(f"{x:.3f}" for x in
@@ -373,7 +382,7 @@ def summary_d(cases, mode="raw") -> str:
     lines = []
     for case in cases:
         ts = case["ts"]
-        lines += [f"**{case['case']}** ({mode}): reach (units of √area) at t = "
+        lines += [f"**{case['case']}** ({MODE_LABEL[mode]}): reach (units of √area) at t = "
                   + ", ".join(f"{t:.3g}" for t in ts) + "; median change in [0, 0.05) and in "
                   "[0.1, 0.2) at the middle t.", "",
                   "| signature | reach per t | change near (d < 0.05) | change at 0.1 ≤ d < 0.2 |",
@@ -403,10 +412,6 @@ def main(argv=None) -> None:
     out = args.out / "claims"
     out.mkdir(parents=True, exist_ok=True)
     D = args.data
-    report = {}
-    jpath = out / "claims.json"
-    if jpath.exists():
-        report = json.loads(jpath.read_text())
     import jghks.shapes as shapes
 
     for which in args.only.split(","):
@@ -466,8 +471,8 @@ def main(argv=None) -> None:
         md = f"# Claim ({which})\n\n{md}\n(k = {args.k}; {secs:.0f} s on this machine.)\n"
         print(md, flush=True)
         (out / f"claim_{which}.md").write_text(md)
-        report[which] = {"rows": rows, "seconds": secs}
-        jpath.write_text(json.dumps(report, indent=1, default=float))
+        (out / f"claim_{which}.json").write_text(
+            json.dumps({"rows": rows, "seconds": secs, "k": args.k}, indent=1, default=float))
     print(f"wrote {out}")
 
 

@@ -205,8 +205,8 @@ def make_figure(name: str, spec: dict, meshes: list, out: Path, k: int = 100, n_
         log(f"  {lab}: " + ", ".join(f"{x:.1%}" for x in row))
     return {"png": str(path), "ts_shown": [float(ts[i]) for i in cols], "rows": labels,
             "share": share, "saturated_fraction": sat.tolist(),
-            "meshes": [r["metadata"].item() and json.loads(r["metadata"].item())["mesh"]
-                       for r in results]}
+            "meshes": [json.loads(r["metadata"].item())["mesh"] for r in results],
+            "pipeline_seconds": [json.loads(r["metadata"].item())["seconds"] for r in results]}
 
 
 def main(argv=None) -> None:

@@ -378,21 +378,24 @@ def table_d(cases, bins=(0.0, 0.05, 0.1, 0.2, 0.4, np.inf), mode="raw") -> str:
 
 
 def summary_d(cases, mode="raw") -> str:
-    """One line per signature: the reach at each t, and the median change in the nearest bin."""
+    """One line per signature: the reach at each t, and the median change near the boundary and
+    at 0.1-0.2 √area from it, at the smallest and at the middle t."""
     lines = []
     for case in cases:
         ts = case["ts"]
-        lines += [f"**{case['case']}** ({MODE_LABEL[mode]}): reach (units of √area) at t = "
-                  + ", ".join(f"{t:.3g}" for t in ts) + "; median change in [0, 0.05) and in "
-                  "[0.1, 0.2) at the middle t.", "",
-                  "| signature | reach per t | change near (d < 0.05) | change at 0.1 ≤ d < 0.2 |",
-                  "|---|---|---|---|"]
         mid = len(ts) // 2
+        lines += [f"**{case['case']}** ({MODE_LABEL[mode]}): reach (units of √area) at t = "
+                  + ", ".join(f"{t:.3g}" for t in ts) + f"; median change at d < 0.05 and at "
+                  f"0.1 ≤ d < 0.2, at the smallest t = {ts[0]:.3g} and the middle t = "
+                  f"{ts[mid]:.3g}.", "",
+                  "| signature | reach per t | near, t_min | 0.1-0.2, t_min | near, t_mid | "
+                  "0.1-0.2, t_mid |", "|---|---|---|---|---|---|"]
         for label, _, _ in SIGNATURES_D:
             rs = [r for r in case["rows"] if r["signature"] == label and r["mode"] == mode]
             reach = ", ".join(f"{r['reach']:g}" for r in rs)
-            m = rs[mid]["median_by_bin"]
-            lines.append(f"| {label} | {reach} | {m[0]:.3f} | {m[2]:.3f} |")
+            m0, m = rs[0]["median_by_bin"], rs[mid]["median_by_bin"]
+            lines.append(f"| {label} | {reach} | {m0[0]:.3f} | {m0[2]:.3f} | {m[0]:.3f} | "
+                         f"{m[2]:.3f} |")
         lines.append("")
     return "\n".join(lines)
 
@@ -461,7 +464,11 @@ def main(argv=None) -> None:
                     f"vertex {center} removed")
             m = jghks.load_mesh(D / "closed/spot.obj")
             cases["closed/spot.obj, half (x > 0)"] = (
-                m, cut_halfspace(m, 0, 0.5), "the half x < middle of the bounding box removed")
+                m, cut_halfspace(m, 0, 0.5), "the half x < middle of the bounding box removed "
+                "(a cut along the left-right mirror plane)")
+            cases["closed/spot.obj, front (z > 0.45)"] = (
+                m, cut_halfspace(m, 2, 0.45), "the faces with z below 45% of the bounding box "
+                "removed (a cut across the body, no mirror symmetry)")
             rows = claim_d(cases, args.k)
             md = (summary_d(rows, "raw") + "\n" + summary_d(rows, "normalized") + "\n"
                   + table_d(rows, mode="raw") + "\n" + table_d(rows, mode="normalized"))

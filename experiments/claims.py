@@ -23,7 +23,10 @@ by a factor 2 everywhere).
 
     python experiments/claims.py --data ../shared/meshes --out experiments/out [--only a,b,c,d]
 
-Writes OUT/claims/claim_{a,b,c,d}.md and .json.
+(e) tr K1 and HKS "behave alike for small t (HKS high where tr K1 is low and vice versa), differ
+    for large t; with boundary only away from it": their rank correlation over vertices.
+
+Writes OUT/claims/claim_{a,b,c,d,e}.md and .json.
 """
 
 from __future__ import annotations
@@ -103,6 +106,48 @@ def table_a(rows) -> str:
             f"{r['p1']:.3f} | {r['p5']:.3f} | {r['median']:.3f} | {r['frac_above_0.9']:.1%} | "
             f"{r['median_small_t']:.3f} / {r['median_mid_t']:.3f} / {r['median_large_t']:.3f} | "
             f"{b} | {r['spearman_tr_det_median']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def claim_e(meshes: dict, k: int = 100, near: float = 0.05) -> list[dict]:
+    """tr K1 against the HKS: Spearman rank correlation over vertices (tr K1 / ∫tr K1 averaged to
+    the vertices, HKS / heat trace) at each t; median over the first and the last third of the
+    100 t. On meshes with boundary also separately for the vertices within ``near``·√area of the
+    boundary and those farther away."""
+    from scipy.stats import spearmanr
+
+    rows = []
+    rng = np.random.default_rng(0)
+    for name, mesh in meshes.items():
+        r = _signatures(mesh, k)
+        tr, h = np.asarray(r["ghks_trace_vertex"]), np.asarray(r["hks_scaled"])
+        nt = tr.shape[0]
+        groups = {"all": np.arange(mesh.n_verts)}
+        if mesh.n_boundary_loops:
+            d = distance_from(mesh, mesh.boundary_vertices) / np.sqrt(mesh.total_area)
+            groups["near"] = np.flatnonzero(d < near)
+            groups["far"] = np.flatnonzero(d >= near)
+        row = {"mesh": name, "genus": mesh.genus, "boundary_loops": mesh.n_boundary_loops}
+        for g, idx in groups.items():
+            idx = rng.choice(idx, min(len(idx), 4000), replace=False)
+            rho = np.array([spearmanr(tr[i, idx], h[i, idx])[0] for i in range(nt)])
+            row[f"{g}_small_t"] = float(np.median(rho[: nt // 3]))
+            row[f"{g}_large_t"] = float(np.median(rho[2 * nt // 3:]))
+            row[f"{g}_n"] = int(len(idx))
+        rows.append(row)
+    return rows
+
+
+def table_e(rows) -> str:
+    lines = ["Spearman correlation over vertices between tr K1 and HKS, median over the first / "
+             "last third of the t range (near: within 0.05·√area of the boundary).", "",
+             "| mesh | genus | boundary loops | all, small t | all, large t | far from the "
+             "boundary, small t | near the boundary, small t |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        far = f"{r['far_small_t']:.2f}" if "far_small_t" in r else "-"
+        nr = f"{r['near_small_t']:.2f}" if "near_small_t" in r else "-"
+        lines.append(f"| {r['mesh']} | {r['genus']} | {r['boundary_loops']} | "
+                     f"{r['all_small_t']:.2f} | {r['all_large_t']:.2f} | {far} | {nr} |")
     return "\n".join(lines) + "\n"
 
 
@@ -410,7 +455,7 @@ def main(argv=None) -> None:
     ap.add_argument("--data", type=Path, default=Path("../shared/meshes"))
     ap.add_argument("--out", type=Path, default=Path("experiments/out"))
     ap.add_argument("-k", type=int, default=100)
-    ap.add_argument("--only", default="a,b,c,d")
+    ap.add_argument("--only", default="a,b,c,d,e")
     args = ap.parse_args(argv)
     out = args.out / "claims"
     out.mkdir(parents=True, exist_ok=True)
@@ -431,6 +476,15 @@ def main(argv=None) -> None:
                 meshes[n] = jghks.load_mesh(D / n)
             rows = claim_a(meshes, args.k)
             md = table_a(rows)
+        elif which == "e":
+            meshes = {n: jghks.load_mesh(D / n) for n in (
+                "closed/spot.obj", "closed/koala_low_resolution.obj", "closed/bob_tri.obj",
+                "closed/fertility.off", "poses/tosca/cat0.off",
+                "boundary/demosthenes-low-res.obj", "boundary/camelhead.off",
+                "boundary/hand_lowres.obj")}
+            meshes["square64"] = shapes.square(64)
+            rows = claim_e(meshes, args.k)
+            md = table_e(rows)
         elif which == "b":
             meshes = {n: jghks.load_mesh(D / n) for n in (
                 "closed/sphere.obj", "closed/spot.obj", "closed/koala_low_resolution.obj",

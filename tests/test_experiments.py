@@ -106,3 +106,12 @@ def test_claim_d_dirichlet_vanishes_on_boundary_and_influence_decays():
         assert meds[0] > meds[-1] and meds[-1] < 0.1
     md = claims.summary_d(cases) + claims.table_d(cases)
     assert "HKS Neumann" in md and "trace K1 relative" in md
+
+
+def test_claim_e_correlation_in_range_and_split_by_boundary():
+    rows = claims.claim_e({"spot": jghks.load_mesh(SPOT), "sq": shapes.square(12)}, k=20,
+                          near=0.1)
+    spot, sq = rows
+    assert -1 <= spot["all_small_t"] <= 1 and "far_small_t" not in spot
+    assert sq["near_n"] > 0 and sq["far_n"] > 0 and sq["near_n"] + sq["far_n"] == 144
+    assert "| sq |" in claims.table_e(rows)

@@ -135,6 +135,11 @@ def render_grid(path, panels, col_titles, row_labels, azimuth=None, elevation=15
                                   orientation="vertical" if share == "row" else "horizontal",
                                   format="%.3g")
                 cb.ax.tick_params(labelsize=6)
+                if share == "column":  # horizontal bars under narrow panels: few ticks
+                    from matplotlib.ticker import MaxNLocator
+
+                    cb.locator = MaxNLocator(3)
+                    cb.update_ticks()
         axes[r, 0].text(-0.06, 0.5, row_labels[r], transform=axes[r, 0].transAxes, rotation=90,
                         ha="right", va="center", fontsize=9)
     if title:

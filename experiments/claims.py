@@ -191,7 +191,7 @@ def claim_b(meshes: dict, k: int = 100) -> list[dict]:
 
 def table_b(rows) -> str:
     lines = ["| mesh | genus | boundary loops | β1 | zero Δ1 eigenvalues | ∫tr K1 at t_max "
-             "(Sun) | at 10/λ1 | at 100/λ1 | |∫tr K1(100/λ1) − β1| | max |HKS·area − 1| at "
+             "(Sun) | at 10/λ1 | at 100/λ1 | deviation of ∫tr K1(100/λ1) from β1 | largest deviation of HKS·area from 1 at "
              "100/λ1(Δ0) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         dev = max(abs(r["hks_area_min"] - 1), abs(r["hks_area_max"] - 1))

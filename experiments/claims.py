@@ -191,8 +191,9 @@ def claim_b(meshes: dict, k: int = 100) -> list[dict]:
 
 def table_b(rows) -> str:
     lines = ["| mesh | genus | boundary loops | β1 | zero Δ1 eigenvalues | ∫tr K1 at t_max "
-             "(Sun) | at 10/λ1 | at 100/λ1 | deviation of ∫tr K1(100/λ1) from β1 | largest deviation of HKS·area from 1 at "
-             "100/λ1(Δ0) |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "(Sun) | at 10/λ1 | at 100/λ1 | deviation of ∫tr K1(100/λ1) from β1 | "
+             "largest deviation of HKS·area from 1 at 100/λ1(Δ0) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         dev = max(abs(r["hks_area_min"] - 1), abs(r["hks_area_max"] - 1))
         lines.append(
@@ -268,7 +269,8 @@ def table_c(rows) -> str:
             lines.append(
                 f"| {fam} ({len(rs)}) | {lab} | {c[0]:.3f} [{c[1]:.3f}-{c[2]:.3f}] | "
                 f"{cr[0]:.3f} [{cr[1]:.3f}-{cr[2]:.3f}] | {cr[0] / c[0]:.1f} | "
-                f"{rk[0]:.2%} [{rk[1]:.2%}-{rk[2]:.2%}] | {top[0]:.1%} [{top[1]:.1%}-{top[2]:.1%}] |")
+                f"{rk[0]:.2%} [{rk[1]:.2%}-{rk[2]:.2%}] | "
+                f"{top[0]:.1%} [{top[1]:.1%}-{top[2]:.1%}] |")
     return "\n".join(lines) + "\n"
 
 
@@ -402,7 +404,8 @@ def table_d(cases, bins=(0.0, 0.05, 0.1, 0.2, 0.4, np.inf), mode="raw") -> str:
     for case in cases:
         ts = case["ts"]
         ev = "; ".join(f"{k_} {v:.4g}" for k_, v in case["lowest_evals"].items())
-        lines += [f"**{case['case']}** ({MODE_LABEL[mode]}): {case['verts']} vertices, {case['cut']}, "
+        lines += [f"**{case['case']}** ({MODE_LABEL[mode]}): {case['verts']} vertices, "
+                  f"{case['cut']}, "
                   f"{case['verts_cut']} left ({case['area_ratio']:.1%} of the area), "
                   f"{case['boundary_verts']} on the new boundary. Distance to the new boundary in "
                   "units of √area; √t/√area = " + ", ".join(f"{x:.3f}" for x in

@@ -176,7 +176,10 @@ def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "jghks", "batch", str(folder), "-o", str(store), "--workers",
-         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
+         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # a shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
+        # children inherit that: give the run the default disposition a terminal would
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         while not entries(store) and proc.poll() is None:
             time.sleep(0.01)
@@ -320,7 +323,10 @@ def test_a_dead_worker_is_replaced_and_its_mesh_retried(tmp_path):
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "jghks", "batch", str(folder), "-o", str(store), "--workers",
-         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True)
+         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # a shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
+        # children inherit that: give the run the default disposition a terminal would
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         while not entries(store) and proc.poll() is None:
             time.sleep(0.01)

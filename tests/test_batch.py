@@ -174,12 +174,14 @@ def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
         write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
     store = tmp_path / "store"
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "jghks", "batch", str(folder), "-o", str(store), "--workers",
-         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True,
-        # a shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
-        # children inherit that: give the run the default disposition a terminal would
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # A shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
+    # children inherit that: the run installs Python's handler itself, as in a terminal (not a
+    # preexec_fn, which runs Python code between fork and exec of a multithreaded process).
+    argv = ["jghks", "batch", str(folder), "-o", str(store), "--workers", "1", *ARGS]
+    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
+            f" sys.argv = {argv!r}; runpy.run_module('jghks', run_name='__main__')")
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
     try:
         while not entries(store) and proc.poll() is None:
             time.sleep(0.01)
@@ -321,12 +323,14 @@ def test_a_dead_worker_is_replaced_and_its_mesh_retried(tmp_path):
         write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
     store = tmp_path / "store"
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "jghks", "batch", str(folder), "-o", str(store), "--workers",
-         "1", *ARGS], env=env, stderr=subprocess.PIPE, text=True, start_new_session=True,
-        # a shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
-        # children inherit that: give the run the default disposition a terminal would
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # A shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
+    # children inherit that: the run installs Python's handler itself, as in a terminal (not a
+    # preexec_fn, which runs Python code between fork and exec of a multithreaded process).
+    argv = ["jghks", "batch", str(folder), "-o", str(store), "--workers", "1", *ARGS]
+    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
+            f" sys.argv = {argv!r}; runpy.run_module('jghks', run_name='__main__')")
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
     try:
         while not entries(store) and proc.poll() is None:
             time.sleep(0.01)

@@ -182,7 +182,9 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return (f"{cpu}, {os.cpu_count()} cores (KVM guest, shared with other jobs while this ran), "
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"{cpu}, {os.cpu_count()} cores (load average {load:.1f} over the last minute when "
+            "this was written, this run included), "
             f"Python {platform.python_version()}, numpy {np.__version__}, scipy "
             f"{scipy.__version__}, jghks {jghks.__version__}; BLAS limited to 1 thread during "
             "solves (jghks default; the baseline runs inside the same limit)")

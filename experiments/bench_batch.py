@@ -26,22 +26,12 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from _machine import cpu_model  # experiments/ is on sys.path when run as a script
 
 import jghks
 from jghks import batch
 
 COMPARED = ("evals1", "hks", "ghks_trace_normalized", "ghks_det_vertex")
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "?"
 
 
 def pick_meshes(folder: Path, n: int) -> list[Path]:
@@ -125,7 +115,7 @@ def main() -> None:
         print(f"  {row['meshes_per_min']:.1f} meshes/min", file=sys.stderr, flush=True)
     shutil.rmtree(out / "stores")
 
-    machine = (f"{platform.node()}: {_cpu_model()}, {os.cpu_count()} cores, Python "
+    machine = (f"{platform.node()}: {cpu_model()}, {os.cpu_count()} cores, Python "
                f"{platform.python_version()}, jax {jax.__version__}")
     head = (f"{len(meshes)} TOSCA poses ({', '.join(m.stem for m in meshes)}; "
             f"{min(sizes)}-{max(sizes)} vertices), k={args.k}, {args.times} time scales, "

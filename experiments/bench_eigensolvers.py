@@ -121,14 +121,9 @@ def machine() -> str:
 
     blas = ", ".join(sorted({f"{i['internal_api']} {i.get('version')}" for i in threadpool_info()
                              if i["user_api"] == "blas"})) or "unknown"
-    cpu = "unknown"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from _machine import cpu_model  # experiments/ is on sys.path when run as a script
+
+    cpu = cpu_model()
     env = {v: os.environ[v] for v in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE") if v in os.environ}
     return (f"{cpu}, {os.cpu_count()} cores, {platform.machine()}, Python "
             f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "

@@ -28,6 +28,7 @@ from pathlib import Path  # noqa: E402
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from _machine import cpu_model  # noqa: E402 (experiments/ is on sys.path as a script)
 
 import jghks  # noqa: E402
 
@@ -38,17 +39,6 @@ PROBE_FACES = 2000  # faces of the one-call probe that estimates an einsum's ful
 
 
 # ---------------------------------------------------------------------- helpers
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "?"
-
-
 def _blas_info() -> str:
     try:
         from threadpoolctl import threadpool_info
@@ -175,7 +165,7 @@ def main() -> None:
     ) or "OPENBLAS_CORETYPE, OPENBLAS_L2_SIZE not set"
     header = [
         f"Machine: {platform.machine()} / platform.processor()={platform.processor()!r} "
-        f"/ {_cpu_model()}, os.cpu_count()={os.cpu_count()}, Python {platform.python_version()}",
+        f"/ {cpu_model()}, os.cpu_count()={os.cpu_count()}, Python {platform.python_version()}",
         f"NumPy {np.__version__}, BLAS: {_blas_info()}",
         f"JAX {jax.__version__} (jaxlib {_jaxlib_version()}), "
         f"devices {jax.devices()}, x64 on; jghks {jghks.__version__}",

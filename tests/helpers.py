@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -50,3 +51,16 @@ def rigid_motion(verts: np.ndarray, seed: int = 0) -> np.ndarray:
     if np.linalg.det(q) < 0:
         q[:, 0] *= -1
     return verts @ q.T + rng.standard_normal(3)
+
+
+def octahedron() -> tuple[np.ndarray, np.ndarray]:
+    """(verts, faces) of the unit octahedron, consistently oriented with outward normals.
+
+    Vertices 0:+x 1:-x 2:+y 3:-y 4:+z 5:-z; one face per octant.
+    """
+    verts = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    faces = []
+    for sx, sy, sz in itertools.product((1, -1), repeat=3):
+        f = [0 if sx > 0 else 1, 2 if sy > 0 else 3, 4 if sz > 0 else 5]
+        faces.append(f if sx * sy * sz > 0 else f[::-1])
+    return verts, np.array(faces)

@@ -165,6 +165,21 @@ def test_inputs_and_store_errors(folder, tmp_path, capsys):
         holder.close()
 
 
+def _start_batch(folder, store) -> subprocess.Popen:
+    """``jghks batch folder -o store --workers 1`` in its own session (process group).
+
+    A shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
+    children inherit that: the run installs Python's handler itself, as in a terminal (not a
+    preexec_fn, which runs Python code between fork and exec of a multithreaded process).
+    """
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    argv = ["jghks", "batch", str(folder), "-o", str(store), "--workers", "1", *ARGS]
+    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
+            f" sys.argv = {argv!r}; runpy.run_module('jghks', run_name='__main__')")
+    return subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
     folder = tmp_path / "meshes"
@@ -173,15 +188,7 @@ def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
     for i in range(n):  # distinct sizes: every mesh compiles its own kernels, ~1 s each
         write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
     store = tmp_path / "store"
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    # A shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
-    # children inherit that: the run installs Python's handler itself, as in a terminal (not a
-    # preexec_fn, which runs Python code between fork and exec of a multithreaded process).
-    argv = ["jghks", "batch", str(folder), "-o", str(store), "--workers", "1", *ARGS]
-    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
-            f" sys.argv = {argv!r}; runpy.run_module('jghks', run_name='__main__')")
-    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    proc = _start_batch(folder, store)
     try:
         while not entries(store) and proc.poll() is None:
             time.sleep(0.01)
@@ -322,15 +329,7 @@ def test_a_dead_worker_is_replaced_and_its_mesh_retried(tmp_path):
     for i in range(n):
         write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
     store = tmp_path / "store"
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    # A shell that starts the tests in the background (`cmd &`) leaves SIGINT ignored, and
-    # children inherit that: the run installs Python's handler itself, as in a terminal (not a
-    # preexec_fn, which runs Python code between fork and exec of a multithreaded process).
-    argv = ["jghks", "batch", str(folder), "-o", str(store), "--workers", "1", *ARGS]
-    code = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler);"
-            f" sys.argv = {argv!r}; runpy.run_module('jghks', run_name='__main__')")
-    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    proc = _start_batch(folder, store)
     try:
         while not entries(store) and proc.poll() is None:
             time.sleep(0.01)

@@ -19,6 +19,7 @@ import pytest
 
 from jghks.mesh import Mesh, load_mesh
 from jghks.shapes import icosphere, square, torus
+from helpers import octahedron
 
 DATA = Path(__file__).resolve().parent / "data"
 SHARED = Path(
@@ -55,16 +56,6 @@ def tetrahedron():
     verts = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     faces = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward normals
     return verts, faces
-
-
-def octahedron():
-    # 0:+x 1:-x 2:+y 3:-y 4:+z 5:-z; one face per octant, outward.
-    verts = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
-    faces = []
-    for sx, sy, sz in itertools.product((1, -1), repeat=3):
-        f = [0 if sx > 0 else 1, 2 if sy > 0 else 3, 4 if sz > 0 else 5]
-        faces.append(f if sx * sy * sz > 0 else f[::-1])
-    return verts, np.array(faces)
 
 
 def octant_normals():

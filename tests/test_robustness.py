@@ -20,7 +20,7 @@ import scipy.sparse.csgraph as csgraph
 import jghks
 from jghks import cli, resources
 from jghks.shapes import icosphere, square
-from helpers import DATA, shared_dir
+from helpers import DATA, octahedron, shared_dir
 
 SPHERE = str(DATA / "sphere.obj")
 
@@ -46,13 +46,6 @@ def write_obj(path, verts, faces=(), polys=()):
 
 
 # ---------------------------------------------------------------------------- zoo builders
-def octahedron():
-    verts = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
-    faces = []
-    for sx, sy, sz in itertools.product((1, -1), repeat=3):
-        f = [0 if sx > 0 else 1, 2 if sy > 0 else 3, 4 if sz > 0 else 5]
-        faces.append(f if sx * sy * sz > 0 else f[::-1])
-    return verts, np.array(faces)
 
 
 def moebius(n=12, w=0.3):

@@ -11,6 +11,15 @@ multi-right-hand-side solve, Gram-Schmidt against the basis as matrix products (
 thick restart that keeps the best Ritz vectors with one matrix product (Wu & Simon 2000;
 block form as in Zhou & Saad 2008). The projected matrix is rebuilt from explicit full
 re-orthogonalization, so no recurrence has to stay accurate.
+
+Gram-Schmidt, the largest cost: in exact arithmetic a new block couples only to the previous
+one (the three-term recurrence), and after a thick restart to every kept vector. So the first
+pass runs against just those (cheap), and one full pass then removes the round-off along the
+rest of the basis. Because the first pass already took out the large components, one full pass
+is enough; a second one runs only when the full pass removed a sizable part of a column (the
+"twice is enough" test of Daniel, Gragg, Kaufman & Stewart 1976, read off the Gram matrix that
+the orthonormalization forms anyway). This halves the memory traffic over the basis, which
+bounds the speed here, against two full passes.
 """
 
 from __future__ import annotations
@@ -23,26 +32,53 @@ class LanczosNoConvergence(RuntimeError):
     pass
 
 
-def _m_orthonormalize(W, MW):
-    """Cholesky QR, twice, in the M inner product: Q = W R^-1 with Q^T M Q = I, and M Q.
-    Returns (None, None, None) when W is (numerically) rank deficient."""
-    R = np.eye(W.shape[1])
-    for _ in range(2):
-        G = W.T @ MW
-        G = 0.5 * (G + G.T)
-        try:
-            C = np.linalg.cholesky(G)
-        except np.linalg.LinAlgError:
-            return None, None, None
-        if np.min(np.diag(C)) <= 1e-10 * np.max(np.diag(C)):
-            return None, None, None
-        W = scipy.linalg.solve_triangular(C, W.T, lower=True).T
-        MW = scipy.linalg.solve_triangular(C, MW.T, lower=True).T
-        R = C.T @ R
-    return W, MW, R
+# A full pass that leaves less than this fraction of a column's M-norm is repeated.
+REORTH_ETA = 0.5
+# Wanted pairs converge to ``tol``; the extra ones (margin) only to this, which places them well
+# enough to pick an inertia-check point between clusters.
+MARGIN_TOL = 1e-6
 
 
-def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300):
+def _inv_lower(C: np.ndarray) -> np.ndarray:
+    return scipy.linalg.solve_triangular(C, np.eye(len(C)), lower=True, check_finite=False)
+
+
+def _cholesky(G: np.ndarray) -> np.ndarray | None:
+    G = 0.5 * (G + G.T)
+    try:
+        C = np.linalg.cholesky(G)
+    except np.linalg.LinAlgError:
+        return None
+    d = np.diag(C)
+    if np.min(d) <= 1e-10 * np.max(d):
+        return None
+    return C
+
+
+def _m_orthonormalize(W, MW, G, out_W, out_MW):
+    """Cholesky QR in the M inner product, repeated once unless already orthonormal: writes
+    Q = W R^-1 (Q^T M Q = I) into ``out_W`` and M Q into ``out_MW``; ``G = W^T M W`` is given.
+    Returns R, or None when W is (numerically) rank deficient."""
+    C = _cholesky(G)
+    if C is None:
+        return None
+    Ci = _inv_lower(C)
+    np.matmul(W, Ci.T, out=out_W)
+    np.matmul(MW, Ci.T, out=out_MW)
+    R = C.T
+    G2 = out_W.T @ out_MW
+    if np.max(np.abs(G2 - np.eye(len(G2)))) > 1e-13:  # CholQR2 (Yamamoto et al. 2015)
+        C2 = _cholesky(G2)
+        if C2 is None:
+            return None
+        C2i = _inv_lower(C2)
+        out_W[...] = out_W @ C2i.T
+        out_MW[...] = out_MW @ C2i.T
+        R = C2.T @ R
+    return R
+
+
+def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, nconv=None):
     """The ``nev`` largest eigenpairs (theta descending, X M-orthonormal) of
     ``X -> solve_op(M X)``.
 
@@ -51,45 +87,60 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300):
         M: the mass matrix (sparse, SPD).
         nev: wanted pairs; ncv: basis size (rounded to a multiple of the block size).
         V0: (n, b) starting block (its width is the block size).
-        tol: convergence when the Ritz residual norm <= tol * theta.
+        tol: convergence when the Ritz residual norm <= tol * theta, for the first ``nconv``
+            pairs (default all ``nev``); the others to :data:`MARGIN_TOL`.
     """
     n, b = V0.shape
+    nconv = nev if nconv is None else min(int(nconv), nev)
     nb = max(int(ncv) // b, (nev + b - 1) // b + 2)
     m = nb * b
     if m + b > n:
         raise ValueError(f"a basis of {m} + {b} vectors does not fit n = {n}")
     rng = np.random.default_rng(1)
-    # V and M V side by side: Gram-Schmidt then needs no sparse products
-    V = np.empty((n, m + b), order="F")
-    MV = np.empty((n, m + b), order="F")
+    # V and M V side by side: Gram-Schmidt then needs no sparse products. Two of each, so that a
+    # restart writes its Ritz vectors into the spare one instead of through a temporary.
+    V, MV = np.empty((n, m + b), order="F"), np.empty((n, m + b), order="F")
+    V_spare, MV_spare = np.empty_like(V, order="F"), np.empty_like(MV, order="F")
     H = np.zeros((m + b, m))
     W0 = np.array(V0, dtype=np.float64)
-    Q, MQ, _ = _m_orthonormalize(W0, M @ W0)
-    if Q is None:
+    MW0 = M @ W0
+    if _m_orthonormalize(W0, MW0, W0.T @ MW0, V[:, :b], MV[:, :b]) is None:
         raise ValueError("the starting block is rank deficient")
-    V[:, :b], MV[:, :b] = Q, MQ
+    tols = np.full(nev, MARGIN_TOL)
+    tols[:nconv] = tol
     start = 0  # first column of the block to expand
     for _restart in range(max_restarts):
         for j in range(start, m, b):
             W = solve_op(MV[:, j : j + b])
             Vj, MVj = V[:, : j + b], MV[:, : j + b]
-            coef = MVj.T @ W
-            W -= Vj @ coef
-            # always a second pass: after shift-invert the first one cancels most of W (tried
-            # skipping it where it had not: no faster)
-            c2 = MVj.T @ W
-            W -= Vj @ c2
-            coef += c2
+            coef = np.zeros((j + b, b))
+            # local pass: the previous block, or after a restart everything kept
+            lo = 0 if j == start else j - b
+            c = MVj[:, lo:].T @ W
+            W -= Vj[:, lo:] @ c
+            coef[lo:] += c
+            R = None
+            for _pass in range(3):  # full passes: one, rarely two or three
+                c = MVj.T @ W
+                W -= Vj @ c
+                coef += c
+                MW = M @ W
+                G = W.T @ MW
+                if np.all(np.diag(G) >= REORTH_ETA**2 * (np.diag(G) + np.sum(c * c, axis=0))):
+                    R = _m_orthonormalize(W, MW, G, V[:, j + b : j + 2 * b],
+                                          MV[:, j + b : j + 2 * b])
+                    break
             H[: j + b, j : j + b] = coef
-            Q, MQ, R = _m_orthonormalize(W, M @ W)
-            if Q is None:  # (near) invariant subspace: go on with fresh directions
+            if R is None:  # (near) invariant subspace: go on with fresh directions
                 W = solve_op(M @ rng.standard_normal((n, b)))
                 for _p in range(2):
                     W -= Vj @ (MVj.T @ W)
-                Q, MQ, _ = _m_orthonormalize(W, M @ W)
+                MW = M @ W
+                if _m_orthonormalize(W, MW, W.T @ MW, V[:, j + b : j + 2 * b],
+                                     MV[:, j + b : j + 2 * b]) is None:
+                    raise LanczosNoConvergence("could not extend the Krylov basis")
                 R = np.zeros((b, b))
             H[j + b : j + 2 * b, j : j + b] = R
-            V[:, j + b : j + 2 * b], MV[:, j + b : j + 2 * b] = Q, MQ
         T = np.triu(H[:m, :m])
         T = T + np.triu(T, 1).T
         theta, Y = scipy.linalg.eigh(T)
@@ -100,13 +151,15 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300):
         # relative to each Ritz value, but not below the rounding floor set by the largest one
         # (a zero mode's theta = 1 / |sigma| can exceed the nev-th by 1e5)
         floor = 64 * np.finfo(float).eps * np.abs(theta[0])
-        if np.all(resid[:nev] <= np.maximum(tol * np.abs(theta[:nev]), floor)):
+        if np.all(resid[:nev] <= np.maximum(tols * np.abs(theta[:nev]), floor)):
             return theta[:nev], V[:, :m] @ Y[:, :nev]
         keep = max(min(m - b, ((nev + m) // 2 // b) * b), ((nev + b - 1) // b) * b)
-        V[:, :keep] = V[:, :m] @ Y[:, :keep]
-        MV[:, :keep] = MV[:, :m] @ Y[:, :keep]
-        V[:, keep : keep + b] = V[:, m : m + b]
-        MV[:, keep : keep + b] = MV[:, m : m + b]
+        Yk = np.asfortranarray(Y[:, :keep])
+        np.matmul(V[:, :m], Yk, out=V_spare[:, :keep])
+        np.matmul(MV[:, :m], Yk, out=MV_spare[:, :keep])
+        V_spare[:, keep : keep + b] = V[:, m : m + b]
+        MV_spare[:, keep : keep + b] = MV[:, m : m + b]
+        V, V_spare, MV, MV_spare = V_spare, V, MV_spare, MV
         H[:] = 0.0
         H[np.arange(keep), np.arange(keep)] = theta[:keep]
         start = keep

@@ -283,7 +283,7 @@ def _factor_shifted(K, M, sigma, backend, info):
 
 def shift_invert(
     K, M, k, sigma, solve, *, margin, tol=0.0, maxiter=None, info=None, count=None,
-    project=None, count_offset=0, v0=None, driver="lanczos",
+    project=None, count_offset=0, v0=None, driver="lanczos", nconv=None,
 ):
     """ARPACK (Lanczos) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the safeguards:
     ``margin`` extra pairs, and an inertia ``count(tau)`` (minus ``count_offset`` eigenvalues that
@@ -319,7 +319,7 @@ def shift_invert(
                 # (symmetric meshes) can stall it, and then ARPACK takes over
                 theta, evecs = lanczos.largest_eigenpairs(
                     apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0, tol=1e-12,
-                    max_restarts=LANCZOS_MAX_RESTARTS,
+                    max_restarts=LANCZOS_MAX_RESTARTS, nconv=nconv,
                 )
                 evals = sigma + 1.0 / theta
             except lanczos.LanczosNoConvergence:
@@ -436,6 +436,16 @@ def spectrum1(
 
 def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter=None,
                     check_count=True, factorization="auto", solver="auto", driver="lanczos"):
+    """Delta1's k smallest eigenpairs as the union of two smaller problems, split at a point tau.
+
+    Inertia counts (Sylvester) say how many eigenvalues of each part lie below tau: the nonzero
+    Delta0 eigenvalues (the exact forms) and the harmonic + co-exact ones (``S``, minus the
+    known kernel rank(d0)). tau is chosen, from Weyl's law and then the counts, so that the two
+    together hold at least k; each part then computes exactly its own count, no more, and must
+    find all of them below tau, which is the completeness check. So nothing is computed twice
+    and no guess of the exact/co-exact split is needed (``check_count`` has no effect here:
+    the counts are how the work is divided).
+    """
     from . import coexact
 
     if solver not in ("auto", "shift-invert"):
@@ -447,55 +457,137 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
         raise ValueError(f"k must be an integer in [1, {n}] (the number of degrees of freedom), "
                          f"got {k!r}")
     prob = coexact.CoexactProblem(mesh, bc, factorization)
-    beta0 = len(laplacians.free_dofs(mesh, 0, bc0)) - prob.rank_d0  # zero modes of that Delta0
-    k0 = min(k + beta0, len(laplacians.free_dofs(mesh, 0, bc0)))
-    ok_hint = (spec0 is not None and spec0.info.get("bc") == bc0
-               and spec0.info.get("hodge0") == kind and spec0.k >= k0)
-    if not ok_hint:
-        spec0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, margin=margin, tol=tol, maxiter=maxiter,
-                          check_count=check_count, factorization=factorization, blas_threads=None,
-                          driver=driver)
-    info["delta0"] = {"k": spec0.k, "reused": ok_hint, "count_check": spec0.info.get("count_check"),
-                      "driver": spec0.info.get("driver")}
-    lam_e, forms_e = coexact.exact_forms(mesh, spec0, keep)
-
-    # Harmonic + co-exact part. Weyl: about half of the first k are co-exact.
-    dim_other = n - prob.rank_d0
+    K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
+    beta0 = K0.shape[0] - prob.rank_d0  # zero modes of that Delta0
     harmonic = coexact.kernel_dimension_of_S(mesh, bc) - prob.rank_d0
-    kc = min(dim_other, (k - harmonic) // 2 + harmonic + max(5, k // 10))
-    sigma = _shift(prob.S, prob.M)
-    solve = _factor_shifted(prob.S, prob.M, sigma, factorization, info)
     info["harmonic_expected"] = harmonic
-    count = (lambda tau: count_below(prob.S, prob.M, tau)) if check_count else None
-    for _ in range(4):
-        sub = {}
-        m_c = max(8, kc // 5) if margin is None else int(margin)
-        if kc + m_c >= dim_other - 1:  # the whole complement is small: solve it densely
-            lam_c, forms_c = _dense_coexact(prob, kc, info)
-        else:
-            lam_c, forms_c = shift_invert(
-                prob.S, prob.M, kc, sigma, solve, margin=m_c, tol=tol, maxiter=maxiter,
-                info=sub, count=count, project=prob.project, count_offset=prob.rank_d0,
-                driver=driver,
-            )
-        vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
-        complete_c = len(lam_c) >= dim_other or vals[-1] <= lam_c[-1]
-        complete_e = spec0.k >= k0 or vals[-1] <= spec0.evals[-1]
-        if complete_c and complete_e:
-            break
-        kc = min(dim_other, int(kc * 1.6) + 10)
+
+    def counts(tau):
+        return (count_below(K0, M0, tau) - beta0, count_below(prob.S, prob.M, tau) - prob.rank_d0)
+
+    tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)
+    info["split"] = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other}
+
+    # exact part: every nonzero Delta0 eigenpair below tau, reused from the hint when it has them
+    n0 = n_exact + beta0
+    ok_hint = (spec0 is not None and spec0.info.get("bc") == bc0
+               and spec0.info.get("hodge0") == kind and spec0.k >= n0
+               and float(spec0.evals[n0 - 1]) < tau
+               and (spec0.k == n0 or float(spec0.evals[n0]) >= tau))
+    if ok_hint:
+        spec0 = Spectrum(np.asarray(spec0.evals)[:n0], np.asarray(spec0.evecs)[:, :n0], 0,
+                         spec0.info)
     else:
-        raise SolverError("exact-sequence solve did not collect k eigenpairs; use "
-                          "method='direct'.")
+        sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind}
+        ev0, X0 = _pairs_below(K0, M0, n0, tau, margin=margin, tol=tol, maxiter=maxiter,
+                               factorization=factorization, driver=driver, info=sub0)
+        spec0 = Spectrum(ev0, _embed(X0, laplacians.free_dofs(mesh, 0, bc0), mesh.n_verts), 0,
+                         sub0)
+    info["delta0"] = {"k": spec0.k, "reused": ok_hint, "count_check": spec0.info.get(
+        "count_check"), "driver": spec0.info.get("driver")}
+    lam_e, forms_e = coexact.exact_forms(mesh, spec0, keep)
+    if len(lam_e) != n_exact:
+        raise SolverError(f"{len(lam_e)} nonzero Delta0 eigenvalues below {tau:.6g} where the "
+                          f"inertia says {n_exact}")
+
+    # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
+    sub = {}
+    lam_c, forms_c = _pairs_below(
+        prob.S, prob.M, n_other, tau, margin=margin, tol=tol, maxiter=maxiter,
+        factorization=factorization, driver=driver, info=sub, project=prob.project,
+        dim=n - prob.rank_d0, dense=lambda: _dense_coexact(prob, n_other, sub),
+    )
+    for key in ("sigma", "factorization"):
+        if key in sub:
+            info[key] = sub[key]
     info["coexact"] = {"k": len(lam_c), "count_check": sub.get("count_check"),
                        "driver": sub.get("driver")}
-    info["count_check"] = sub.get("count_check")
-    n_harm = int(np.sum(lam_c <= 1e-8 * max(lam_c.max(), 1e-300)))
+    info["count_check"] = {"tau": float(tau), "expected": n_exact + n_other,
+                           "inertia": n_exact + n_other}
+    n_harm = int(np.sum(lam_c <= 1e-8 * max(float(tau), 1e-300)))
     if n_harm != harmonic:
         raise SolverError(f"found {n_harm} harmonic 1-forms where the topology says {harmonic}")
+    vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
     info["min_eval_raw"] = sub.get("min_eval_raw", 0.0)
     info["min_eval_raw_relative"] = sub.get("min_eval_raw_relative", 0.0)
     return vals, _canonical_signs(vecs)
+
+
+def _split_point(k, counts, area, slack=0.3):
+    """A point tau with ``sum(counts(tau)) >= k`` and not much more (at most k (1 + slack) + 8).
+
+    Starts 10 % above Weyl's law for 1-forms on a surface, N(lam) ~ area lam / (2 pi) (the
+    boundary terms of the exact and the co-exact part cancel), then rescales by the counts and
+    bisects (in log tau) once bracketed; one or two counts are typical. The slack is generous
+    because on symmetric meshes the count jumps by whole clusters.
+    """
+    tau = 2.0 * np.pi * k / area * 1.1
+    lo, hi, best = 0.0, np.inf, None
+    for _ in range(40):
+        try:
+            c = counts(tau)
+        except SolverError:  # tau hit an eigenvalue exactly: move off it
+            tau *= 1.0 + 1e-7
+            continue
+        total = sum(c)
+        if total >= k:
+            hi, best = tau, (tau, c)
+            if total <= k * (1.0 + slack) + 8:
+                return best
+        else:
+            lo = tau
+        if best is not None and hi - lo <= 1e-6 * hi:
+            break
+        if lo > 0.0 and np.isfinite(hi):
+            tau = np.sqrt(lo * hi)
+        else:  # N grows about linearly in tau: aim 10 % past k
+            tau *= min(4.0, max(0.25, 1.1 * k / max(total, 1)))
+            if lo > 0.0 and tau <= lo or np.isfinite(hi) and tau >= hi:
+                tau = np.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
+    if best is None:
+        raise SolverError("could not find a point with k eigenvalues below it")
+    return best
+
+
+def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, driver, info,
+                 project=None, dim=None, dense=None):
+    """All ``expected`` eigenpairs of ``K x = lam M x`` below ``tau`` (the number known from an
+    inertia count), restricted to the range of ``project`` when given (``dim`` its dimension).
+    They must all come out below tau: one missing means the iteration skipped it."""
+    n = K.shape[0]
+    dim = n if dim is None else dim
+    if expected == 0:
+        return np.zeros(0), np.zeros((n, 0))
+    m_extra = max(8, expected // 5) if margin is None else int(margin)
+    if expected + m_extra >= dim - 1:
+        if dense is not None:
+            ev, X = dense()
+        else:
+            ev, X = _dense(K, M, expected)
+            ev, X = _clean(ev, X, M, info, K)
+        info["count_check"] = {"tau": float(tau), "expected": expected,
+                               "inertia": int(np.sum(ev < tau))}
+        return ev[:expected], X[:, :expected]
+    sigma = _shift(K, M)
+    solve = _factor_shifted(K, M, sigma, factorization, info)
+    for _attempt in range(3):
+        sub = dict(info)
+        ev, X = shift_invert(K, M, expected, sigma, solve, margin=m_extra, tol=tol,
+                             maxiter=maxiter, info=sub, count=None, project=project,
+                             driver=driver, nconv=expected)
+        info.update(sub)
+        found = int(np.sum(ev < tau))
+        info["count_check"] = {"tau": float(tau), "expected": expected, "inertia": found}
+        if found == expected:
+            return ev, X
+        info["retries"] = info.get("retries", 0) + 1
+        m_extra = 2 * m_extra + 8
+        if expected + m_extra >= dim - 1:
+            break
+    raise SolverError(
+        f"the eigensolver found {found} eigenvalues below {tau:.6g} where the inertia says "
+        f"{expected}; raise margin, or use method='direct'."
+    )
 
 
 def _dense_coexact(prob, kc, info):

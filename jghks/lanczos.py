@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg import blas
 
 
 class LanczosNoConvergence(RuntimeError):
@@ -57,25 +58,33 @@ def _cholesky(G: np.ndarray) -> np.ndarray | None:
 
 def _m_orthonormalize(W, MW, G, out_W, out_MW):
     """Cholesky QR in the M inner product, repeated once unless already orthonormal: writes
-    Q = W R^-1 (Q^T M Q = I) into ``out_W`` and M Q into ``out_MW``; ``G = W^T M W`` is given.
-    Returns R, or None when W is (numerically) rank deficient."""
+    Q = W R^-1 (Q^T M Q = I) into ``out_W`` and M Q into ``out_MW`` (``None`` when M is the
+    identity); ``G = W^T M W`` is given. Returns R, or None when W is (numerically) rank
+    deficient."""
     C = _cholesky(G)
     if C is None:
         return None
     Ci = _inv_lower(C)
     np.matmul(W, Ci.T, out=out_W)
-    np.matmul(MW, Ci.T, out=out_MW)
+    if out_MW is not None:
+        np.matmul(MW, Ci.T, out=out_MW)
     R = C.T
-    G2 = out_W.T @ out_MW
+    G2 = out_W.T @ (out_W if out_MW is None else out_MW)
     if np.max(np.abs(G2 - np.eye(len(G2)))) > 1e-13:  # CholQR2 (Yamamoto et al. 2015)
         C2 = _cholesky(G2)
         if C2 is None:
             return None
         C2i = _inv_lower(C2)
         out_W[...] = out_W @ C2i.T
-        out_MW[...] = out_MW @ C2i.T
+        if out_MW is not None:
+            out_MW[...] = out_MW @ C2i.T
         R = C2.T @ R
     return R
+
+
+def _subtract(W, V, c):
+    """W -= V @ c in place (one BLAS call, no temporary)."""
+    return blas.dgemm(-1.0, V, c, 1.0, W, overwrite_c=True)
 
 
 def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, nconv=None):
@@ -84,7 +93,8 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
 
     Args:
         solve_op: B (n, b) -> (K - sigma M)^-1 B (then an M-orthogonal projector, if any).
-        M: the mass matrix (sparse, SPD).
+        M: the mass matrix (sparse, SPD), or None for the identity (a standard problem: then
+            the basis is its own M-image and is stored once).
         nev: wanted pairs; ncv: basis size (rounded to a multiple of the block size).
         V0: (n, b) starting block (its width is the block size).
         tol: convergence when the Ritz residual norm <= tol * theta, for the first ``nconv``
@@ -99,51 +109,53 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
     rng = np.random.default_rng(1)
     # V and M V side by side: Gram-Schmidt then needs no sparse products. Two of each, so that a
     # restart writes its Ritz vectors into the spare one instead of through a temporary.
-    V, MV = np.empty((n, m + b), order="F"), np.empty((n, m + b), order="F")
-    V_spare, MV_spare = np.empty_like(V, order="F"), np.empty_like(MV, order="F")
+    identity = M is None
+    mass = (lambda X: X) if identity else (lambda X: M @ X)
+    V, V_spare = np.empty((n, m + b), order="F"), np.empty((n, m + b), order="F")
+    MV, MV_spare = (V, V_spare) if identity else (np.empty_like(V), np.empty_like(V))
     H = np.zeros((m + b, m))
     W0 = np.array(V0, dtype=np.float64)
-    MW0 = M @ W0
-    if _m_orthonormalize(W0, MW0, W0.T @ MW0, V[:, :b], MV[:, :b]) is None:
+    MW0 = mass(W0)
+    if _m_orthonormalize(W0, MW0, W0.T @ MW0, V[:, :b], None if identity else MV[:, :b]) is None:
         raise ValueError("the starting block is rank deficient")
     tols = np.full(nev, MARGIN_TOL)
     tols[:nconv] = tol
     start = 0  # first column of the block to expand
     for _restart in range(max_restarts):
         for j in range(start, m, b):
-            W = solve_op(MV[:, j : j + b])
+            W = np.asfortranarray(solve_op(MV[:, j : j + b]))
             Vj, MVj = V[:, : j + b], MV[:, : j + b]
+            out_W = V[:, j + b : j + 2 * b]
+            out_MW = None if identity else MV[:, j + b : j + 2 * b]
             coef = np.zeros((j + b, b))
             # local pass: the previous block, or after a restart everything kept
             lo = 0 if j == start else j - b
             c = MVj[:, lo:].T @ W
-            W -= Vj[:, lo:] @ c
+            W = _subtract(W, Vj[:, lo:], c)
             coef[lo:] += c
             R = None
             for _pass in range(3):  # full passes: one, rarely two or three
                 c = MVj.T @ W
-                W -= Vj @ c
+                W = _subtract(W, Vj, c)
                 coef += c
-                MW = M @ W
+                MW = mass(W)
                 G = W.T @ MW
                 if np.all(np.diag(G) >= REORTH_ETA**2 * (np.diag(G) + np.sum(c * c, axis=0))):
-                    R = _m_orthonormalize(W, MW, G, V[:, j + b : j + 2 * b],
-                                          MV[:, j + b : j + 2 * b])
+                    R = _m_orthonormalize(W, MW, G, out_W, out_MW)
                     break
             H[: j + b, j : j + b] = coef
             if R is None:  # (near) invariant subspace: go on with fresh directions
-                W = solve_op(M @ rng.standard_normal((n, b)))
+                W = np.asfortranarray(solve_op(mass(rng.standard_normal((n, b)))))
                 for _p in range(2):
-                    W -= Vj @ (MVj.T @ W)
-                MW = M @ W
-                if _m_orthonormalize(W, MW, W.T @ MW, V[:, j + b : j + 2 * b],
-                                     MV[:, j + b : j + 2 * b]) is None:
+                    W = _subtract(W, Vj, MVj.T @ W)
+                MW = mass(W)
+                if _m_orthonormalize(W, MW, W.T @ MW, out_W, out_MW) is None:
                     raise LanczosNoConvergence("could not extend the Krylov basis")
                 R = np.zeros((b, b))
             H[j + b : j + 2 * b, j : j + b] = R
         T = np.triu(H[:m, :m])
         T = T + np.triu(T, 1).T
-        theta, Y = scipy.linalg.eigh(T)
+        theta, Y = np.linalg.eigh(T)  # LAPACK syevd: the fastest full solve at this size
         order = np.argsort(-theta)
         theta, Y = theta[order], Y[:, order]
         Rm = H[m : m + b, m - b : m]  # coupling of the basis to the next block
@@ -156,9 +168,10 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
         keep = max(min(m - b, ((nev + m) // 2 // b) * b), ((nev + b - 1) // b) * b)
         Yk = np.asfortranarray(Y[:, :keep])
         np.matmul(V[:, :m], Yk, out=V_spare[:, :keep])
-        np.matmul(MV[:, :m], Yk, out=MV_spare[:, :keep])
         V_spare[:, keep : keep + b] = V[:, m : m + b]
-        MV_spare[:, keep : keep + b] = MV[:, m : m + b]
+        if not identity:
+            np.matmul(MV[:, :m], Yk, out=MV_spare[:, :keep])
+            MV_spare[:, keep : keep + b] = MV[:, m : m + b]
         V, V_spare, MV, MV_spare = V_spare, V, MV_spare, MV
         H[:] = 0.0
         H[np.arange(keep), np.arange(keep)] = theta[:keep]

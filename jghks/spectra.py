@@ -317,10 +317,8 @@ def shift_invert(
             try:
                 # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
                 # (symmetric meshes) can stall it, and then ARPACK takes over
-                theta, evecs = lanczos.largest_eigenpairs(
-                    apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0, tol=1e-12,
-                    max_restarts=LANCZOS_MAX_RESTARTS, nconv=nconv,
-                )
+                theta, evecs = _lanczos(apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0,
+                                        nconv, diagonal_mass=project is None)
                 evals = sigma + 1.0 / theta
             except lanczos.LanczosNoConvergence:
                 used = "arpack (block Lanczos stalled)"
@@ -359,6 +357,31 @@ def shift_invert(
         f"ARPACK skipped eigenvalues: {found} lie below {tau:.6g} but {j} were computed there. "
         "Raise margin, or use solver='dense' on a small mesh."
     )
+
+
+def _diagonal(M: sp.spmatrix) -> np.ndarray | None:
+    """The diagonal of M when M is diagonal (the lumped or DEC mass of Delta0), else None."""
+    M = M.tocsr()
+    n = M.shape[0]
+    if M.nnz == n and np.array_equal(M.indptr, np.arange(n + 1)) and np.array_equal(
+            M.indices, np.arange(n)):
+        return M.data.copy()
+    return None
+
+
+def _lanczos(apply, M, nev, ncv, v0, nconv, diagonal_mass=True):
+    """Block Lanczos on ``apply(M X)``. With a diagonal mass D the problem is solved in standard
+    form, y = D^1/2 x and op(y) = D^1/2 (K - sigma M)^-1 D^1/2 y: the same Krylov space, but the
+    basis is its own mass image, so half the memory and half the restart work."""
+    d = _diagonal(M) if diagonal_mass else None
+    if d is None:
+        return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, tol=1e-12,
+                                          max_restarts=LANCZOS_MAX_RESTARTS, nconv=nconv)
+    s = np.sqrt(d)[:, None]
+    theta, Y = lanczos.largest_eigenpairs(lambda B: s * apply(s * B), None, nev, ncv, s * v0,
+                                          tol=1e-12, max_restarts=LANCZOS_MAX_RESTARTS,
+                                          nconv=nconv)
+    return theta, Y / s
 
 
 # ---------------------------------------------------------------------------- spectra

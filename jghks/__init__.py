@@ -32,6 +32,7 @@ from .spectra import (
     Spectrum as Spectrum,
     count_below as count_below,
     eigenpairs as eigenpairs,
+    spectra01 as spectra01,
     spectrum0 as spectrum0,
     spectrum1 as spectrum1,
 )

@@ -43,6 +43,8 @@ def exact_forms(mesh: Mesh, spec0, keep_edges: np.ndarray, rtol: float = 1e-9):
     """(lams, forms): Delta1 eigenpairs d0 phi / sqrt(lam) from the nonzero Delta0 eigenpairs,
     as rows on the kept edges."""
     evals = np.asarray(spec0.evals)
+    if len(evals) == 0:
+        return evals, np.zeros((len(keep_edges), 0))
     nonzero = evals > rtol * evals.max()
     phi = np.asarray(spec0.evecs)[:, nonzero]
     forms = (dec.d0(mesh) @ phi)[keep_edges] / np.sqrt(evals[nonzero])

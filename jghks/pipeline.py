@@ -18,7 +18,7 @@ from .frames import face_geometry
 from .laplacians import free_dofs, resolve_hodge0
 from .mesh import Mesh
 from .sharding import ghks_invariants_sharded
-from .spectra import Spectrum, spectrum0, spectrum1
+from .spectra import spectra01, spectrum0, spectrum1
 
 #: The invariants of K1 in the order the files and figures use.
 GHKS_INVARIANTS = ("smaller", "larger", "trace", "det")
@@ -49,24 +49,28 @@ def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absol
     Delta1 reuses Delta0 for its exact part when the boundary conditions pair up (Neumann with
     absolute, Dirichlet with relative) and the Whitney star is on both sides: that needs
     k + beta0 Delta0 pairs (the zero modes give no exact form), of which the first k are kept.
-    With ``timings``, also returns the seconds spent on each.
+    With ``timings``, also returns the seconds spent on each; for the joint solve the Delta0
+    time is None and the Delta1 time covers both (the two parts run side by side).
     """
     say = progress or (lambda msg: None)
     hodge0 = resolve_hodge0(mesh, hodge0)
-    k0, k1 = min(k, mesh.n_verts), min(k, mesh.n_edges)
+    k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
     shared = stiffness_star1 == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
                                                              ("dirichlet", "relative"))
-    k0_solve = min(k0 + mesh.n_components, len(free_dofs(mesh, 0, bc0))) if shared else k0
     t = time.perf_counter()
-    say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
-    s0_full = spectrum0(mesh, k0_solve, bc=bc0, hodge0=hodge0)
-    s0 = Spectrum(s0_full.evals[:k0], s0_full.evecs[:, :k0], 0, s0_full.info)
-    t0 = time.perf_counter() - t
-    say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
-    t = time.perf_counter()
-    s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1,
-                   spectrum0_hint=s0_full if shared else None)
-    t1 = time.perf_counter() - t
+    if shared:  # one joint solve: Delta0 is Delta1's exact part
+        say(f"Delta0 and Delta1 spectra: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0}), "
+            f"{k1} of {mesh.n_edges} edges ({bc1})")
+        s0, s1 = spectra01(mesh, k0, k1, bc=bc1, hodge0=hodge0)
+        t0, t1 = None, time.perf_counter() - t  # the two parts overlap: one time for both
+    else:
+        say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
+        s0 = spectrum0(mesh, k0, bc=bc0, hodge0=hodge0)
+        t0 = time.perf_counter() - t
+        say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
+        t = time.perf_counter()
+        s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1)
+        t1 = time.perf_counter() - t
     return (s0, s1, (t0, t1)) if timings else (s0, s1)
 
 
@@ -109,7 +113,7 @@ def compute_signatures(
     if np.ndim(ts) == 0 and bc1 == "absolute" and k <= mesh.betti1:
         raise ValueError(_all_zero_message(mesh, k))  # known from the topology: do not solve
     hodge0 = resolve_hodge0(mesh, hodge0)
-    k0, k1 = min(k, mesh.n_verts), min(k, mesh.n_edges)
+    k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
     s0, s1, (t0, t1) = spectra(mesh, k, bc0=bc0, bc1=bc1, hodge0=hodge0,
                                stiffness_star1=stiffness_star1, progress=say, timings=True)
     say(f"signatures: kernels on {mesh.n_faces} faces")
@@ -165,7 +169,8 @@ def compute_signatures(
                        "n_times": int(len(out["ts"]))},
         "spectrum0": s0.info,
         "spectrum1": s1.info,
-        "seconds": {"spectrum0": t0, "spectrum1": t1, "signatures": t2},
+        "seconds": ({"spectra": t1} if t0 is None else {"spectrum0": t0, "spectrum1": t1})
+        | {"signatures": t2},
     }
     out["metadata"] = np.array(json.dumps(meta, default=str))
     return out

@@ -20,7 +20,9 @@ and the same mesh in kilometres give eigenvalues that differ by exactly the fact
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
+import os
 from typing import Any
 
 import jax
@@ -38,6 +40,8 @@ DENSE_MAX = 1500
 # Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
 LANCZOS_BLOCK = 8
 LANCZOS_MAX_RESTARTS = 30
+# Krylov basis size over wanted pairs: larger means fewer restarts but more Gram-Schmidt work.
+NCV_FACTOR = 2.0
 # Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
 # anything more negative means an indefinite pencil and is an error.
 ZERO_RTOL = 1e-8
@@ -190,7 +194,7 @@ def eigenpairs(
             ``scipy.sparse.linalg.eigsh`` in shift-invert mode with scipy's own SuperLU and no
             checks: the benchmark baseline) or ``"auto"`` (dense when n <= 1500 or
             k + margin >= n - 1, else shift-invert).
-        margin: extra eigenpairs computed and dropped (default max(8, k // 5)).
+        margin: extra eigenpairs computed and dropped (default max(8, k // 10); they converge only loosely and place the inertia check between clusters).
         check_count: verify with an inertia count that no eigenvalue was skipped.
         tol: ARPACK's relative tolerance (0: machine precision).
         maxiter: ARPACK's iteration limit.
@@ -226,7 +230,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
             f"k must be an integer in [1, {n}] (the number of degrees of freedom), got {k!r}"
         )
     K, M = stiffness.tocsr().astype(np.float64), mass.tocsr().astype(np.float64)
-    margin = max(8, k // 5) if margin is None else int(margin)
+    margin = max(8, k // 10) if margin is None else int(margin)
     if solver == "auto":
         solver = "dense" if (n <= DENSE_MAX or k + margin >= n - 1) else "shift-invert"
     info["solver"] = solver
@@ -310,7 +314,7 @@ def shift_invert(
             v0 = project(v0)
     scale = _scale(K, M)
     for attempt in range(3):
-        ncv = min(n - 1, max(2 * nev + 1, 20) * (attempt + 1))
+        ncv = min(n - 1, max(int(NCV_FACTOR * nev) + 1, 20) * (attempt + 1))
         used = driver
         apply = solve if project is None else (lambda b: project(solve(b)))
         if driver == "lanczos":
@@ -446,19 +450,52 @@ def spectrum1(
         raise ValueError("method='exact-sequence' needs hodge1_stiffness='whitney' (with the DEC "
                          "star the exact forms are not eigenvectors); use method='direct'.")
     info["method"] = method
+    threads = solver_options.pop("threads", None)
     if method == "direct":
         K, M = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind)
         evals, evecs = eigenpairs(K, M, k, info=info, **solver_options)
     else:
         blas_threads = solver_options.pop("blas_threads", 1)
         with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
-            evals, evecs = _exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
-                                           **solver_options)
+            evals, evecs, _ = _exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
+                                              threads=threads, **solver_options)
     return Spectrum(evals, _embed(evecs, keep, mesh.n_edges), 1, info)
 
 
+def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str = "auto",
+              threads: int | None = None, blas_threads: int | None = 1,
+              **solver_options) -> tuple[Spectrum, Spectrum]:
+    """Delta0 (k0 pairs) and Delta1 (k1 pairs, Whitney stars, exact sequence) in one solve.
+
+    Delta0 has the boundary condition that pairs with ``bc`` (Neumann with absolute,
+    Dirichlet with relative), so its eigenpairs are Delta1's exact part: it is computed once,
+    in a thread of its own beside the co-exact part when ``threads=2`` (the default on a
+    machine with 2 or more cores). The result equals ``spectrum0`` and ``spectrum1`` called
+    one after the other.
+    """
+    kind = laplacians.resolve_hodge0(mesh, hodge0)
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    keep = laplacians.free_dofs(mesh, 1, bc)
+    n0_dofs = len(laplacians.free_dofs(mesh, 0, bc0))
+    if not (isinstance(k0, (int, np.integer)) and 1 <= k0 <= n0_dofs):
+        raise ValueError(f"k0 must be an integer in [1, {n0_dofs}], got {k0!r}")
+    if len(keep) <= DENSE_MAX:  # small: the plain paths are as fast
+        s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, blas_threads=blas_threads,
+                       **solver_options)
+        return s0, spectrum1(mesh, k1, bc=bc, hodge0=kind, spectrum0_hint=s0,
+                             blas_threads=blas_threads, threads=threads, **solver_options)
+    info = {"operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
+            "hodge1_stiffness": "whitney", "hodge1_mass": "whitney", "method": "exact-sequence"}
+    with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
+        evals, evecs, s0 = _exact_sequence(mesh, k1, bc, kind, None, info, threads=threads,
+                                           delta0_k=k0, **solver_options)
+    s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, s0.info)
+    return s0, Spectrum(evals, _embed(evecs, keep, mesh.n_edges), 1, info)
+
+
 def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter=None,
-                    check_count=True, factorization="auto", solver="auto", driver="lanczos"):
+                    check_count=True, factorization="auto", solver="auto", driver="lanczos",
+                    threads=None, delta0_k=None):
     """Delta1's k smallest eigenpairs as the union of two smaller problems, split at a point tau.
 
     Inertia counts (Sylvester) say how many eigenvalues of each part lie below tau: the nonzero
@@ -468,13 +505,25 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
     find all of them below tau, which is the completeness check. So nothing is computed twice
     and no guess of the exact/co-exact split is needed (``check_count`` has no effect here:
     the counts are how the work is divided).
+
+    The two parts are independent, so with ``threads=2`` the Delta0 part runs in a second
+    thread beside the co-exact one (each BLAS call stays single-threaded; numpy, CHOLMOD and
+    SuperLU release the GIL). ``delta0_k``: also return that many Delta0 pairs (the HKS needs
+    them), computed in the same job.
+
+    Returns ``(evals, evecs, spectrum0)`` with the Delta0 spectrum that was used or computed.
     """
     from . import coexact
 
     if solver not in ("auto", "shift-invert"):
         raise ValueError(f"method='exact-sequence' runs shift-invert; got solver={solver!r}")
+    threads = default_threads() if threads is None else int(threads)
+    if threads not in (1, 2):
+        raise ValueError(f"threads must be 1 or 2, got {threads!r}")
+    info["threads"] = threads
     bc0 = "neumann" if bc == "absolute" else "dirichlet"
     keep = laplacians.free_dofs(mesh, 1, bc)
+    keep0 = laplacians.free_dofs(mesh, 0, bc0)
     n = len(keep)
     if not (isinstance(k, (int, np.integer)) and 1 <= k <= n):
         raise ValueError(f"k must be an integer in [1, {n}] (the number of degrees of freedom), "
@@ -485,41 +534,52 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
     harmonic = coexact.kernel_dimension_of_S(mesh, bc) - prob.rank_d0
     info["harmonic_expected"] = harmonic
 
-    def counts(tau):
-        return (count_below(K0, M0, tau) - beta0, count_below(prob.S, prob.M, tau) - prob.rank_d0)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        run = pool.submit if threads == 2 else _run_now
 
-    tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)
-    info["split"] = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other}
+        def counts(tau):
+            c0 = run(count_below, K0, M0, tau)
+            c1 = count_below(prob.S, prob.M, tau) - prob.rank_d0
+            return c0.result() - beta0, c1
 
-    # exact part: every nonzero Delta0 eigenpair below tau, reused from the hint when it has them
-    n0 = n_exact + beta0
-    ok_hint = (spec0 is not None and spec0.info.get("bc") == bc0
-               and spec0.info.get("hodge0") == kind and spec0.k >= n0
-               and float(spec0.evals[n0 - 1]) < tau
-               and (spec0.k == n0 or float(spec0.evals[n0]) >= tau))
-    if ok_hint:
-        spec0 = Spectrum(np.asarray(spec0.evals)[:n0], np.asarray(spec0.evecs)[:, :n0], 0,
-                         spec0.info)
-    else:
-        sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind}
-        ev0, X0 = _pairs_below(K0, M0, n0, tau, margin=margin, tol=tol, maxiter=maxiter,
-                               factorization=factorization, driver=driver, info=sub0)
-        spec0 = Spectrum(ev0, _embed(X0, laplacians.free_dofs(mesh, 0, bc0), mesh.n_verts), 0,
-                         sub0)
-    info["delta0"] = {"k": spec0.k, "reused": ok_hint, "count_check": spec0.info.get(
-        "count_check"), "driver": spec0.info.get("driver")}
-    lam_e, forms_e = coexact.exact_forms(mesh, spec0, keep)
+        tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)
+        info["split"] = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other}
+        n0 = n_exact + beta0
+
+        def delta0_part():
+            """Every nonzero Delta0 eigenpair below tau (and ``delta0_k`` pairs when asked),
+            reused from the hint when it has them."""
+            if _prefix_below(spec0, bc0, kind, n0, tau, delta0_k):
+                return spec0, True
+            opts = dict(margin=margin, tol=tol, maxiter=maxiter, factorization=factorization,
+                        driver=driver)
+            if delta0_k is not None and delta0_k > n0:
+                s = spectrum0(mesh, int(delta0_k), bc=bc0, hodge0=kind, blas_threads=None,
+                              **opts)
+                if not _prefix_below(s, bc0, kind, n0, tau, None):
+                    raise SolverError(f"Delta0 disagrees with the inertia at {tau:.6g}")
+                return s, False
+            sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind, "hodge0_requested": kind}
+            ev0, X0 = _pairs_below(K0, M0, n0, tau, info=sub0, **opts)
+            return Spectrum(ev0, _embed(X0, keep0, mesh.n_verts), 0, sub0), False
+
+        job0 = run(delta0_part)
+        # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
+        sub = {}
+        lam_c, forms_c = _pairs_below(
+            prob.S, prob.M, n_other, tau, margin=margin, tol=tol, maxiter=maxiter,
+            factorization=factorization, driver=driver, info=sub, project=prob.project,
+            dim=n - prob.rank_d0, dense=lambda: _dense_coexact(prob, n_other, sub),
+        )
+        spec0, reused = job0.result()
+    info["delta0"] = {"k": spec0.k, "reused": reused,
+                      "count_check": spec0.info.get("count_check"),
+                      "driver": spec0.info.get("driver")}
+    head = Spectrum(np.asarray(spec0.evals)[:n0], np.asarray(spec0.evecs)[:, :n0], 0, spec0.info)
+    lam_e, forms_e = coexact.exact_forms(mesh, head, keep)
     if len(lam_e) != n_exact:
         raise SolverError(f"{len(lam_e)} nonzero Delta0 eigenvalues below {tau:.6g} where the "
                           f"inertia says {n_exact}")
-
-    # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
-    sub = {}
-    lam_c, forms_c = _pairs_below(
-        prob.S, prob.M, n_other, tau, margin=margin, tol=tol, maxiter=maxiter,
-        factorization=factorization, driver=driver, info=sub, project=prob.project,
-        dim=n - prob.rank_d0, dense=lambda: _dense_coexact(prob, n_other, sub),
-    )
     for key in ("sigma", "factorization"):
         if key in sub:
             info[key] = sub[key]
@@ -533,7 +593,42 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
     vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
     info["min_eval_raw"] = sub.get("min_eval_raw", 0.0)
     info["min_eval_raw_relative"] = sub.get("min_eval_raw_relative", 0.0)
-    return vals, _canonical_signs(vecs)
+    return vals, _canonical_signs(vecs), spec0
+
+
+def default_threads() -> int:
+    """Threads for the two independent parts of the exact-sequence solve: 2 where the machine
+    has at least 2 cores (the process may be restricted to fewer: then 1)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return 2 if cores >= 2 else 1
+
+
+class _Done:
+    """The result of a call made at once, with the interface of a future."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+def _run_now(fn, *args):
+    return _Done(fn(*args))
+
+
+def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
+    """Whether the Delta0 spectrum ``spec0`` (checked when it was computed) holds exactly n0
+    eigenvalues below tau as its first n0, and at least ``at_least`` pairs."""
+    if spec0 is None or spec0.info.get("bc") != bc0 or spec0.info.get("hodge0") != kind:
+        return False
+    if spec0.k < max(n0, at_least or 0):
+        return False
+    ev = np.asarray(spec0.evals)
+    return (n0 == 0 or float(ev[n0 - 1]) < tau) and (spec0.k == n0 or float(ev[n0]) >= tau)
 
 
 def _split_point(k, counts, area, slack=0.3):
@@ -581,7 +676,7 @@ def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, dr
     dim = n if dim is None else dim
     if expected == 0:
         return np.zeros(0), np.zeros((n, 0))
-    m_extra = max(8, expected // 5) if margin is None else int(margin)
+    m_extra = max(8, expected // 10) if margin is None else int(margin)
     if expected + m_extra >= dim - 1:
         if dense is not None:
             ev, X = dense()

@@ -32,7 +32,7 @@ import numpy as np
 METHODS = {
     "delta0": {
         "scipy eigsh shift-invert (baseline)": dict(solver="scipy"),
-        "jghks shift-invert, CHOLMOD, margin + count check": dict(solver="shift-invert"),
+        "jghks shift-invert, CHOLMOD, margin + count check (default)": dict(solver="shift-invert"),
         "jghks shift-invert, SuperLU fallback, margin + count check":
             dict(solver="shift-invert", factorization="superlu"),
         "jghks shift-invert, CHOLMOD, ARPACK driver, margin + count check":
@@ -44,12 +44,14 @@ METHODS = {
         "scipy eigsh shift-invert (baseline)": dict(solver="scipy", method="direct"),
         "jghks direct, CHOLMOD, margin + count check": dict(method="direct",
                                                             solver="shift-invert"),
-        "jghks exact sequence, Delta0 included": dict(method="exact-sequence"),
-        "jghks exact sequence, Delta0 reused (as in jghks compute)":
-            dict(method="exact-sequence", reuse=True),
-        "jghks exact sequence, SuperLU fallback":
-            dict(method="exact-sequence", factorization="superlu"),
-        "jghks exact sequence, ARPACK driver": dict(method="exact-sequence", driver="arpack"),
+        "jghks exact sequence, 2 threads (default)": dict(method="exact-sequence", threads=2),
+        "jghks exact sequence, 1 thread": dict(method="exact-sequence", threads=1),
+        "jghks Delta0 (k) and Delta1 (k) together, spectra01 as in jghks compute, 2 threads":
+            dict(joint=True, threads=2),
+        "jghks exact sequence, SuperLU fallback, 1 thread":
+            dict(method="exact-sequence", factorization="superlu", threads=1),
+        "jghks exact sequence, ARPACK driver, 1 thread":
+            dict(method="exact-sequence", driver="arpack", threads=1),
     },
 }
 
@@ -71,10 +73,7 @@ def worker(args) -> None:
     mesh = load(args.mesh, Path(args.data))
     warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
     kind = jghks.laplacians.resolve_hodge0(mesh, "auto")
-    reuse = opts.pop("reuse", False)
-    hint = None
-    if reuse:  # jghks compute computes Delta0 first (the HKS needs it) and hands it over
-        hint = jghks.spectrum0(mesh, args.k + mesh.n_components, hodge0=kind)
+    joint = opts.pop("joint", False)
     t = time.perf_counter()
     if args.problem == "delta0":
         K, M = jghks.laplacian0(mesh, hodge0=kind)
@@ -88,8 +87,11 @@ def worker(args) -> None:
         if opts.get("solver") == "scipy":
             opts.pop("method")
             evals, X = jghks.eigenpairs(K, M, args.k, **opts)
+        elif joint:  # both spectra; the Delta1 half is checked here
+            _, spec = jghks.spectra01(mesh, args.k, args.k, hodge0=kind, **opts)
+            evals, X = spec.evals, spec.evecs
         else:
-            spec = jghks.spectrum1(mesh, args.k, hodge0=kind, spectrum0_hint=hint, **opts)
+            spec = jghks.spectrum1(mesh, args.k, hodge0=kind, **opts)
             evals, X = spec.evals, spec.evecs
     seconds = time.perf_counter() - t
     from scipy.sparse.linalg import norm as spnorm
@@ -128,7 +130,9 @@ def machine() -> str:
     return (f"{cpu}, {os.cpu_count()} cores, {platform.machine()}, Python "
             f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
             f"jghks {jghks.__version__}, BLAS {blas}; BLAS threads during solves: 1 (jghks "
-            f"default; the baseline runs under the same limit); environment {env or 'clean'}")
+            f"default; the baseline runs under the same limit; '2 threads' rows run the two "
+            f"parts of the exact sequence in two Python threads, each BLAS call still on one "
+            f"thread); environment {env or 'clean'}")
 
 
 def comparison(args, tmp):
@@ -149,10 +153,12 @@ def comparison(args, tmp):
                 if base_time is None:
                     base_time, base_evals = med, evals
                 diff = float(np.max(np.abs(evals - base_evals)) / base_evals.max())
+                nonzero = base_evals > 1e-8 * base_evals.max()  # relative error of zero modes
+                rel = float(np.max(np.abs(evals - base_evals)[nonzero] / base_evals[nonzero]))
                 rec = {"problem": problem, "mesh": mesh, "method": label, "median_s": med,
                        "all_s": [r["seconds"] for r in runs], "speedup": base_time / med,
                        "max_residual": max(r["residual"] for r in runs),
-                       "max_eval_diff_rel": diff,
+                       "max_eval_diff_rel": diff, "max_eval_rel_diff": rel,
                        "peak_gib": max(r["peak_gib"] for r in runs),
                        "n_verts": runs[0]["n_verts"], "n_edges": runs[0]["n_edges"]}
                 rows.append(rec)
@@ -161,14 +167,14 @@ def comparison(args, tmp):
             lines += [f"### {problem}, {mesh} ({head['n_verts']} vertices, {head['n_edges']} "
                       "edges)", "",
                       "| method | median s | runs s | speed-up vs baseline | max residual | "
-                      "max eval diff / lam_max | peak RSS GiB |",
-                      "|---|---|---|---|---|---|---|"]
+                      "max eval diff / lam_max | max relative eval diff | peak RSS GiB |",
+                      "|---|---|---|---|---|---|---|---|"]
             for r in rows:
                 lines.append(
                     f"| {r['method']} | {r['median_s']:.2f} | "
                     f"{', '.join(f'{s:.2f}' for s in r['all_s'])} | {r['speedup']:.1f}x | "
                     f"{r['max_residual']:.1e} | {r['max_eval_diff_rel']:.1e} | "
-                    f"{r['peak_gib']:.2f} |")
+                    f"{r['max_eval_rel_diff']:.1e} | {r['peak_gib']:.2f} |")
             lines.append("")
             print("\n".join(lines[-(len(rows) + 4):]), flush=True)
     return lines, records
@@ -176,7 +182,8 @@ def comparison(args, tmp):
 
 def scaling(args, tmp):
     lines = [f"Machine: {machine()}", "",
-             "Delta1 by the exact sequence (Delta0 included), one run each in a fresh process.",
+             "Delta0 and Delta1 together (`spectra01`, as in `jghks compute`: k pairs of each, "
+             "2 threads), one run each in a fresh process.",
              "", "| mesh | vertices | edges | k | seconds | peak RSS GiB | max residual |",
              "|---|---|---|---|---|---|---|"]
     records = []
@@ -184,7 +191,7 @@ def scaling(args, tmp):
     cases += [(args.scaling_k_mesh, k) for k in (50, 100, 200, 300)]
     cases += [(m, 300) for m in args.large.split(",") if m]
     for mesh, k in cases:
-        r = run_one("delta1", mesh, k, {"method": "exact-sequence"}, args.data, tmp)
+        r = run_one("delta1", mesh, k, {"joint": True}, args.data, tmp)
         r.pop("evals")
         r.update(mesh=mesh, k=k)
         records.append(r)

@@ -24,6 +24,7 @@ is known from the topology.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from . import dec, factor, laplacians
 from .mesh import Mesh
@@ -58,27 +59,88 @@ class CoexactProblem:
         self.edges = laplacians.free_dofs(mesh, 1, bc)
         self.verts = laplacians.free_dofs(mesh, 0, "neumann" if bc == "absolute" else "dirichlet")
         D0 = dec.d0(mesh)[self.edges][:, self.verts].tocsr()
-        D1 = dec.d1(mesh)[:, self.edges].tocsr()
+        self.D1 = dec.d1(mesh)[:, self.edges].tocsr()
         self.M = dec.hodge1(mesh, "whitney")[self.edges][:, self.edges].tocsr()
-        self.S = laplacians.symmetrize(D1.T @ dec.hodge2(mesh) @ D1)
+        self.S = laplacians.symmetrize(self.D1.T @ dec.hodge2(mesh) @ self.D1)
         self.D0 = D0
         self.B = (self.M @ D0).tocsr()
-        L = (D0.T @ self.B).tocsr()
+        self._backend = backend
         floating = _floating_components(mesh, self.verts)
         comp = mesh.vertex_components[self.verts]
-        # ground one vertex per floating component (the first of it)
-        grounded = np.array([np.flatnonzero(comp == c)[0] for c in floating], dtype=int)
-        free = np.setdiff1d(np.arange(len(self.verts)), grounded)
-        self.free = free
-        self.rank_d0 = len(free)  # = v' - floating components
-        self._solve_L, self.backend_L = factor.factorize(L[free][:, free], backend)
+        self._grounded = np.array([np.flatnonzero(comp == c)[0] for c in floating], dtype=int)
+        self.rank_d0 = len(self.verts) - len(self._grounded)  # = v' - floating components
+        self._solve_L = None
 
     def project(self, a: np.ndarray) -> np.ndarray:
         """M1-orthogonal projection onto the complement of the exact forms (vector or block)."""
-        r = self.B.T @ a
-        y = np.zeros((len(self.verts),) + a.shape[1:])
-        y[self.free] = self._solve_L(r[self.free])
-        return a - self.D0 @ y
+        if self._solve_L is None:
+            # Ground one vertex g per floating component (the first of it) by adding
+            # delta e_g e_g^T to L = d0^T M1 d0 instead of deleting its row and column: the
+            # right-hand sides B^T a sum to zero on such a component, so summing
+            # (L + delta e_g e_g^T) y = r over it gives y_g = 0, the grounded solution exactly,
+            # without index copies in every projection. Factored on first use: only the
+            # harmonic forms and the dense path need it.
+            L = (self.D0.T @ self.B).tocsr()
+            ground = np.zeros(len(self.verts))
+            ground[self._grounded] = float(L.diagonal().mean()) if L.shape[0] else 1.0
+            self._BT = self.B.T.tocsr()
+            self._solve_L, self.backend_L = factor.factorize(L + sp.diags(ground), self._backend)
+        return a - self.D0 @ self._solve_L(self._BT @ a)
+
+
+class FaceProblem:
+    """The co-exact part of Delta1 as a problem on faces, where it needs no projection.
+
+    A co-exact eigenform a (S a = mu M1 a, a M1-orthogonal to the exact forms, mu > 0) gives the
+    2-form beta = star2 d1 a with ``G beta = mu D beta``, G = d1 M1^-1 d1^T and D = star2^-1
+    (the face areas), and back: a is proportional to (S - sigma M1)^-1 d1^T beta. Shift-invert
+    on this pencil needs no M1^-1: eliminating the face block of the saddle-point system gives
+
+        (G - sigma D)^-1 w = star2 (d1 z - w) / sigma,   z = (S - sigma M1)^-1 d1^T star2 w,
+
+    the same sparse factorization as the edge problem. In standard form (y = D^1/2 beta) the
+    operator is ``y -> (D^-1/2 d1 z - y) / sigma`` with ``z = (S - sigma M1)^-1 d1^T D^-1/2 y``.
+    Against the edge problem: a third fewer unknowns (f against e), a diagonal mass (the basis is
+    its own mass image), and no projector (range(d1^T) is M1-orthogonal to the exact forms by
+    construction), hence no factorization of the cotan matrix. What it cannot see: the harmonic
+    forms (d1 a = 0, so beta = 0), computed apart, and the constant 2-forms in the kernel of d1^T
+    (spurious zero modes), projected out. The difference (D^-1/2 d1 z - y) loses about
+    log10(1 + tau / |sigma|) digits, so sigma is taken of the order of the first eigenvalues.
+    """
+
+    def __init__(self, mesh: Mesh, prob: CoexactProblem, bc: str, sigma: float, solve):
+        root = np.sqrt(mesh.areas)
+        self.sigma, self._solve, self.M = sigma, solve, prob.M
+        self.to_edges = (prob.D1.T @ sp.diags(1.0 / root)).tocsr()  # d1^T D^-1/2
+        self.to_faces = (sp.diags(1.0 / root) @ prob.D1).tocsr()  # D^-1/2 d1
+        # constant 2-forms with d1^T beta = 0: closed components (absolute), all (relative)
+        comp = mesh.vertex_components[mesh.faces[:, 0]]
+        if bc == "relative":
+            constant = np.arange(mesh.n_components)
+        else:
+            constant = np.setdiff1d(np.arange(mesh.n_components),
+                                    mesh.vertex_components[mesh.boundary_vertices])
+        cols = []
+        for c in constant:
+            u = np.where(comp == c, root, 0.0)
+            cols.append(u / np.linalg.norm(u))
+        self.U = np.array(cols).T if cols else np.zeros((mesh.n_faces, 0))
+        self.n = mesh.n_faces
+        self.dim = mesh.n_faces - len(cols)
+
+    def deflate(self, Y: np.ndarray) -> np.ndarray:
+        return Y - self.U @ (self.U.T @ Y) if self.U.shape[1] else Y
+
+    def op(self, Y: np.ndarray) -> np.ndarray:
+        Z = self._solve(self.to_edges @ Y)
+        return self.deflate((self.to_faces @ Z - Y) / self.sigma)
+
+    def forms(self, Y: np.ndarray) -> np.ndarray:
+        """The co-exact 1-forms of face eigenvectors Y (standard form), M1-orthonormalized."""
+        A = self._solve(self.to_edges @ Y)
+        G = A.T @ (self.M @ A)
+        C = np.linalg.cholesky(0.5 * (G + G.T))
+        return np.linalg.solve(C, A.T).T
 
 
 def kernel_dimension_of_S(mesh: Mesh, bc: str) -> int:

@@ -82,6 +82,14 @@ def _m_orthonormalize(W, MW, G, out_W, out_MW):
     return R
 
 
+def _rotate_in_place(X, m, Y, rows=4096):
+    """X[:, :k] = X[:, :m] @ Y (Y is m x k, k <= m) in blocks of rows: the new columns overwrite
+    the old ones without a second basis in memory (a block of rows is read whole before it is
+    written), and each block is still one matrix product."""
+    for r in range(0, X.shape[0], rows):
+        X[r : r + rows, : Y.shape[1]] = X[r : r + rows, :m] @ Y
+
+
 def _subtract(W, V, c):
     """W -= V @ c in place (one BLAS call, no temporary)."""
     return blas.dgemm(-1.0, V, c, 1.0, W, overwrite_c=True)
@@ -107,12 +115,11 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
     if m + b > n:
         raise ValueError(f"a basis of {m} + {b} vectors does not fit n = {n}")
     rng = np.random.default_rng(1)
-    # V and M V side by side: Gram-Schmidt then needs no sparse products. Two of each, so that a
-    # restart writes its Ritz vectors into the spare one instead of through a temporary.
+    # V and M V side by side: Gram-Schmidt then needs no sparse products.
     identity = M is None
     mass = (lambda X: X) if identity else (lambda X: M @ X)
-    V, V_spare = np.empty((n, m + b), order="F"), np.empty((n, m + b), order="F")
-    MV, MV_spare = (V, V_spare) if identity else (np.empty_like(V), np.empty_like(V))
+    V = np.empty((n, m + b), order="F")
+    MV = V if identity else np.empty_like(V)
     H = np.zeros((m + b, m))
     W0 = np.array(V0, dtype=np.float64)
     MW0 = mass(W0)
@@ -167,12 +174,9 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
             return theta[:nev], V[:, :m] @ Y[:, :nev]
         keep = max(min(m - b, ((nev + m) // 2 // b) * b), ((nev + b - 1) // b) * b)
         Yk = np.asfortranarray(Y[:, :keep])
-        np.matmul(V[:, :m], Yk, out=V_spare[:, :keep])
-        V_spare[:, keep : keep + b] = V[:, m : m + b]
-        if not identity:
-            np.matmul(MV[:, :m], Yk, out=MV_spare[:, :keep])
-            MV_spare[:, keep : keep + b] = MV[:, m : m + b]
-        V, V_spare, MV, MV_spare = V_spare, V, MV_spare, MV
+        for X in (V,) if identity else (V, MV):
+            _rotate_in_place(X, m, Yk)
+            X[:, keep : keep + b] = X[:, m : m + b]
         H[:] = 0.0
         H[np.arange(keep), np.arange(keep)] = theta[:keep]
         start = keep

@@ -3,16 +3,21 @@
 This module is the hand-off between the host (numpy/scipy, float64) and the JAX kernels: a
 :class:`Spectrum` is a JAX pytree whose leaves are ``evals`` and ``evecs``.
 
-The default solver is ARPACK (``scipy.sparse.linalg.eigsh``) in shift-invert mode around a small
-negative shift, with one sparse LU factorization of ``K - sigma M``. Two safeguards that residuals
-alone do not give (METHOD.md section 4):
+The default solver is a block thick-restart Lanczos (:mod:`jghks.lanczos`; ARPACK on request)
+in shift-invert mode around a small negative shift, with one sparse Cholesky factorization of
+``K - sigma M`` (:mod:`jghks.factor`). Two safeguards that residuals alone do not give
+(METHOD.md section 4):
 
 - a *margin* of extra eigenpairs is computed and dropped, so that k does not end inside a
-  cluster that ARPACK resolved only partly;
+  cluster that the iteration resolved only partly;
 - a *count check*: the inertia of ``K - tau M`` (Sylvester's law, read off a symmetric LDL^T-like
-  factorization) must equal the number of computed eigenvalues below ``tau``; when ARPACK has
-  skipped an eigenvalue the count disagrees, and the solve is repeated with a larger subspace or
-  refused.
+  factorization) must equal the number of computed eigenvalues below ``tau``; when the
+  iteration has skipped an eigenvalue the count disagrees, and the solve is repeated with a
+  larger subspace or refused.
+
+Delta1 with the Whitney stars goes through the exact sequence (:func:`spectrum1`): the spectrum
+is split at a point tau where inertia counts say how many exact and how many co-exact
+eigenvalues lie below it, and each part computes exactly that many.
 
 The shift and all tolerances are relative to the pencil's own scale, so a mesh in millimetres
 and the same mesh in kilometres give eigenvalues that differ by exactly the factor.
@@ -40,6 +45,8 @@ DENSE_MAX = 1500
 # Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
 LANCZOS_BLOCK = 8
 LANCZOS_MAX_RESTARTS = 30
+# The co-exact part on faces (coexact.FaceProblem); False: on edges with the projector (tests).
+FACES = True
 # Krylov basis size over wanted pairs: larger means fewer restarts but more Gram-Schmidt work.
 NCV_FACTOR = 2.0
 # Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
@@ -429,9 +436,12 @@ def spectrum1(
 
     - ``"exact-sequence"`` (the default for ``hodge1_stiffness="whitney"`` beyond small meshes):
       the exact part from Delta0 and the harmonic and co-exact part from a much sparser problem
-      (:mod:`jghks.coexact`); the same eigenvalues as the direct solve, several times faster.
-      ``spectrum0_hint`` may pass a Delta0 spectrum with the matching boundary condition and star
-      (Neumann for absolute, Dirichlet for relative) and at least k + beta0 pairs, to reuse it.
+      (:mod:`jghks.coexact`), split at a point counted by inertia (see ``_exact_sequence``); the
+      same eigenvalues as the direct solve, about ten times faster. ``spectrum0_hint`` may pass
+      a Delta0 spectrum with the matching boundary condition and star (Neumann for absolute,
+      Dirichlet for relative) to reuse it where it holds every Delta0 eigenvalue below the
+      split. ``threads`` (1 or 2; default 2 on a machine with 2 or more cores) runs the two
+      parts side by side.
     - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
@@ -566,11 +576,9 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
         job0 = run(delta0_part)
         # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
         sub = {}
-        lam_c, forms_c = _pairs_below(
-            prob.S, prob.M, n_other, tau, margin=margin, tol=tol, maxiter=maxiter,
-            factorization=factorization, driver=driver, info=sub, project=prob.project,
-            dim=n - prob.rank_d0, dense=lambda: _dense_coexact(prob, n_other, sub),
-        )
+        lam_c, forms_c = _harmonic_and_coexact(
+            mesh, prob, bc, n_other, harmonic, tau, margin=margin, tol=tol, maxiter=maxiter,
+            factorization=factorization, driver=driver, info=sub)
         spec0, reused = job0.result()
     info["delta0"] = {"k": spec0.k, "reused": reused,
                       "count_check": spec0.info.get("count_check"),
@@ -667,8 +675,77 @@ def _split_point(k, counts, area, slack=0.3):
     return best
 
 
+def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol, maxiter,
+                          factorization, driver, info):
+    """Every harmonic and co-exact eigenpair below tau (``n_other`` of them, ``harmonic`` of
+    them zero): the co-exact ones on faces (:class:`coexact.FaceProblem`), the harmonic ones as
+    the top of the projected edge operator; small problems densely, and the edge problem for
+    everything when the face iteration stalls or ``driver="arpack"``."""
+    from . import coexact
+
+    dim_other = prob.M.shape[0] - prob.rank_d0
+    n_co = n_other - harmonic
+    m_extra = max(8, n_co // 10) if margin is None else int(margin)
+
+    def on_edges(factored=None):
+        return _pairs_below(
+            prob.S, prob.M, n_other, tau, margin=margin, tol=tol, maxiter=maxiter,
+            factorization=factorization, driver=driver, info=info, project=prob.project,
+            dim=dim_other, dense=lambda: _dense_coexact(prob, n_other, info), factored=factored)
+
+    if n_other == 0:
+        return np.zeros(0), np.zeros((prob.M.shape[0], 0))
+    if n_other + m_extra >= dim_other - 1 or driver != "lanczos" or n_co == 0 or not FACES:
+        return on_edges()
+    # sigma of the order of the first eigenvalue, not 1e-2 of it: the face operator's
+    # difference then loses about two digits at tau instead of four (see FaceProblem)
+    sigma = -_scale(prob.S, prob.M)
+    solve = _factor_shifted(prob.S, prob.M, sigma, factorization, info)
+    face = coexact.FaceProblem(mesh, prob, bc, sigma, solve)
+    rng = np.random.default_rng(0)
+    for _attempt in range(3):
+        nev = n_co + m_extra
+        if nev >= face.dim - 1:
+            break
+        v0 = face.deflate(rng.standard_normal((face.n, LANCZOS_BLOCK)))
+        ncv = min(face.n - 2 * LANCZOS_BLOCK, max(int(NCV_FACTOR * nev) + 1, 20))
+        try:
+            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0, tol=1e-12,
+                                                  max_restarts=LANCZOS_MAX_RESTARTS,
+                                                  nconv=n_co)
+        except lanczos.LanczosNoConvergence:
+            break
+        lam = sigma + 1.0 / theta
+        found = int(np.sum(lam < tau))
+        info["count_check"] = {"tau": float(tau), "expected": n_other,
+                               "inertia": found + harmonic}
+        if found == n_co and lam[0] > 0:
+            info["driver"] = "lanczos on faces"
+            lam, forms = lam[:n_co], face.forms(Y[:, :n_co])
+            break
+        info["retries"] = info.get("retries", 0) + 1
+        m_extra = 2 * m_extra + 8
+    else:
+        lam = None
+    if lam is None or len(lam) != n_co:  # the face iteration did not deliver: edges for all
+        info["driver"] = "lanczos on edges (face iteration stalled)"
+        return on_edges((sigma, solve))
+    if harmonic:
+        # theta = 1 / |sigma| for every harmonic form, twice the first co-exact one's at least
+        sub = {}
+        lam_h, H = _pairs_below(
+            prob.S, prob.M, harmonic, 0.5 * float(lam[0]), margin=margin, tol=tol,
+            maxiter=maxiter, factorization=factorization, driver=driver, info=sub,
+            project=prob.project, dim=dim_other, factored=(sigma, solve))
+        info["harmonic"] = {"k": len(lam_h), "count_check": sub.get("count_check")}
+        lam, forms = np.concatenate([lam_h, lam]), np.concatenate([H, forms], axis=1)
+    info["min_eval_raw"] = float(lam[0])
+    info["min_eval_raw_relative"] = float(lam[0] / tau)
+    return lam, forms
+
+
 def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, driver, info,
-                 project=None, dim=None, dense=None):
+                 project=None, dim=None, dense=None, factored=None):
     """All ``expected`` eigenpairs of ``K x = lam M x`` below ``tau`` (the number known from an
     inertia count), restricted to the range of ``project`` when given (``dim`` its dimension).
     They must all come out below tau: one missing means the iteration skipped it."""
@@ -686,8 +763,11 @@ def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, dr
         info["count_check"] = {"tau": float(tau), "expected": expected,
                                "inertia": int(np.sum(ev < tau))}
         return ev[:expected], X[:, :expected]
-    sigma = _shift(K, M)
-    solve = _factor_shifted(K, M, sigma, factorization, info)
+    if factored is None:
+        sigma = _shift(K, M)
+        solve = _factor_shifted(K, M, sigma, factorization, info)
+    else:  # a factorization of K - sigma M made for something else
+        sigma, solve = factored
     for _attempt in range(3):
         sub = dict(info)
         ev, X = shift_invert(K, M, expected, sigma, solve, margin=m_extra, tol=tol,

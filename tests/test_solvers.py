@@ -158,3 +158,150 @@ def test_symmetric_lu_orderings_agree_on_solves_and_inertia(ordering):
     assert jghks.count_below(K, M, tau) == 31
     with pytest.raises(ValueError, match="ordering"):
         factor.symmetric_lu(A, "AMD")
+
+
+# ---------------------------------------------------------------- the split exact sequence
+@pytest.mark.parametrize("name,bc", [("jittered square (non-Delaunay, boundary)", "relative"),
+                                     ("torus (two harmonic forms)", "absolute")])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_spectra01_equals_spectrum0_and_spectrum1(name, bc, threads):
+    """The joint solve (Delta0 in a second thread) gives both spectra as the separate calls do,
+    and the plain scipy path agrees."""
+    mesh = MESHES[name]
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    s0, s1 = jghks.spectra01(mesh, 35, 30, bc=bc, threads=threads)
+    assert s1.info["threads"] == threads and s0.k == 35 and s1.k == 30
+    np.testing.assert_allclose(s0.evals, jghks.spectrum0(mesh, 35, bc=bc0).evals, rtol=1e-9,
+                               atol=1e-10)
+    np.testing.assert_allclose(s1.evals, _plain(mesh, 30, bc), rtol=1e-8, atol=1e-10)
+    assert _residual(mesh, s1, bc) < 1e-8
+
+
+def test_one_and_two_threads_give_identical_spectra():
+    mesh = MESHES["icosphere"]
+    a = jghks.spectrum1(mesh, 40, threads=1)
+    b = jghks.spectrum1(mesh, 40, threads=2)
+    np.testing.assert_array_equal(a.evals, b.evals)
+    np.testing.assert_array_equal(a.evecs, b.evecs)
+    with pytest.raises(ValueError, match="threads"):
+        jghks.spectrum1(mesh, 40, threads=3)
+
+
+def test_split_counts_add_up_and_each_part_is_complete():
+    """The split point holds k..1.3k+8 eigenvalues, and the parts computed are exactly the
+    inertia counts (exact part from Delta0, the rest harmonic + co-exact)."""
+    mesh = MESHES["icosphere"]  # l(l+1) with multiplicity 2l+1, twice: clusters everywhere
+    spec = jghks.spectrum1(mesh, 40)
+    split = spec.info["split"]
+    assert 40 <= split["exact"] + split["harmonic+coexact"] <= 1.3 * 40 + 8
+    assert spec.info["coexact"]["k"] == split["harmonic+coexact"]
+    assert spec.info["delta0"]["k"] == split["exact"] + 1  # plus the constant
+    # what the inertia says lies below tau is what was found
+    K, M = jghks.laplacian1(mesh)
+    assert jghks.count_below(K, M, split["tau"]) == split["exact"] + split["harmonic+coexact"]
+
+
+def test_split_point_search_on_a_clustered_count():
+    """_split_point brackets and bisects on a step-shaped count (clusters of 15) and steps off a
+    point where the count fails (an eigenvalue hit exactly)."""
+    from jghks import spectra
+
+    calls = []
+
+    def counts(tau):
+        calls.append(tau)
+        if len(calls) == 1:
+            raise spectra.SolverError("zero pivot")
+        total = 15 * int(tau // 10.0)  # jumps by 15 at every multiple of 10
+        return total // 2, total - total // 2
+
+    tau, (a, b) = spectra._split_point(100, counts, area=2 * np.pi)
+    assert 100 <= a + b <= 138 and len(calls) < 12
+    with pytest.raises(spectra.SolverError, match="could not find"):
+        spectra._split_point(100, lambda tau: (0, 0), area=1.0)
+
+
+def test_a_part_that_misses_eigenvalues_is_refused():
+    """The completeness check: asking for one more eigenvalue below tau than there are (as an
+    iteration that skipped one would look) raises instead of returning a wrong spectrum."""
+    from jghks import spectra
+
+    mesh = shapes.icosphere(3)
+    K, M = jghks.laplacian0(mesh)
+    tau = 25.0  # between l = 4 (about 20) and l = 5 (about 30): 25 eigenvalues below
+    n = jghks.count_below(K, M, tau)
+    ev, _ = spectra._pairs_below(K, M, n, tau, margin=None, tol=0.0, maxiter=None,
+                                 factorization="auto", driver="lanczos", info={})
+    assert len(ev) == n and ev[-1] < tau
+    with pytest.raises(jghks.SolverError, match="inertia says"):
+        spectra._pairs_below(K, M, n + 1, tau, margin=None, tol=0.0, maxiter=None,
+                             factorization="auto", driver="lanczos", info={})
+
+
+def test_lanczos_standard_form_for_a_diagonal_mass_equals_the_general_path():
+    from jghks import lanczos, spectra
+
+    mesh = shapes.square(30, jitter=0.3, seed=3)
+    K, M = jghks.laplacian0(mesh, hodge0="mixed")
+    assert spectra._diagonal(M) is not None and spectra._diagonal(K) is None
+    sigma = spectra._shift(K, M)
+    solve, _ = factor.factorize(K - sigma * M)
+    v0 = np.random.default_rng(0).standard_normal((K.shape[0], 8))
+    th_a, X_a = spectra._lanczos(solve, M, 30, 61, v0, None)  # standard form
+    th_b, X_b = lanczos.largest_eigenpairs(solve, M, 30, 61, v0, tol=1e-12)
+    np.testing.assert_allclose(th_a, th_b, rtol=1e-11)
+    for X in (X_a, X_b):
+        np.testing.assert_allclose(X.T @ (M @ X), np.eye(30), atol=1e-10)
+        lam = sigma + 1 / th_a
+        R = K @ X - (M @ X) * lam
+        assert np.abs(R).max() < 1e-9 * abs(K).max()
+
+
+def test_face_operator_is_the_shift_inverted_2_form_pencil():
+    """FaceProblem.op, built from one sparse solve, equals D^1/2 (G - sigma D)^-1 D^1/2 with the
+    dense G = d1 M1^-1 d1^T and D = diag(face areas), on the constant-free subspace."""
+    from jghks import coexact, spectra
+
+    mesh = shapes.torus(9, 5)
+    prob = coexact.CoexactProblem(mesh, "absolute")
+    sigma = -spectra._scale(prob.S, prob.M)
+    solve, _ = factor.factorize(prob.S - sigma * prob.M)
+    face = coexact.FaceProblem(mesh, prob, "absolute", sigma, solve)
+    D1 = prob.D1.toarray()
+    G = D1 @ np.linalg.solve(prob.M.toarray(), D1.T)
+    r = np.sqrt(mesh.areas)
+    dense = r[:, None] * np.linalg.solve(G - sigma * np.diag(mesh.areas), np.diag(r))
+    Y = face.deflate(np.random.default_rng(2).standard_normal((mesh.n_faces, 5)))
+    np.testing.assert_allclose(face.op(Y), face.deflate(dense @ Y), rtol=1e-9, atol=1e-11)
+    assert face.U.shape[1] == 1  # one closed component: one constant 2-form
+
+
+@pytest.mark.parametrize("name", list(MESHES))
+@pytest.mark.parametrize("bc", ["absolute", "relative"])
+def test_coexact_on_faces_equals_coexact_on_edges(name, bc, monkeypatch):
+    """The face formulation (the default) and the projected edge problem give the same Delta1
+    spectrum, harmonic forms included (the torus has two)."""
+    from jghks import spectra
+
+    mesh = MESHES[name]
+    if bc == "relative" and mesh.is_closed:
+        pytest.skip("relative = absolute on a closed mesh")
+    faces = jghks.spectrum1(mesh, 40, bc=bc, threads=1)
+    assert faces.info["coexact"]["driver"] == "lanczos on faces"
+    monkeypatch.setattr(spectra, "FACES", False)
+    edges = jghks.spectrum1(mesh, 40, bc=bc, threads=1)
+    assert edges.info["coexact"]["driver"] == "lanczos"
+    np.testing.assert_allclose(faces.evals, edges.evals, rtol=1e-9, atol=1e-10)
+    assert _residual(mesh, faces, bc) < 1e-8
+    # the same eigenspaces: within each cluster of equal eigenvalues (but the last, which k may
+    # cut) one basis is an orthogonal transform of the other
+    M = jghks.laplacian1(mesh, bc=bc)[1]
+    keep = jghks.free_dofs(mesh, 1, bc)
+    C = faces.evecs[keep].T @ (M @ edges.evecs[keep])
+    ev = faces.evals
+    breaks = np.flatnonzero(np.diff(ev) > 1e-6 * ev.max()) + 1
+    clusters = np.split(np.arange(len(ev)), breaks)[:-1]
+    assert len(clusters) >= 3
+    for g in clusters:
+        np.testing.assert_allclose(np.linalg.svd(C[np.ix_(g, g)], compute_uv=False), 1.0,
+                                   atol=1e-6)

@@ -2,7 +2,8 @@
 
 For each problem (Delta0, Delta1) and mesh, every method runs in a fresh subprocess (so that peak
 memory is its own and one slow BLAS start cannot spoil the others), ``--repeats`` times. The table
-gives the median wall time of the solve (assembly included, imports excluded), the ratio to the
+gives the median wall time of the call (the baseline's matrix assembly included, as jghks's calls
+assemble inside; imports and mesh loading excluded), the ratio to the
 baseline's median, the largest residual ||A x - lam B x|| / (||A||_1 ||x||_2), the largest
 eigenvalue difference to the baseline relative to the largest eigenvalue, and the peak resident
 memory of the process (which includes about 0.3 GB of Python, numpy, scipy and JAX).
@@ -74,27 +75,26 @@ def worker(args) -> None:
     warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
     kind = jghks.laplacians.resolve_hodge0(mesh, "auto")
     joint = opts.pop("joint", False)
+    laplacian = jghks.laplacian0 if args.problem == "delta0" else jghks.laplacian1
+    # timed: what a user calls; the baseline assembles its matrices, jghks's calls do so inside
     t = time.perf_counter()
-    if args.problem == "delta0":
-        K, M = jghks.laplacian0(mesh, hodge0=kind)
-        if opts.get("solver") == "scipy":
-            evals, X = jghks.eigenpairs(K, M, args.k, **opts)
-        else:
-            spec = jghks.spectrum0(mesh, args.k, hodge0=kind, **opts)
-            evals, X = spec.evals, spec.evecs
+    if opts.get("solver") == "scipy":
+        opts.pop("method", None)
+        K, M = laplacian(mesh, hodge0=kind)
+        evals, X = jghks.eigenpairs(K, M, args.k, **opts)
+    elif args.problem == "delta0":
+        spec = jghks.spectrum0(mesh, args.k, hodge0=kind, **opts)
+        evals, X = spec.evals, spec.evecs
+    elif joint:  # both spectra; the Delta1 half is checked here
+        _, spec = jghks.spectra01(mesh, args.k, args.k, hodge0=kind, **opts)
+        evals, X = spec.evals, spec.evecs
     else:
-        K, M = jghks.laplacian1(mesh, hodge0=kind)
-        if opts.get("solver") == "scipy":
-            opts.pop("method")
-            evals, X = jghks.eigenpairs(K, M, args.k, **opts)
-        elif joint:  # both spectra; the Delta1 half is checked here
-            _, spec = jghks.spectra01(mesh, args.k, args.k, hodge0=kind, **opts)
-            evals, X = spec.evals, spec.evecs
-        else:
-            spec = jghks.spectrum1(mesh, args.k, hodge0=kind, **opts)
-            evals, X = spec.evals, spec.evecs
+        spec = jghks.spectrum1(mesh, args.k, hodge0=kind, **opts)
+        evals, X = spec.evals, spec.evecs
     seconds = time.perf_counter() - t
     from scipy.sparse.linalg import norm as spnorm
+
+    K, M = laplacian(mesh, hodge0=kind)
 
     R = K @ X - (M @ X) * evals
     residual = float(np.max(np.linalg.norm(R, axis=0) / (spnorm(K, 1) * np.linalg.norm(X, axis=0))))

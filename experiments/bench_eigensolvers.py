@@ -104,7 +104,20 @@ def worker(args) -> None:
                       "n_verts": mesh.n_verts, "n_edges": mesh.n_edges}))
 
 
-def run_one(problem, mesh, k, opts, data, tmp):
+def prefault(gib: float) -> None:
+    """Touch ``gib`` GiB in a short-lived process, so that the next run finds memory the host
+    has already backed. On this VM the first touch of a guest page after a pause costs about
+    26 us, 30 times a normal page fault (the host backs guest memory lazily and takes freed
+    pages back): 0.1-0.7 s at random on whichever run touches fresh memory first. All methods,
+    the baseline included, run after the same step; the worker's own peak memory is unaffected.
+    """
+    if gib > 0:
+        subprocess.run([sys.executable, "-c", f"import numpy; numpy.ones({int(gib * 2**27)})"],
+                       check=True)
+
+
+def run_one(problem, mesh, k, opts, data, tmp, warm=2.0):
+    prefault(warm)
     out = os.path.join(tmp, "evals.npy")
     cmd = [sys.executable, __file__, "--worker", "--problem", problem, "--mesh", mesh,
            "-k", str(k), "--opts", json.dumps(opts), "--data", str(data), "--evals-out", out]
@@ -138,7 +151,8 @@ def machine() -> str:
 def comparison(args, tmp):
     meshes = args.meshes.split(",")
     lines = [f"Machine: {machine()}", "",
-             f"k = {args.k}; median of {args.repeats} runs, each in a fresh process.", ""]
+             f"k = {args.k}; median of {args.repeats} runs, each in a fresh process after "
+             f"{args.prefault_gib:g} GiB were touched in a throw-away one (see prefault).", ""]
     records = []
     for problem in ("delta1", "delta0"):
         for mesh in meshes:
@@ -146,7 +160,8 @@ def comparison(args, tmp):
             for label, opts in METHODS[problem].items():
                 runs = []
                 for _ in range(args.repeats):
-                    runs.append(run_one(problem, mesh, args.k, dict(opts), args.data, tmp))
+                    runs.append(run_one(problem, mesh, args.k, dict(opts), args.data, tmp,
+                                        args.prefault_gib))
                     print(f"  {problem} {mesh} {label}: {runs[-1]['seconds']:.2f} s", flush=True)
                 med = float(np.median([r["seconds"] for r in runs]))
                 evals = runs[0]["evals"]
@@ -191,7 +206,7 @@ def scaling(args, tmp):
     cases += [(args.scaling_k_mesh, k) for k in (50, 100, 200, 300)]
     cases += [(m, 300) for m in args.large.split(",") if m]
     for mesh, k in cases:
-        r = run_one("delta1", mesh, k, {"joint": True}, args.data, tmp)
+        r = run_one("delta1", mesh, k, {"joint": True}, args.data, tmp, args.prefault_gib)
         r.pop("evals")
         r.update(mesh=mesh, k=k)
         records.append(r)
@@ -209,6 +224,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--meshes", default="icosphere5,closed/spot.obj,boundary/camelhead.off")
     ap.add_argument("--scaling", action="store_true", help="time and memory vs size and k")
+    ap.add_argument("--prefault-gib", type=float, default=2.0,
+                    help="GiB touched in a throw-away process before each run (0: off)")
     ap.add_argument("--scaling-meshes", default="icosphere3,icosphere4,icosphere5,icosphere6")
     ap.add_argument("--scaling-k-mesh", default="icosphere5")
     ap.add_argument("--large", default="closed/nefertiti-lowres.obj,icosphere7",

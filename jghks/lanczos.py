@@ -171,7 +171,8 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
         # (a zero mode's theta = 1 / |sigma| can exceed the nev-th by 1e5)
         floor = 64 * np.finfo(float).eps * np.abs(theta[0])
         if np.all(resid[:nev] <= np.maximum(tols * np.abs(theta[:nev]), floor)):
-            return theta[:nev], V[:, :m] @ Y[:, :nev]
+            _rotate_in_place(V, m, np.asfortranarray(Y[:, :nev]))  # the Ritz vectors, in V
+            return theta[:nev], V[:, :nev]
         keep = max(min(m - b, ((nev + m) // 2 // b) * b), ((nev + b - 1) // b) * b)
         Yk = np.asfortranarray(Y[:, :keep])
         for X in (V,) if identity else (V, MV):

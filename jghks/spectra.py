@@ -45,6 +45,8 @@ DENSE_MAX = 1500
 # Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
 LANCZOS_BLOCK = 8
 LANCZOS_MAX_RESTARTS = 30
+# Ritz residual of the shift-inverted operator, relative to theta, for the wanted pairs.
+LANCZOS_TOL = 1e-12
 # The co-exact part on faces (coexact.FaceProblem); False: on edges with the projector (tests).
 FACES = True
 # Krylov basis size over wanted pairs: larger means fewer restarts but more Gram-Schmidt work.
@@ -139,17 +141,20 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
 
 
 def _canonical_signs(X: np.ndarray) -> np.ndarray:
-    idx = np.argmax(np.abs(X), axis=0)
-    s = np.sign(X[idx, np.arange(X.shape[1])])
-    s[s == 0] = 1.0
-    return X * s
+    """Flip each column (in place) so that its entry of largest magnitude is positive."""
+    cols = np.arange(X.shape[1])
+    hi, lo = X[X.argmax(axis=0), cols], X[X.argmin(axis=0), cols]
+    s = np.where(hi >= -lo, 1.0, -1.0)  # no |X| temporary: fresh pages are slow on some VMs
+    X *= s
+    return X
 
 
 def _clean(
     evals: np.ndarray, evecs: np.ndarray, M: sp.spmatrix, info: dict, K: sp.spmatrix | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     order = np.argsort(evals, kind="stable")
-    evals, evecs = evals[order], evecs[:, order]
+    if np.any(order != np.arange(len(order))):  # Lanczos returns them sorted: no copy then
+        evals, evecs = evals[order], evecs[:, order]
     # Round-off is judged against the largest computed eigenvalue and, when K is given, the
     # pencil's own scale: when every computed eigenvalue is a zero mode (k <= the kernel
     # dimension, e.g. many components), the largest one is itself round-off.
@@ -168,7 +173,8 @@ def _clean(
     info["min_eval_raw_relative"] = float(evals[0] / top)
     evals = np.maximum(evals, 0.0)
     norms = np.sqrt(np.einsum("ik,ik->k", evecs, M @ evecs))
-    return evals, _canonical_signs(evecs / norms)
+    evecs /= norms  # in place: the solvers hand over arrays of their own
+    return evals, _canonical_signs(evecs)
 
 
 def _dense(K, M, k):
@@ -201,7 +207,8 @@ def eigenpairs(
             ``scipy.sparse.linalg.eigsh`` in shift-invert mode with scipy's own SuperLU and no
             checks: the benchmark baseline) or ``"auto"`` (dense when n <= 1500 or
             k + margin >= n - 1, else shift-invert).
-        margin: extra eigenpairs computed and dropped (default max(8, k // 10); they converge only loosely and place the inertia check between clusters).
+        margin: extra eigenpairs computed and dropped (default max(8, k // 10)); they converge
+            only loosely and place the inertia check between clusters.
         check_count: verify with an inertia count that no eigenvalue was skipped.
         tol: ARPACK's relative tolerance (0: machine precision).
         maxiter: ARPACK's iteration limit.
@@ -220,11 +227,14 @@ def eigenpairs(
     """
     info = {} if info is None else info
     if blas_threads is None:
-        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter,
-                           factorization, driver, info)
-    with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
-        return _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter,
-                           factorization, driver, info)
+        evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
+                                   maxiter, factorization, driver, info)
+    else:
+        with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
+            evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
+                                       maxiter, factorization, driver, info)
+    # the Lanczos result is a view into its whole basis: keep only the k vectors
+    return evals, np.ascontiguousarray(evecs)
 
 
 def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, factorization,
@@ -386,17 +396,20 @@ def _lanczos(apply, M, nev, ncv, v0, nconv, diagonal_mass=True):
     basis is its own mass image, so half the memory and half the restart work."""
     d = _diagonal(M) if diagonal_mass else None
     if d is None:
-        return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, tol=1e-12,
+        return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, tol=LANCZOS_TOL,
                                           max_restarts=LANCZOS_MAX_RESTARTS, nconv=nconv)
     s = np.sqrt(d)[:, None]
     theta, Y = lanczos.largest_eigenpairs(lambda B: s * apply(s * B), None, nev, ncv, s * v0,
-                                          tol=1e-12, max_restarts=LANCZOS_MAX_RESTARTS,
+                                          tol=LANCZOS_TOL, max_restarts=LANCZOS_MAX_RESTARTS,
                                           nconv=nconv)
-    return theta, Y / s
+    Y /= s
+    return theta, Y
 
 
 # ---------------------------------------------------------------------------- spectra
 def _embed(evecs: np.ndarray, keep: np.ndarray, n: int) -> np.ndarray:
+    if len(keep) == n:  # every degree of freedom kept (keep is sorted): at most one copy
+        return np.ascontiguousarray(evecs)
     full = np.zeros((n, evecs.shape[1]))
     full[keep] = evecs
     return full
@@ -605,8 +618,12 @@ def _exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxite
 
 
 def default_threads() -> int:
-    """Threads for the two independent parts of the exact-sequence solve: 2 where the machine
-    has at least 2 cores (the process may be restricted to fewer: then 1)."""
+    """Threads for the two independent parts of the exact-sequence solve:
+    ``$JGHKS_SOLVER_THREADS`` (1 or 2) when set (``jghks batch`` workers with one BLAS thread
+    set 1), else 2 where this process may run on at least 2 cores."""
+    env = os.environ.get("JGHKS_SOLVER_THREADS")
+    if env in ("1", "2"):
+        return int(env)
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
@@ -710,7 +727,7 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol
         v0 = face.deflate(rng.standard_normal((face.n, LANCZOS_BLOCK)))
         ncv = min(face.n - 2 * LANCZOS_BLOCK, max(int(NCV_FACTOR * nev) + 1, 20))
         try:
-            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0, tol=1e-12,
+            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0, tol=LANCZOS_TOL,
                                                   max_restarts=LANCZOS_MAX_RESTARTS,
                                                   nconv=n_co)
         except lanczos.LanczosNoConvergence:

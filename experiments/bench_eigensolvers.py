@@ -154,7 +154,7 @@ def comparison(args, tmp):
              f"k = {args.k}; median of {args.repeats} runs, each in a fresh process after "
              f"{args.prefault_gib:g} GiB were touched in a throw-away one (see prefault).", ""]
     records = []
-    for problem in ("delta1", "delta0"):
+    for problem in args.problems.split(","):
         for mesh in meshes:
             rows, base_time, base_evals = [], None, None
             for label, opts in METHODS[problem].items():
@@ -223,6 +223,7 @@ def main() -> None:
     ap.add_argument("-k", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--meshes", default="icosphere5,closed/spot.obj,boundary/camelhead.off")
+    ap.add_argument("--problems", default="delta1,delta0")
     ap.add_argument("--scaling", action="store_true", help="time and memory vs size and k")
     ap.add_argument("--prefault-gib", type=float, default=2.0,
                     help="GiB touched in a throw-away process before each run (0: off)")

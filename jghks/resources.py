@@ -14,9 +14,11 @@ The estimate is meant to be somewhat on the high side (a refusal can be overridd
   chunked kernel's (t, chunk * 4) blocks.
 
 Everything is multiplied by 1.25 for temporaries. Against the measured peaks of the spectra in
-``experiments/bench_eigensolvers.py --scaling`` (icospheres, k = 100: 1.06 GiB RSS at 41k
-vertices; k = 300: 7.16 GiB at 164k, the interpreter included) this estimate with one time
-scale gives 1.7 and 15.1 GiB: 1.6 to 2.1 times high, a margin that errs on the refusing side.
+``experiments/bench_eigensolvers.py --scaling`` (icospheres, k = 100: 0.91 GiB RSS at 41k
+vertices; k = 300: 6.22 GiB at 164k, the interpreter included) this estimate with one time
+scale gives 1.7 and 15.1 GiB: 1.9 to 2.4 times high, a margin that errs on the refusing side
+(the solver has become leaner than the estimate assumes: the exact-sequence split computes
+about half the Delta0 and co-exact pairs that it budgets for).
 """
 
 from __future__ import annotations

@@ -216,6 +216,53 @@ def scaling(args, tmp):
     return lines, records
 
 
+def plot(out: Path, png: Path) -> None:
+    """Speed-ups (from bench_eigensolvers.json) and scaling (bench_eigensolvers_scaling.json)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = json.loads((out / "bench_eigensolvers.json").read_text())["rows"]
+    fig, axes = plt.subplots(1, 3, figsize=(16, 6.2), gridspec_kw={"bottom": 0.36})
+    goals = {"delta1": 10.0, "delta0": 3.0}  # the issue's
+    for ax, problem in zip(axes[:2], ("delta1", "delta0")):
+        mine = [r for r in rows if r["problem"] == problem and "baseline" not in r["method"]]
+        meshes = list(dict.fromkeys(r["mesh"] for r in mine))
+        methods = list(dict.fromkeys(r["method"] for r in mine))
+        width = 0.8 / len(methods)
+        for i, method in enumerate(methods):
+            x = [next(r["speedup"] for r in mine if r["mesh"] == m and r["method"] == method)
+                 for m in meshes]
+            ax.bar(np.arange(len(meshes)) + i * width, x, width,
+                   label=method.replace("jghks ", ""))
+        ax.axhline(goals[problem], color="k", ls="--", lw=1, label=f"goal {goals[problem]:g}x")
+        ax.axhline(1.0, color="grey", lw=0.8)
+        ax.set_xticks(np.arange(len(meshes)) + 0.4 - width / 2)
+        ax.set_xticklabels([Path(m).stem for m in meshes])
+        ax.set_ylabel("speed-up over plain scipy eigsh shift-invert")
+        ax.set_title(f"{'Δ1' if problem == 'delta1' else 'Δ0'}, k = 100 (median of 3)")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.08))
+    scal = out / "bench_eigensolvers_scaling.json"
+    ax = axes[2]
+    if scal.exists():
+        srows = json.loads(scal.read_text())["rows"]
+        by_n = sorted((r["n_verts"], r["seconds"]) for r in srows
+                      if r["k"] == 100 and r["mesh"].startswith("icosphere"))
+        ax.loglog(*zip(*by_n), "o-", label="icospheres, k = 100 (vs vertices)")
+        for r in srows:
+            if r["k"] == 300:
+                ax.loglog(r["n_verts"], r["seconds"], "s", label=f"{Path(r['mesh']).stem}, k = 300 "
+                          f"({r['peak_gib']:.1f} GiB)")
+        ax.set_xlabel("vertices")
+        ax.set_ylabel("seconds, Delta0 + Delta1 (spectra01)")
+        ax.set_title("scaling (one run each)")
+        ax.legend(fontsize=7)
+    fig.subplots_adjust(left=0.05, right=0.98, wspace=0.25)
+    fig.savefig(png, dpi=110)
+    print(f"wrote {png}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=Path("../shared/meshes"))
@@ -224,6 +271,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--meshes", default="icosphere5,closed/spot.obj,boundary/camelhead.off")
     ap.add_argument("--problems", default="delta1,delta0")
+    ap.add_argument("--plot", type=Path, help="draw OUT's tables into this PNG and stop")
     ap.add_argument("--scaling", action="store_true", help="time and memory vs size and k")
     ap.add_argument("--prefault-gib", type=float, default=2.0,
                     help="GiB touched in a throw-away process before each run (0: off)")
@@ -242,6 +290,9 @@ def main() -> None:
         worker(args)
         return
     out = args.out / "bench_eigensolvers"
+    if args.plot:
+        plot(out, args.plot)
+        return
     out.mkdir(parents=True, exist_ok=True)
     name = "bench_eigensolvers_scaling" if args.scaling else "bench_eigensolvers"
     with tempfile.TemporaryDirectory() as tmp:

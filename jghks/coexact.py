@@ -113,15 +113,9 @@ class FaceProblem:
         self.sigma, self._solve, self.M = sigma, solve, prob.M
         self.to_edges = (prob.D1.T @ sp.diags(1.0 / root)).tocsr()  # d1^T D^-1/2
         self.to_faces = (sp.diags(1.0 / root) @ prob.D1).tocsr()  # D^-1/2 d1
-        # constant 2-forms with d1^T beta = 0: closed components (absolute), all (relative)
         comp = mesh.vertex_components[mesh.faces[:, 0]]
-        if bc == "relative":
-            constant = np.arange(mesh.n_components)
-        else:
-            constant = np.setdiff1d(np.arange(mesh.n_components),
-                                    mesh.vertex_components[mesh.boundary_vertices])
         cols = []
-        for c in constant:
+        for c in constant_2form_components(mesh, bc):
             u = np.where(comp == c, root, 0.0)
             cols.append(u / np.linalg.norm(u))
         self.U = np.array(cols).T if cols else np.zeros((mesh.n_faces, 0))
@@ -143,17 +137,20 @@ class FaceProblem:
         return np.linalg.solve(C, A.T).T
 
 
+def constant_2form_components(mesh: Mesh, bc: str) -> np.ndarray:
+    """Components on which the constant 2-form is in ker(d1'^T) (d1' on the kept edges): the
+    closed ones for absolute conditions, every one for relative (its boundary edges are gone)."""
+    if bc == "relative":
+        return np.arange(mesh.n_components)
+    return np.setdiff1d(np.arange(mesh.n_components),
+                        mesh.vertex_components[mesh.boundary_vertices])
+
+
 def kernel_dimension_of_S(mesh: Mesh, bc: str) -> int:
     """dim ker(d1^T star2 d1) on the kept edges = e' - rank(d1'), from the topology:
-    ker d1'^T is the 2-forms constant on each component that has no kept boundary constraint
-    (absolute: the closed components; relative: every component)."""
+    rank(d1') = f minus the constant 2-forms in ker d1'^T (:func:`constant_2form_components`)."""
     edges = laplacians.free_dofs(mesh, 1, bc)
-    if bc == "relative":
-        constant_components = mesh.n_components
-    else:
-        with_boundary = np.unique(mesh.vertex_components[mesh.boundary_vertices])
-        constant_components = mesh.n_components - len(with_boundary)
-    return len(edges) - (mesh.n_faces - constant_components)
+    return len(edges) - (mesh.n_faces - len(constant_2form_components(mesh, bc)))
 
 
 def merge(exact_vals, exact_vecs, other_vals, other_vecs, k):

@@ -304,11 +304,10 @@ def _factor_shifted(K, M, sigma, backend, info):
 
 def shift_invert(
     K, M, k, sigma, solve, *, margin, tol=0.0, maxiter=None, info=None, count=None,
-    project=None, count_offset=0, v0=None, driver="lanczos", nconv=None,
+    project=None, v0=None, driver="lanczos", nconv=None,
 ):
-    """ARPACK (Lanczos) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the safeguards:
-    ``margin`` extra pairs, and an inertia ``count(tau)`` (minus ``count_offset`` eigenvalues that
-    are known to lie below every tau, e.g. a deflated kernel) that must match.
+    """Lanczos (or ARPACK) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the
+    safeguards: ``margin`` extra pairs, and an inertia ``count(tau)`` that must match.
 
     ``project`` (optional) is applied after every solve: a mass-orthogonal projector onto an
     invariant subspace (the co-exact forms, say), so that Lanczos never leaves it.
@@ -368,7 +367,7 @@ def shift_invert(
         gaps = (evals[k:] - evals[k - 1 : -1]) / np.maximum(evals[k:], scale)
         j = k + int(np.argmax(gaps))
         tau = 0.5 * (evals[j - 1] + evals[j])
-        found = count(tau) - count_offset
+        found = count(tau)
         info["count_check"] = {"tau": float(tau), "expected": j, "inertia": found}
         if found == j:
             return evals[:k], evecs[:, :k]

@@ -180,18 +180,24 @@ def _start_batch(folder, store) -> subprocess.Popen:
                             text=True, start_new_session=True)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
-def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
+def _batch_until_first_entry(tmp_path, n=4):
+    """Four tori in a folder, a batch over them started, and returned once the first entry is
+    stored (or the batch ended): (folder, store, n, proc)."""
     folder = tmp_path / "meshes"
     folder.mkdir()
-    n = 4
     for i in range(n):  # distinct sizes: every mesh compiles its own kernels, ~1 s each
         write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
     store = tmp_path / "store"
     proc = _start_batch(folder, store)
+    while not entries(store) and proc.poll() is None:
+        time.sleep(0.01)
+    return folder, store, n, proc
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
+    folder, store, n, proc = _batch_until_first_entry(tmp_path)
     try:
-        while not entries(store) and proc.poll() is None:
-            time.sleep(0.01)
         os.killpg(proc.pid, sig)  # the whole group, as Ctrl-C in a terminal does
         _, err = proc.communicate(timeout=60)
     finally:
@@ -323,16 +329,8 @@ def _pool_workers(parent: int) -> list[int]:
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 def test_a_dead_worker_is_replaced_and_its_mesh_retried(tmp_path):
-    folder = tmp_path / "meshes"
-    folder.mkdir()
-    n = 4
-    for i in range(n):
-        write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
-    store = tmp_path / "store"
-    proc = _start_batch(folder, store)
+    folder, store, n, proc = _batch_until_first_entry(tmp_path)
     try:
-        while not entries(store) and proc.poll() is None:
-            time.sleep(0.01)
         victims = _pool_workers(proc.pid)
         assert len(victims) == 1, victims
         os.kill(victims[0], signal.SIGKILL)  # as the kernel's OOM killer would

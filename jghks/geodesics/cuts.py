@@ -14,23 +14,14 @@ the cut is always a little larger than asked, never invalid.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import csgraph
 
-from .geodesics import HeatGeodesics
-from .mesh import Mesh
+from ..mesh import Mesh, topology
+from .heat import HeatGeodesics
 
 
-def _largest_face_component(faces: np.ndarray, n_verts: int) -> np.ndarray:
+def _largest_face_component(faces: np.ndarray) -> np.ndarray:
     """Mask of the faces in the largest piece connected through shared edges."""
-    f = len(faces)
-    he = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    key = np.sort(he, axis=1)
-    _, edge_id = np.unique(key, axis=0, return_inverse=True)
-    face_of = np.repeat(np.arange(f), 3)
-    inc = sp.coo_matrix((np.ones(3 * f), (face_of, edge_id.ravel())))
-    adj = inc @ inc.T
-    _, label = csgraph.connected_components(adj, directed=False)
+    label = topology.face_components(topology.incidence(faces))
     return label == np.bincount(label).argmax()
 
 
@@ -49,12 +40,13 @@ def submesh(mesh: Mesh, keep_faces, *, clean: bool = True, name: str | None = No
     faces = mesh.faces[keep]
     while True:
         if clean:
-            faces = faces[_largest_face_component(faces, mesh.n_verts)]
+            faces = faces[_largest_face_component(faces)]
         used = np.unique(faces)
         remap = np.full(mesh.n_verts, -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
-        candidate = Mesh(mesh.verts[used], remap[faces], name)  # unvalidated, for the checks
-        pinched = candidate._pinched_vertices if clean else np.empty(0, dtype=np.int64)
+        local = remap[faces]
+        pinched = (topology.pinched_vertices(local, len(used), topology.incidence(local))
+                   if clean else np.empty(0, dtype=np.int64))
         if len(pinched) == 0:
             break
         faces = faces[~np.isin(remap[faces], pinched).any(axis=1)]

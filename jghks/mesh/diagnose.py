@@ -16,10 +16,11 @@ import dataclasses
 import os
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
 
-from .mesh import Mesh, RawMesh, read_raw
+from . import geometry, topology
+from .container import Mesh
+from .io import RawMesh, read_raw
+from .repair import repair_arrays
 
 
 @dataclasses.dataclass
@@ -122,26 +123,12 @@ class MeshReport:
         return "\n".join(lines)
 
 
-def _boundary_loops(edges: np.ndarray, boundary: np.ndarray, n: int) -> np.ndarray:
-    """One vertex per boundary loop: the components of the graph of boundary edges (the loops,
-    on a manifold mesh; independent of the orientation, unlike Mesh.boundary_loops)."""
-    b = edges[boundary]
-    if len(b) == 0:
-        return np.zeros(0, np.int64)
-    g = sp.coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
-    _, label = csgraph.connected_components(g, directed=False)
-    _, first = np.unique(label[b[:, 0]], return_index=True)
-    return b[first, 0]
-
-
 def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
     """Diagnose a :class:`Mesh`, a path (OBJ/OFF/PLY/STL) or a ``(verts, faces)`` pair.
 
     Never raises for a defective mesh: only for an unreadable file or unusable arguments
     (ValueError). ``try_repair`` also runs the repair on a copy, to report what it would do.
     """
-    from .repair import repair_arrays
-
     if isinstance(mesh_or_path, Mesh):
         raw = RawMesh(np.asarray(mesh_or_path.verts), np.asarray(mesh_or_path.faces),
                       mesh_or_path.name)
@@ -174,10 +161,8 @@ def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
     collapsed = (fv[:, 0] == fv[:, 1]) | (fv[:, 1] == fv[:, 2]) | (fv[:, 2] == fv[:, 0])
     rep.collapsed_faces = int(collapsed.sum())
     good = ~collapsed & finite[fv].all(axis=1)
-    from .repair import _zero_area
-
     thin = np.zeros(len(fv), bool)
-    thin[good] = _zero_area(v, fv[good])
+    thin[good] = geometry.zero_area_faces(v, fv[good])
     rep.zero_area_faces = int(thin.sum())
     if len(fv):
         rep.duplicate_faces = len(fv) - len(np.unique(np.sort(fv, axis=1), axis=0))
@@ -187,46 +172,36 @@ def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
     if len(fc):
         # compacted to the vertices these faces use, so isolated points are not components
         ids, inv = np.unique(fc, return_inverse=True)
-        vc = np.where(np.isfinite(v[ids]), v[ids], 0.0)
-        m = Mesh._unchecked(vc, inv.reshape(-1, 3), raw.name)
-        counts = m._edge_face_count
-        rep.non_manifold_edges = int((counts > 2).sum())
-        rep.non_manifold_vertices = len(m._pinched_vertices)
-        rep.misoriented_edges = int(m._misoriented_edges.sum())
-        rep.orientable = m._orientable
-        rep.components = m.n_components
+        fc = inv.reshape(-1, 3)
+        inc = topology.incidence(fc)
+        rep.non_manifold_edges = int((inc.face_count > 2).sum())
+        rep.non_manifold_vertices = len(topology.pinched_vertices(fc, len(ids), inc))
+        rep.misoriented_edges = int(topology.misoriented_edges(inc).sum())
+        rep.orientable = topology.is_orientable(inc)
+        comp = topology.vertex_components(inc.edges, len(ids))
+        rep.components = int(comp.max()) + 1
         manifold = rep.non_manifold_edges == 0 and rep.non_manifold_vertices == 0
-        loop_verts = _boundary_loops(m.edges, counts == 1, len(ids))
-        chi = len(ids) - len(m.edges) + len(fc)
-        rep.euler_characteristic = chi
+        rep.euler_characteristic = len(ids) - len(inc.edges) + len(fc)
         if manifold:
-            rep.boundary_loops = len(loop_verts)
+            rep.boundary_loops = len(topology.boundary_loop_vertices(inc, len(ids)))
         if manifold and rep.orientable:
-            # per component: chi_c = 2 - 2 g_c - b_c, beta1_c = 2 g_c + max(b_c - 1, 0)
-            comp, nc = m.vertex_components, m.n_components
-            chi_c = (np.bincount(comp, minlength=nc) - np.bincount(comp[m.edges[:, 0]], minlength=nc)
-                     + np.bincount(comp[m.faces[:, 0]], minlength=nc))
-            b_c = np.bincount(comp[loop_verts], minlength=nc)
-            g_c = (2 - b_c - chi_c) // 2
-            rep.genus = int(g_c.sum())
-            rep.betti1 = int(np.sum(2 * g_c + np.maximum(b_c - 1, 0)))
+            _, loops, genus = topology.component_topology(fc, inc, comp)
+            rep.genus = int(genus.sum())
+            rep.betti1 = topology.betti1(loops, genus)
         # geometry on the faces with an area
         fg = fv[good & ~thin]
         if len(fg):
-            from .dec import dual_areas
-
-            mg = Mesh._unchecked(v, fg, raw.name)
-            star0 = dual_areas(mg, "dec")
+            star0 = geometry.dual_areas(v, fg, "dec")
             touched = np.zeros(len(v), bool)
             touched[fg.ravel()] = True
             rep.nonpositive_star0 = int((star0[touched] <= 0).sum())
-            e, a, b = mg._edge_face_pairs
-            cot = mg.cotangents.ravel()
+            _, a, b = topology.interior_pairs(topology.incidence(fg))
+            cot = geometry.cotangents(v, fg, geometry.face_areas(v, fg)).ravel()
 
             def opposite(s):  # the corner facing half-edge slot s
                 return 3 * (s // 3) + (s % 3 + 2) % 3
 
-            if len(e):
+            if len(a):
                 w = cot[opposite(a)] + cot[opposite(b)]
                 rep.non_delaunay_share = float(np.mean(w < -1e-12))
 

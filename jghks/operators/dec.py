@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .mesh import Mesh
+from ..mesh import Mesh
+from ..mesh.geometry import corner_dual_areas
 
 HODGE0_KINDS = ("dec", "barycentric", "mixed", "whitney")
 HODGE1_KINDS = ("dec", "whitney")
@@ -55,35 +56,11 @@ def dual_areas(mesh: Mesh, kind: str = "dec") -> np.ndarray:
     - ``"barycentric"``: a third of each incident triangle's area.
     - ``"mixed"``: Meyer et al. (2003) mixed Voronoi area: the circumcentric share on
       non-obtuse triangles, A/2 at an obtuse corner and A/4 at the other two; always positive.
+
+    The per-corner shares are :func:`jghks.mesh.geometry.corner_dual_areas`.
     """
-    a = mesh.areas
-    f = mesh.faces
-    if kind == "barycentric":
-        per_corner = np.repeat(a[:, None] / 3.0, 3, axis=1)
-    elif kind in ("dec", "mixed"):
-        l2 = mesh._edge_vectors_sq  # l2[:, j] = |x_{j+1} - x_j|^2
-        cot = mesh.cotangents
-        # Corner i of (i, j, k): |x_i - x_j|^2 cot(theta_k) + |x_i - x_k|^2 cot(theta_j), / 8.
-        per_corner = np.stack(
-            [
-                (l2[:, i] * cot[:, (i + 2) % 3] + l2[:, (i + 2) % 3] * cot[:, (i + 1) % 3]) / 8.0
-                for i in range(3)
-            ],
-            axis=1,
-        )
-        if kind == "mixed":
-            obtuse = cot < 0  # cot < 0 <=> angle > 90 degrees
-            any_obtuse = obtuse.any(axis=1)
-            per_corner = np.where(
-                any_obtuse[:, None],
-                np.where(obtuse, a[:, None] / 2.0, a[:, None] / 4.0),
-                per_corner,
-            )
-    else:
-        raise ValueError(
-            f"dual_areas: kind must be one of 'dec', 'barycentric', 'mixed', got {kind!r}"
-        )
-    return np.bincount(f.ravel(), weights=per_corner.ravel(), minlength=mesh.n_verts)
+    per_corner = corner_dual_areas(mesh.areas, mesh.edge_lengths_sq, mesh.cotangents, kind)
+    return np.bincount(mesh.faces.ravel(), weights=per_corner.ravel(), minlength=mesh.n_verts)
 
 
 def hodge0(mesh: Mesh, kind: str = "dec") -> sp.csr_matrix:

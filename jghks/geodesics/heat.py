@@ -32,9 +32,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .dec import cotan_laplacian, dual_areas
-from .factor import factorize
-from .mesh import Mesh
+from ..linalg.factor import factorize
+from ..operators.dec import cotan_laplacian, dual_areas
+from ..mesh import Mesh
 
 
 class HeatGeodesics:

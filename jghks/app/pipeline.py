@@ -13,15 +13,16 @@ import jax.numpy as jnp
 import numpy as np
 import scipy
 
-from . import __version__, resources, signatures as sig
-from .frames import face_geometry
-from .laplacians import free_dofs, resolve_hodge0
-from .mesh import Mesh
-from .sharding import ghks_invariants_sharded
-from .spectra import spectra01, spectrum0, spectrum1
-
-#: The invariants of K1 in the order the files and figures use.
-GHKS_INVARIANTS = ("smaller", "larger", "trace", "det")
+from .._deprecation import renamed_keywords
+from .._version import __version__
+from ..kernels import signatures as sig
+from ..kernels.frames import face_geometry
+from ..kernels.sharding import ghks_invariants_sharded
+from ..kernels.signatures import GHKS_INVARIANTS
+from ..mesh import Mesh
+from ..operators.laplacians import free_dofs, resolve_hodge0
+from ..spectra import spectra01, spectrum0, spectrum1
+from . import resources
 
 
 def _x64():
@@ -41,8 +42,9 @@ def mesh_hash(mesh: Mesh) -> str:
     return h.hexdigest()
 
 
+@renamed_keywords(stiffness_star1="hodge1_stiffness")
 def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absolute",
-            hodge0: str = "auto", stiffness_star1: str = "whitney",
+            hodge0: str = "auto", hodge1_stiffness: str = "whitney",
             progress: Callable[[str], None] | None = None, timings: bool = False):
     """The Delta0 and Delta1 spectra (k pairs each, fewer on tiny meshes) as a pair.
 
@@ -55,7 +57,7 @@ def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absol
     say = progress or (lambda msg: None)
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
-    shared = stiffness_star1 == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
+    shared = hodge1_stiffness == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
                                                              ("dirichlet", "relative"))
     t = time.perf_counter()
     if shared:  # one joint solve: Delta0 is Delta1's exact part
@@ -69,11 +71,12 @@ def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absol
         t0 = time.perf_counter() - t
         say(f"Delta1 spectrum: {k1} eigenpairs of {mesh.n_edges} edges ({bc1})")
         t = time.perf_counter()
-        s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=stiffness_star1)
+        s1 = spectrum1(mesh, k1, bc=bc1, hodge0=hodge0, hodge1_stiffness=hodge1_stiffness)
         t1 = time.perf_counter() - t
     return (s0, s1, (t0, t1)) if timings else (s0, s1)
 
 
+@renamed_keywords(stiffness_star1="hodge1_stiffness")
 def compute_signatures(
     mesh: Mesh,
     k: int = 100,
@@ -82,7 +85,7 @@ def compute_signatures(
     bc0: str = "neumann",
     bc1: str = "absolute",
     hodge0: str = "auto",
-    stiffness_star1: str = "whitney",
+    hodge1_stiffness: str = "whitney",
     chunk: int | None = 16384,
     progress: Callable[[str], None] | None = None,
     memory_limit: float | None = None,
@@ -95,7 +98,7 @@ def compute_signatures(
 
     Every parameter is checked before any solve, with one ValueError each: k in
     [1, degrees of freedom], time scales positive and finite, option values known, and the
-    memory estimate (:mod:`jghks.resources`) within ``memory_limit`` bytes (default: the memory
+    memory estimate (:mod:`jghks.app.resources`) within ``memory_limit`` bytes (default: the memory
     this machine has available; ``float('inf')`` skips the check).
 
     Disconnected meshes: each component contributes its own zero modes (beta0 of Delta0, its
@@ -105,7 +108,7 @@ def compute_signatures(
     the mesh first (:func:`jghks.largest_component`, ``--largest-component``).
     """
     say = progress or (lambda msg: None)
-    ts = _check_parameters(mesh, k, ts, bc0, bc1, hodge0, stiffness_star1, chunk)
+    ts = _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk)
     n_times = ts if np.ndim(ts) == 0 else len(ts)
     need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
                                 chunk=chunk, limit=memory_limit, name=mesh.name)
@@ -115,7 +118,7 @@ def compute_signatures(
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
     s0, s1, (t0, t1) = spectra(mesh, k, bc0=bc0, bc1=bc1, hodge0=hodge0,
-                               stiffness_star1=stiffness_star1, progress=say, timings=True)
+                               hodge1_stiffness=hodge1_stiffness, progress=say, timings=True)
     say(f"signatures: kernels on {mesh.n_faces} faces")
     t = time.perf_counter()
     if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
@@ -165,7 +168,9 @@ def compute_signatures(
                  "boundary_loops": mesh.n_boundary_loops, "components": mesh.n_components,
                  "repairs": list(mesh.repairs)},
         "parameters": {"k": k, "k0": k0, "k1": k1, "bc0": bc0, "bc1": bc1,
-                       "hodge0": hodge0, "stiffness_star1": stiffness_star1,
+                       "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness,
+                       # the 0.1 name of hodge1_stiffness, kept for readers until 0.3
+                       "stiffness_star1": hodge1_stiffness,
                        "n_times": int(len(out["ts"]))},
         "spectrum0": s0.info,
         "spectrum1": s1.info,
@@ -188,15 +193,15 @@ _OPTIONS = {
     "bc0": ("neumann", "dirichlet"),
     "bc1": ("absolute", "relative"),
     "hodge0": ("auto", "dec", "mixed", "barycentric"),
-    "stiffness_star1": ("whitney", "dec"),
+    "hodge1_stiffness": ("whitney", "dec"),
 }
 
 
-def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, stiffness_star1, chunk):
+def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk):
     """One clear ValueError per bad parameter, before anything is solved; returns ts checked
     (an int count or a sorted float64 array)."""
     for opt, value in (("bc0", bc0), ("bc1", bc1), ("hodge0", hodge0),
-                       ("stiffness_star1", stiffness_star1)):
+                       ("hodge1_stiffness", hodge1_stiffness)):
         if value not in _OPTIONS[opt]:
             raise ValueError(f"{opt} must be one of {list(_OPTIONS[opt])}, got {value!r}")
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:

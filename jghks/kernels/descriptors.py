@@ -24,8 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import signatures as sig
-
-GHKS_INVARIANTS = ("smaller", "larger", "trace", "det")
+from .frames import face_geometry
+from .signatures import GHKS_INVARIANTS
 
 
 @partial(jax.jit, static_argnames=("scaled",))
@@ -82,8 +82,6 @@ def mesh_descriptors(mesh, spec0=None, spec1=None, ts=None, *,
                      log: bool = True, chunk: int | None = 16384) -> dict[str, jax.Array]:
     """Host-side convenience: ``{"hks": (v, t), "ghks": (v, n_inv * t)}`` for the spectra given
     (either may be None), log-transformed when ``log``. ``ts`` is required."""
-    from .frames import face_geometry
-
     if ts is None:
         raise ValueError("mesh_descriptors: give the time scales ts (shared by every shape)")
     ts = jnp.asarray(ts)

@@ -1,6 +1,7 @@
 """Per-face orthonormal frames and the hat-function gradients in them (METHOD.md section 5).
 
-Host-side geometry (numpy, float64), computed once per mesh and handed to the JAX kernels.
+Host-side geometry (numpy, float64), computed once per mesh from its arrays (any object with
+the attributes of a :class:`jghks.Mesh`) and handed to the JAX kernels.
 
 Frame of face (i, j, k): e1 = (x_j - x_i) / |x_j - x_i|, e2 = the unit component of x_k - x_i
 orthogonal to e1, so that e1 x e2 is the face's (right-hand) normal. In it x_i = (0, 0),
@@ -14,11 +15,13 @@ x_j = (x_j, 0), x_k = (x_k, y_k) with y_k > 0, and
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
 
-from .mesh import Mesh
+if TYPE_CHECKING:  # a Mesh is only read here; the kernels import nothing from the host stages
+    from ..mesh import Mesh
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

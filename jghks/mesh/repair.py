@@ -36,10 +36,9 @@ import warnings
 from collections.abc import Callable
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
 
-from .mesh import _DEGENERATE_RATIO, Mesh, RawMesh
+from . import geometry, topology
+from .container import Mesh
 
 
 class RepairWarning(UserWarning):
@@ -57,72 +56,6 @@ def polygon_note(n: int) -> str:
 
 def _compact_faces(faces: np.ndarray, keep: np.ndarray, face_map: np.ndarray):
     return faces[keep], face_map[keep]
-
-
-def _zero_area(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    p = verts[faces]
-    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    twice_area = np.linalg.norm(cross, axis=1)
-    longest2 = np.max(
-        np.stack([np.sum((p[:, (j + 1) % 3] - p[:, j]) ** 2, axis=1) for j in range(3)], 1), 1
-    )
-    return twice_area <= _DEGENERATE_RATIO * longest2
-
-
-def fan_labels(faces: np.ndarray, n_verts: int) -> np.ndarray:
-    """(3f,) a new vertex id per face corner: corners at one vertex share an id when their faces
-    are joined, around that vertex, through edges that have exactly two faces.
-
-    The number of distinct ids at a vertex is its number of fans (1 on a manifold vertex);
-    relabelling corners by these ids cuts non-manifold edges and splits pinched vertices.
-    """
-    m = Mesh._unchecked(np.zeros((n_verts, 3)), faces)
-    _, a, b = m._edge_face_pairs  # slots of the two half-edges of every two-face edge
-    he = m._halfedges
-
-    def nxt(s):
-        return 3 * (s // 3) + (s % 3 + 1) % 3
-
-    same = he[a, 0] == he[b, 0]  # misoriented pair: tails coincide
-    r = np.concatenate([a, nxt(a)])
-    c = np.concatenate([np.where(same, b, nxt(b)), np.where(same, nxt(b), b)])
-    n = 3 * len(faces)
-    g = sp.coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
-    _, label = csgraph.connected_components(g, directed=False)
-    # number the fans in order of their vertex, then of first appearance, so that an
-    # already-manifold mesh keeps its vertex order exactly
-    first = np.full(label.max() + 1, n, dtype=np.int64)
-    np.minimum.at(first, label, np.arange(n))
-    vert_of_label = faces.ravel()[first]
-    order = np.lexsort((first, vert_of_label))
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return rank[label], vert_of_label[order]
-
-
-def orientation_flips(faces: np.ndarray, n_verts: int) -> tuple[np.ndarray, int]:
-    """(faces to flip (bool, f), number of non-orientable components) for a manifold mesh.
-
-    The orientation double cover (as in Mesh._orientable): node f means "face f kept", f + nf
-    "face f flipped"; a consistently oriented edge joins equal states, a misoriented one opposite
-    states. In each component the sheet holding more "kept" nodes wins, so the fewest faces flip.
-    """
-    m = Mesh._unchecked(np.zeros((n_verts, 3)), faces)
-    e, a, b = m._edge_face_pairs
-    fa, fb = a // 3, b // 3
-    nf = len(faces)
-    mis = m._misoriented_edges[e]
-    rows = np.concatenate([fa, fa + nf])
-    cols = np.concatenate([np.where(mis, fb + nf, fb), np.where(mis, fb, fb + nf)])
-    g = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(2 * nf, 2 * nf))
-    _, label = csgraph.connected_components(g, directed=False)
-    keep_label, flip_label = label[:nf], label[nf:]
-    bad = keep_label == flip_label
-    n_bad = len(np.unique(keep_label[bad]))
-    kept_nodes = np.bincount(keep_label, minlength=label.max() + 1)
-    flip = (kept_nodes[flip_label] > kept_nodes[keep_label]) | (
-        (kept_nodes[flip_label] == kept_nodes[keep_label]) & (flip_label < keep_label))
-    return flip & ~bad, n_bad
 
 
 def repair_arrays(
@@ -181,7 +114,7 @@ def repair_arrays(
     if collapsed.any():
         faces, fmap = _compact_faces(faces, ~collapsed, fmap)
         note(f"dropped {collapsed.sum()} faces that repeat a vertex")
-    thin = _zero_area(verts, faces) if len(faces) else np.zeros(0, bool)
+    thin = geometry.zero_area_faces(verts, faces) if len(faces) else np.zeros(0, bool)
     if thin.any():
         faces, fmap = _compact_faces(faces, ~thin, fmap)
         note(f"dropped {thin.sum()} zero-area faces (collinear corners; a hole where they were)")
@@ -198,8 +131,9 @@ def repair_arrays(
         raise ValueError(f"{name}: no faces are left after dropping degenerate and duplicate "
                          "ones.")
 
-    # 5. unreferenced vertices (before the split, while indices are still input vertices). Vertices merged away
-    # in step 2 are not counted again; vertices left without faces by steps 3-4 are.
+    # 5. unreferenced vertices (before the split, while indices are still input vertices).
+    # Vertices merged away in step 2 are not counted again; vertices left without faces by
+    # steps 3-4 are.
     used = np.zeros(len(verts), bool)
     used[faces.ravel()] = True
     if not used.all():
@@ -214,9 +148,9 @@ def repair_arrays(
             note(f"dropped {n_unused} unreferenced vertices")
 
     # 6. non-manifold edges and vertices: one vertex copy per fan
-    probe = Mesh._unchecked(verts, faces)
-    n_nm_edges = int((probe._edge_face_count > 2).sum())
-    label, label_vert = fan_labels(faces, len(verts))
+    inc = topology.incidence(faces)
+    n_nm_edges = int((inc.face_count > 2).sum())
+    label, label_vert = topology.corner_fans(faces, inc)
     fans = np.bincount(label_vert, minlength=len(verts))
     n_split = int((fans > 1).sum())
     if n_split:
@@ -229,7 +163,7 @@ def repair_arrays(
              "(one per fan of faces)")
 
     # 7. orientation
-    flip, n_bad = orientation_flips(faces, len(verts))
+    flip, n_bad = topology.orientation_flips(topology.incidence(faces))
     if n_bad:
         raise ValueError(f"{name}: {n_bad} components are non-orientable (a Moebius strip or "
                          "similar); the 1-form signature needs an orientation, and repair "
@@ -245,12 +179,6 @@ def repair_arrays(
     except ValueError as exc:  # e.g. a non-manifold edge whose sheets stay joined elsewhere
         raise ValueError(f"after repair ({'; '.join(log) or 'no changes'}) the mesh is still "
                          f"refused: {exc}") from exc
-
-
-def repair_raw(raw: RawMesh, report=None) -> Mesh:
-    """:func:`repair_arrays` on what :func:`jghks.mesh.read_raw` read."""
-    return repair_arrays(raw.verts, raw.faces, raw.name, report=report,
-                         n_polygons=raw.n_polygons)
 
 
 def largest_component(mesh: Mesh, report: Callable[[str], None] | None = None) -> Mesh:

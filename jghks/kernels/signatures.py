@@ -20,7 +20,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .frames import FaceGeometry
+from .frames import FaceGeometry, face_geometry
 
 
 class Invariants(NamedTuple):
@@ -30,6 +30,10 @@ class Invariants(NamedTuple):
     larger: jax.Array
     trace: jax.Array
     det: jax.Array
+
+
+#: The invariants of K1 in the order the files, figures and descriptors use.
+GHKS_INVARIANTS: tuple[str, ...] = Invariants._fields
 
 
 # ---------------------------------------------------------------------- heat weights
@@ -185,13 +189,11 @@ def face_to_vertex(values, faces, areas, n_verts: int):
 # ---------------------------------------------------------------------- from a mesh
 def whitney_barycenter(mesh, spec1, ambient: bool = False, dtype=None):
     """(k, f, 2) Whitney interpolants of the Delta1 eigenforms of ``spec1`` at the barycenter of
-    every face of ``mesh``, in each face's frame (:func:`jghks.frames.face_frames`); with
+    every face of ``mesh``, in each face's frame (:func:`jghks.face_frames`); with
     ``ambient=True``, (k, f, 3) vectors in the mesh's coordinates.
 
     ``dtype`` defaults to JAX's default float type (float32 unless x64 is enabled).
     """
-    from .frames import face_geometry
-
     if spec1.degree != 1:
         raise ValueError("whitney_barycenter needs a Delta1 spectrum (spectrum1)")
     geometry = face_geometry(mesh)

@@ -26,7 +26,8 @@ from __future__ import annotations
 import math
 import os
 
-DENSE_MAX = 1500  # the dense-solve threshold of jghks.spectra
+from ..spectra.pencil import DENSE_MAX  # below it, a dense solve
+
 SAFETY = 1.25
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh
+from .container import Mesh
 
 
 def square(n: int, size: float = 1.0, jitter: float = 0.0, seed: int = 0) -> Mesh:

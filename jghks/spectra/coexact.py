@@ -26,8 +26,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from . import dec, factor, laplacians
-from .mesh import Mesh
+from ..linalg import factor
+from ..operators import dec, laplacians
+from ..mesh import Mesh
 
 
 def _floating_components(mesh: Mesh, keep_verts: np.ndarray) -> list[int]:

@@ -9,9 +9,11 @@ functions, so ``import jghks`` does not need it.
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
+
+from ..kernels.signatures import GHKS_INVARIANTS
+from .files import atomic_path
 
 #: Row titles for the keys a figure can show.
 LABELS = {
@@ -21,29 +23,6 @@ LABELS = {
     "larger": "λmax(K1) / ∫ tr K1",
     "hks": "HKS / heat trace",
 }
-
-
-def atomic_path(path: str | os.PathLike, suffix: str = ""):
-    """A temporary file beside ``path`` and a function that moves it into place.
-
-    Writers write to the temporary name and call ``commit()``; until then ``path`` is untouched,
-    so a failure or Ctrl-C never leaves a half-written file (``discard()`` removes the temporary).
-    """
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise ValueError(f"{path}: the folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".jghks-", suffix=suffix, dir=folder)
-    os.close(fd)
-
-    def commit():
-        os.replace(tmp, path)
-
-    def discard():
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-    return tmp, commit, discard
 
 
 def view_basis(verts: np.ndarray, azimuth: float | None = None, elevation: float = 0.0):
@@ -203,7 +182,7 @@ def write_ply(result: dict, path: str | os.PathLike, n_times: int = 8) -> None:
     verts, faces = np.asarray(result["verts"]), np.asarray(result["faces"])
     ts = np.asarray(result["ts"])
     idx = pick_times(ts, n_times)
-    invs = ("smaller", "larger", "trace", "det")
+    invs = GHKS_INVARIANTS
     vprops = [("x", verts[:, 0]), ("y", verts[:, 1]), ("z", verts[:, 2])]
     vprops += [(f"hks_{i}", np.asarray(result["hks_scaled"])[j]) for i, j in enumerate(idx)]
     for inv in invs:

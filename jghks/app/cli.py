@@ -20,14 +20,14 @@ from importlib import resources
 
 import numpy as np
 
-from . import __version__, viz
-from .diagnose import check_mesh
-from .laplacians import HodgeFallbackWarning, resolve_hodge0
-from .mesh import Mesh, load_mesh
+from .._version import __version__
+from ..mesh import Mesh, check_mesh, largest_component, load_mesh
+from ..operators.laplacians import HodgeFallbackWarning, resolve_hodge0
+from ..spectra import SolverError, spectrum0, spectrum1
+from . import figures
+from .files import atomic_path
 from .pipeline import OUTPUT_KEYS, compute_signatures
-from .repair import largest_component
 from .resources import check_fits
-from .spectra import SolverError, spectrum0, spectrum1
 
 EXIT_OK, EXIT_NEEDS_REPAIR, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -60,7 +60,7 @@ def _spectra_summary(mesh: Mesh, k: int, bc0: str, bc1: str, hodge0: str, stiffn
             f"  Delta0 ({bc0}, hodge0={s0.info['hodge0']}), {k} smallest, {t0:.2f} s:",
             "    " + fmt(s0.evals[:10]) + (" ..." if k > 10 else ""),
             f"    zero eigenvalues: {s0.n_zero()} (components: {mesh.n_components})",
-            f"  Delta1 ({bc1}, stiffness star1={stiffness}, hodge0={s1.info['hodge0']}), "
+            f"  Delta1 ({bc1}, hodge1_stiffness={stiffness}, hodge0={s1.info['hodge0']}), "
             f"{k} smallest, {t1:.2f} s:",
             "    " + fmt(s1.evals[:10]) + (" ..." if k > 10 else ""),
             f"    zero eigenvalues: {s1.n_zero()} (beta1: {mesh.betti1})"
@@ -78,8 +78,20 @@ def _add_operator_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hodge0", choices=["auto", "dec", "mixed", "barycentric"], default="auto",
                    help="0-form star: 'auto' = the paper's circumcentric 'dec' where it is "
                         "positive, else 'mixed' with a warning (default auto)")
-    p.add_argument("--stiffness-star1", choices=["whitney", "dec"], default="whitney",
-                   help="1-form star on the stiffness side of Delta1 (default whitney)")
+    p.add_argument("--hodge1-stiffness", "--stiffness-star1", choices=["whitney", "dec"],
+                   default="whitney", action=_DeprecatedSpelling,
+                   help="1-form star on the stiffness side of Delta1 (default whitney; "
+                        "--stiffness-star1 is its deprecated 0.1 spelling)")
+
+
+class _DeprecatedSpelling(argparse.Action):
+    """Stores the value; the option's later spellings are deprecated: a note on stderr."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if option_string in self.option_strings[1:]:
+            _progress(f"note: {option_string} is deprecated and will be removed in jghks 0.3; "
+                      f"use {self.option_strings[0]}")
+        setattr(namespace, self.dest, values)
 
 
 def _add_input_options(p: argparse.ArgumentParser) -> None:
@@ -130,7 +142,7 @@ def _cmd_spectra(args) -> int:
     mesh = _load(args)
     check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, args.k, 0, chunk=None,
                          limit=args.memory_limit, name=mesh.name)
-    print(_spectra_summary(mesh, args.k, args.bc0, args.bc1, args.hodge0, args.stiffness_star1))
+    print(_spectra_summary(mesh, args.k, args.bc0, args.bc1, args.hodge0, args.hodge1_stiffness))
     return 0
 
 
@@ -153,7 +165,7 @@ def _parse_times(text: str):
 
 
 def _save_npz(result: dict, path: str) -> None:
-    tmp, commit, discard = viz.atomic_path(path, suffix=".npz")
+    tmp, commit, discard = atomic_path(path, suffix=".npz")
     try:
         np.savez_compressed(tmp, **result)
         commit()
@@ -164,7 +176,7 @@ def _save_npz(result: dict, path: str) -> None:
 def _compute(mesh: Mesh, args) -> dict:
     return compute_signatures(
         mesh, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1, hodge0=args.hodge0,
-        stiffness_star1=args.stiffness_star1, progress=_progress,
+        hodge1_stiffness=args.hodge1_stiffness, progress=_progress,
         memory_limit=getattr(args, "memory_limit", None),
     )
 
@@ -183,10 +195,10 @@ def _cmd_compute(args) -> int:
     _save_npz(result, args.output)
     _progress(f"wrote {args.output} ({time.perf_counter() - t:.1f} s)")
     if args.ply:
-        viz.write_ply(result, args.ply)
+        figures.write_ply(result, args.ply)
         _progress(f"wrote {args.ply}")
     if args.png:
-        viz.render(result, args.png, rows=tuple(args.rows.split(",")), title=mesh.name)
+        figures.render(result, args.png, rows=tuple(args.rows.split(",")), title=mesh.name)
         _progress(f"wrote {args.png}")
     return 0
 
@@ -206,7 +218,7 @@ def _cmd_render(args) -> int:
         if key not in result:
             raise ValueError(f"--rows: unknown signature {row!r} (use trace, det, smaller, "
                              "larger, hks)")
-    viz.render(result, args.output, rows=rows, n_panels=args.panels, scale=args.scale,
+    figures.render(result, args.output, rows=rows, n_panels=args.panels, scale=args.scale,
                azimuth=args.azimuth, elevation=args.elevation, title=args.title)
     _progress(f"wrote {args.output}")
     return 0
@@ -228,7 +240,7 @@ def _cmd_demo(args) -> int:
         stem = os.path.join(args.out, os.path.splitext(name)[0])
         _save_npz(result, stem + ".npz")
         _progress(f"rendering {stem}.png")
-        viz.render(result, stem + ".png", rows=DEMO_ROWS[name],
+        figures.render(result, stem + ".png", rows=DEMO_ROWS[name],
                    title=f"{name}: GHKS invariants and HKS (k={args.k})")
         print(f"{name}: Delta1 {result['evals1'][:4].round(4).tolist()} ..., "
               f"int tr K1 from {result['ghks_integrated_trace'][0]:.3g} to "
@@ -304,9 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="jghks-demo", help="output folder (default ./jghks-demo)")
     p.add_argument("-k", type=int, default=100, help="eigenpairs per operator (default 100)")
     p.set_defaults(run=_cmd_demo, bc0="neumann", bc1="absolute", hodge0="auto",
-                   stiffness_star1="whitney")
+                   hodge1_stiffness="whitney")
 
-    from . import batch  # `jghks batch`: its own module (jghks/batch.py)
+    from . import batch  # `jghks batch`: its own module (jghks/app/batch.py)
 
     batch.add_parser(sub, _add_operator_options, _parse_times)
     return ap

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import dec
-from .mesh import Mesh
+from ..mesh import Mesh
 
 
 class HodgeFallbackWarning(UserWarning):

@@ -1,0 +1,128 @@
+"""Reading mesh files: OBJ, OFF, PLY and STL through trimesh, in the file's vertex order.
+
+:func:`read_raw` returns what a file holds (a :class:`RawMesh`, validated for nothing but
+readability: :func:`jghks.check_mesh` diagnoses it); :func:`load_mesh` validates it into a
+:class:`jghks.Mesh`, repairing first on request.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import warnings
+
+import numpy as np
+
+from .container import Mesh
+from .repair import RepairWarning, polygon_note, repair_arrays
+
+_FORMATS = {".obj", ".off", ".ply", ".stl"}
+
+
+@dataclasses.dataclass(frozen=True)
+class RawMesh:
+    """What a file holds, before any validation: positions, triangles, and how many of the
+    file's faces were polygons (fan-triangulated by trimesh)."""
+
+    verts: np.ndarray
+    faces: np.ndarray
+    name: str
+    n_polygons: int = 0  # faces with more than three corners in the file (OBJ/OFF; 0 if unknown)
+    n_file_faces: int = 0  # faces in the file as written (OBJ/OFF; triangles otherwise)
+
+
+def _count_polygons(path: str, ext: str) -> tuple[int, int]:
+    """(faces with > 3 corners, faces) as written in an OBJ or OFF file; (0, 0) otherwise.
+
+    trimesh triangulates polygons silently; this counts them so that the report can say so.
+    """
+    sizes = []
+    try:
+        with open(path, "rb") as fh:
+            if ext == ".obj":
+                for line in fh:
+                    if line.startswith(b"f ") or line.startswith(b"f\t"):
+                        sizes.append(len(line.split()) - 1)
+            elif ext == ".off":
+                tokens = [ln.split(b"#")[0].split() for ln in fh]
+                tokens = [t for t in tokens if t]
+                head = 1 if tokens and tokens[0][0].upper().endswith(b"OFF") else 0
+                if tokens and len(tokens[0]) > 1 and head:  # "OFF v f e" on one line
+                    counts = tokens[0][1:]
+                    head = 1
+                else:
+                    counts = tokens[head]
+                    head += 1
+                nv, nf = int(counts[0]), int(counts[1])
+                sizes = [int(t[0]) for t in tokens[head + nv: head + nv + nf]]
+    except (OSError, ValueError, IndexError):
+        return 0, 0
+    sizes = np.asarray(sizes, dtype=np.int64)
+    return int(np.sum(sizes > 3)), int(len(sizes))
+
+
+def read_raw(path: str | os.PathLike) -> RawMesh:
+    """Read a mesh file's arrays through trimesh, validating nothing but readability.
+
+    ``process=False, maintain_order=True``: vertices are neither merged, reordered nor split at
+    texture seams. STL stores every triangle with its own corners; for it alone, coincident
+    corners are merged (that is the format, not a defect).
+    """
+    import trimesh
+
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    name = os.path.basename(path)
+    if ext not in _FORMATS:
+        raise ValueError(f"{name}: unsupported format {ext!r}; use one of {sorted(_FORMATS)}.")
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such file.")
+    try:
+        loaded = trimesh.load(
+            path, process=False, maintain_order=True, skip_materials=True, force="mesh"
+        )
+        verts = np.asarray(loaded.vertices, dtype=np.float64).reshape(-1, 3)
+        faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise ValueError(f"{name}: could not be read as {ext[1:].upper()}: {exc}") from exc
+    if ext == ".stl" and len(verts):
+        verts, inverse = np.unique(verts, axis=0, return_inverse=True)
+        faces = inverse.reshape(-1)[faces]
+    n_poly, n_file = _count_polygons(path, ext)
+    return RawMesh(verts, faces, name, n_poly, n_file or len(faces))
+
+
+def load_mesh(path: str | os.PathLike, repair: bool = False,
+              report=None) -> Mesh:
+    """Load an OBJ, OFF, PLY or STL file through trimesh, keeping the file's vertex order.
+
+    Vertices are not merged, reordered or split at texture seams (``process=False``,
+    ``maintain_order=True``, materials skipped), so indices refer to the file's vertices.
+    STL stores every triangle with its own corners; for it alone, coincident corners are merged.
+    Polygons are fan-triangulated by trimesh; that is reported (``report`` or a
+    :class:`jghks.RepairWarning`) and kept in ``mesh.repairs``. The result is validated
+    like :meth:`Mesh.from_arrays`.
+
+    ``repair=True`` first runs :func:`jghks.repair_arrays` (merge duplicate vertices,
+    drop degenerate / duplicate faces and unreferenced vertices, cut non-manifold edges, split
+    pinched vertices, make the orientation consistent); every change is reported through
+    ``report`` (a callable taking one line; default: a :class:`jghks.RepairWarning`) and
+    kept in ``mesh.repairs``, and ``mesh.vertex_map`` maps the result back to the file.
+    """
+    raw = read_raw(path)
+    if len(raw.faces) == 0:
+        raise ValueError(f"{raw.name}: the file contains no triangles"
+                         + (f" (only {len(raw.verts)} vertices)." if len(raw.verts) else "."))
+    if repair:
+        return repair_arrays(raw.verts, raw.faces, raw.name, report=report,
+                             n_polygons=raw.n_polygons)
+    notes = ()
+    if raw.n_polygons:
+        # trimesh has already triangulated them; say so rather than change them silently
+        notes = (polygon_note(raw.n_polygons),)
+        (report or _polygon_warning)(f"{raw.name}: {notes[0]}")
+    return Mesh.from_arrays(raw.verts, raw.faces, name=raw.name, repairs=notes)
+
+
+def _polygon_warning(msg: str) -> None:
+    warnings.warn(msg, RepairWarning, stacklevel=3)

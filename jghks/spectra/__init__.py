@@ -1,0 +1,15 @@
+"""Stage 3, spectra (host numpy/scipy, float64): the smallest eigenpairs of the Laplacians.
+
+- :mod:`~jghks.spectra.spectrum`: :class:`Spectrum`, the hand-off to the JAX kernels;
+- :mod:`~jghks.spectra.pencil`: any (stiffness, mass) pencil: shift-invert Lanczos, inertia
+  counts (:func:`eigenpairs`, :func:`count_below`);
+- :mod:`~jghks.spectra.delta0`: :func:`spectrum0`;
+- :mod:`~jghks.spectra.coexact`, :mod:`~jghks.spectra.exact_sequence`: Delta1 as the union of
+  its exact part (from Delta0) and its harmonic and co-exact part;
+- :mod:`~jghks.spectra.delta1`: :func:`spectrum1`, :func:`spectra01`.
+"""
+
+from .delta0 import spectrum0 as spectrum0
+from .delta1 import spectra01 as spectra01, spectrum1 as spectrum1
+from .pencil import count_below as count_below, eigenpairs as eigenpairs
+from .spectrum import SolverError as SolverError, Spectrum as Spectrum

@@ -1,0 +1,98 @@
+"""The Delta1 spectrum on 1-forms, alone (:func:`spectrum1`) or with Delta0 (:func:`spectra01`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import threadpoolctl
+
+from ..mesh import Mesh
+from ..operators import laplacians
+from .delta0 import spectrum0
+from .exact_sequence import exact_sequence
+from .pencil import DENSE_MAX, eigenpairs
+from .spectrum import Spectrum, embed
+
+
+def spectrum1(
+    mesh: Mesh,
+    k: int,
+    *,
+    bc: str = "absolute",
+    hodge1_stiffness: str = "whitney",
+    hodge0: str = "auto",
+    method: str = "auto",
+    spectrum0_hint: Spectrum | None = None,
+    **solver_options,
+) -> Spectrum:
+    """k smallest eigenpairs of Delta1 on 1-forms, see :func:`laplacians.laplacian1`.
+
+    ``method``:
+
+    - ``"exact-sequence"`` (the default for ``hodge1_stiffness="whitney"`` beyond small meshes):
+      the exact part from Delta0 and the harmonic and co-exact part from a much sparser problem
+      (:mod:`jghks.spectra.coexact`), split at a point counted by inertia (see
+      :func:`jghks.spectra.exact_sequence.exact_sequence`); the
+      same eigenvalues as the direct solve, about ten times faster. ``spectrum0_hint`` may pass
+      a Delta0 spectrum with the matching boundary condition and star (Neumann for absolute,
+      Dirichlet for relative) to reuse it where it holds every Delta0 eigenvalue below the
+      split. ``threads`` (1 or 2; default 2 on a machine with 2 or more cores) runs the two
+      parts side by side.
+    - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
+    """
+    kind = laplacians.resolve_hodge0(mesh, hodge0)
+    keep = laplacians.free_dofs(mesh, 1, bc)
+    info = {
+        "operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
+        "hodge1_stiffness": hodge1_stiffness, "hodge1_mass": "whitney",
+    }
+    if method not in ("auto", "exact-sequence", "direct"):
+        raise ValueError(f"method must be 'auto', 'exact-sequence' or 'direct', got {method!r}")
+    plain = solver_options.get("solver", "auto") in ("dense", "scipy")
+    if method == "auto":
+        method = ("exact-sequence" if hodge1_stiffness == "whitney" and not plain
+                  and len(keep) > DENSE_MAX else "direct")
+    if method == "exact-sequence" and hodge1_stiffness != "whitney":
+        raise ValueError("method='exact-sequence' needs hodge1_stiffness='whitney' (with the DEC "
+                         "star the exact forms are not eigenvectors); use method='direct'.")
+    info["method"] = method
+    threads = solver_options.pop("threads", None)
+    if method == "direct":
+        K, M = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind)
+        evals, evecs = eigenpairs(K, M, k, info=info, **solver_options)
+    else:
+        blas_threads = solver_options.pop("blas_threads", 1)
+        with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
+            evals, evecs, _ = exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
+                                              threads=threads, **solver_options)
+    return Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
+
+
+def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str = "auto",
+              threads: int | None = None, blas_threads: int | None = 1,
+              **solver_options) -> tuple[Spectrum, Spectrum]:
+    """Delta0 (k0 pairs) and Delta1 (k1 pairs, Whitney stars, exact sequence) in one solve.
+
+    Delta0 has the boundary condition that pairs with ``bc`` (Neumann with absolute,
+    Dirichlet with relative), so its eigenpairs are Delta1's exact part: it is computed once,
+    in a thread of its own beside the co-exact part when ``threads=2`` (the default on a
+    machine with 2 or more cores). The result equals ``spectrum0`` and ``spectrum1`` called
+    one after the other.
+    """
+    kind = laplacians.resolve_hodge0(mesh, hodge0)
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    keep = laplacians.free_dofs(mesh, 1, bc)
+    n0_dofs = len(laplacians.free_dofs(mesh, 0, bc0))
+    if not (isinstance(k0, (int, np.integer)) and 1 <= k0 <= n0_dofs):
+        raise ValueError(f"k0 must be an integer in [1, {n0_dofs}], got {k0!r}")
+    if len(keep) <= DENSE_MAX:  # small: the plain paths are as fast
+        s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, blas_threads=blas_threads,
+                       **solver_options)
+        return s0, spectrum1(mesh, k1, bc=bc, hodge0=kind, spectrum0_hint=s0,
+                             blas_threads=blas_threads, threads=threads, **solver_options)
+    info = {"operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
+            "hodge1_stiffness": "whitney", "hodge1_mass": "whitney", "method": "exact-sequence"}
+    with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
+        evals, evecs, s0 = exact_sequence(mesh, k1, bc, kind, None, info, threads=threads,
+                                           delta0_k=k0, **solver_options)
+    s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, s0.info)
+    return s0, Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)

@@ -1,0 +1,319 @@
+"""Delta1 through the exact sequence: the exact part from Delta0, the harmonic and co-exact part
+from a much sparser problem (:mod:`jghks.spectra.coexact`), split at a point tau counted by
+inertia (see :func:`exact_sequence`).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import os
+
+import numpy as np
+
+from ..linalg import lanczos
+from ..operators import laplacians
+from . import coexact, pencil
+from .delta0 import spectrum0
+from .spectrum import SolverError, Spectrum, embed
+
+# The co-exact part on faces (coexact.FaceProblem); False: on edges with the projector (tests).
+FACES = True
+
+
+def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter=None,
+                    check_count=True, factorization="auto", solver="auto", driver="lanczos",
+                    threads=None, delta0_k=None):
+    """Delta1's k smallest eigenpairs as the union of two smaller problems, split at a point tau.
+
+    Inertia counts (Sylvester) say how many eigenvalues of each part lie below tau: the nonzero
+    Delta0 eigenvalues (the exact forms) and the harmonic + co-exact ones (``S``, minus the
+    known kernel rank(d0)). tau is chosen, from Weyl's law and then the counts, so that the two
+    together hold at least k; each part then computes exactly its own count, no more, and must
+    find all of them below tau, which is the completeness check. So nothing is computed twice
+    and no guess of the exact/co-exact split is needed (``check_count`` has no effect here:
+    the counts are how the work is divided).
+
+    The two parts are independent, so with ``threads=2`` the Delta0 part runs in a second
+    thread beside the co-exact one (each BLAS call stays single-threaded; numpy, CHOLMOD and
+    SuperLU release the GIL). ``delta0_k``: also return that many Delta0 pairs (the HKS needs
+    them), computed in the same job.
+
+    Returns ``(evals, evecs, spectrum0)`` with the Delta0 spectrum that was used or computed.
+    """
+
+    if solver not in ("auto", "shift-invert"):
+        raise ValueError(f"method='exact-sequence' runs shift-invert; got solver={solver!r}")
+    threads = default_threads() if threads is None else int(threads)
+    if threads not in (1, 2):
+        raise ValueError(f"threads must be 1 or 2, got {threads!r}")
+    info["threads"] = threads
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    keep = laplacians.free_dofs(mesh, 1, bc)
+    keep0 = laplacians.free_dofs(mesh, 0, bc0)
+    n = len(keep)
+    if not (isinstance(k, (int, np.integer)) and 1 <= k <= n):
+        raise ValueError(f"k must be an integer in [1, {n}] (the number of degrees of freedom), "
+                         f"got {k!r}")
+    prob = coexact.CoexactProblem(mesh, bc, factorization)
+    K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
+    beta0 = K0.shape[0] - prob.rank_d0  # zero modes of that Delta0
+    harmonic = coexact.kernel_dimension_of_S(mesh, bc) - prob.rank_d0
+    info["harmonic_expected"] = harmonic
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        run = pool.submit if threads == 2 else _run_now
+
+        def counts(tau):
+            c0 = run(pencil.count_below, K0, M0, tau)
+            c1 = pencil.count_below(prob.S, prob.M, tau) - prob.rank_d0
+            return c0.result() - beta0, c1
+
+        tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)
+        info["split"] = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other}
+        n0 = n_exact + beta0
+
+        def delta0_part():
+            """Every nonzero Delta0 eigenpair below tau (and ``delta0_k`` pairs when asked),
+            reused from the hint when it has them."""
+            if _prefix_below(spec0, bc0, kind, n0, tau, delta0_k):
+                return spec0, True
+            opts = dict(margin=margin, tol=tol, maxiter=maxiter, factorization=factorization,
+                        driver=driver)
+            if delta0_k is not None and delta0_k > n0:
+                s = spectrum0(mesh, int(delta0_k), bc=bc0, hodge0=kind, blas_threads=None,
+                              **opts)
+                if not _prefix_below(s, bc0, kind, n0, tau, None):
+                    raise SolverError(f"Delta0 disagrees with the inertia at {tau:.6g}")
+                return s, False
+            sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind, "hodge0_requested": kind}
+            ev0, X0 = _pairs_below(K0, M0, n0, tau, info=sub0, **opts)
+            return Spectrum(ev0, embed(X0, keep0, mesh.n_verts), 0, sub0), False
+
+        job0 = run(delta0_part)
+        # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
+        sub = {}
+        lam_c, forms_c = _harmonic_and_coexact(
+            mesh, prob, bc, n_other, harmonic, tau, margin=margin, tol=tol, maxiter=maxiter,
+            factorization=factorization, driver=driver, info=sub)
+        spec0, reused = job0.result()
+    info["delta0"] = {"k": spec0.k, "reused": reused,
+                      "count_check": spec0.info.get("count_check"),
+                      "driver": spec0.info.get("driver")}
+    head = Spectrum(np.asarray(spec0.evals)[:n0], np.asarray(spec0.evecs)[:, :n0], 0, spec0.info)
+    lam_e, forms_e = coexact.exact_forms(mesh, head, keep)
+    if len(lam_e) != n_exact:
+        raise SolverError(f"{len(lam_e)} nonzero Delta0 eigenvalues below {tau:.6g} where the "
+                          f"inertia says {n_exact}")
+    for key in ("sigma", "factorization"):
+        if key in sub:
+            info[key] = sub[key]
+    info["coexact"] = {"k": len(lam_c), "count_check": sub.get("count_check"),
+                       "driver": sub.get("driver")}
+    info["count_check"] = {"tau": float(tau), "expected": n_exact + n_other,
+                           "inertia": n_exact + n_other}
+    n_harm = int(np.sum(lam_c <= 1e-8 * max(float(tau), 1e-300)))
+    if n_harm != harmonic:
+        raise SolverError(f"found {n_harm} harmonic 1-forms where the topology says {harmonic}")
+    vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
+    info["min_eval_raw"] = sub.get("min_eval_raw", 0.0)
+    info["min_eval_raw_relative"] = sub.get("min_eval_raw_relative", 0.0)
+    return vals, pencil.canonical_signs(vecs), spec0
+
+
+def default_threads() -> int:
+    """Threads for the two independent parts of the exact-sequence solve:
+    ``$JGHKS_SOLVER_THREADS`` (1 or 2) when set (``jghks batch`` workers with one BLAS thread
+    set 1), else 2 where this process may run on at least 2 cores."""
+    env = os.environ.get("JGHKS_SOLVER_THREADS")
+    if env in ("1", "2"):
+        return int(env)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return 2 if cores >= 2 else 1
+
+
+class _Done:
+    """The result of a call made at once, with the interface of a future."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+def _run_now(fn, *args):
+    return _Done(fn(*args))
+
+
+def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
+    """Whether the Delta0 spectrum ``spec0`` (checked when it was computed) holds exactly n0
+    eigenvalues below tau as its first n0, and at least ``at_least`` pairs."""
+    if spec0 is None or spec0.info.get("bc") != bc0 or spec0.info.get("hodge0") != kind:
+        return False
+    if spec0.k < max(n0, at_least or 0):
+        return False
+    ev = np.asarray(spec0.evals)
+    return (n0 == 0 or float(ev[n0 - 1]) < tau) and (spec0.k == n0 or float(ev[n0]) >= tau)
+
+
+def _split_point(k, counts, area, slack=0.3):
+    """A point tau with ``sum(counts(tau)) >= k`` and not much more (at most k (1 + slack) + 8).
+
+    Starts 10 % above Weyl's law for 1-forms on a surface, N(lam) ~ area lam / (2 pi) (the
+    boundary terms of the exact and the co-exact part cancel), then rescales by the counts and
+    bisects (in log tau) once bracketed; one or two counts are typical. The slack is generous
+    because on symmetric meshes the count jumps by whole clusters.
+    """
+    tau = 2.0 * np.pi * k / area * 1.1
+    lo, hi, best = 0.0, np.inf, None
+    for _ in range(40):
+        try:
+            c = counts(tau)
+        except SolverError:  # tau hit an eigenvalue exactly: move off it
+            tau *= 1.0 + 1e-7
+            continue
+        total = sum(c)
+        if total >= k:
+            hi, best = tau, (tau, c)
+            if total <= k * (1.0 + slack) + 8:
+                return best
+        else:
+            lo = tau
+        if best is not None and hi - lo <= 1e-6 * hi:
+            break
+        if lo > 0.0 and np.isfinite(hi):
+            tau = np.sqrt(lo * hi)
+        else:  # N grows about linearly in tau: aim 10 % past k
+            tau *= min(4.0, max(0.25, 1.1 * k / max(total, 1)))
+            if lo > 0.0 and tau <= lo or np.isfinite(hi) and tau >= hi:
+                tau = np.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
+    if best is None:
+        raise SolverError("could not find a point with k eigenvalues below it")
+    return best
+
+
+def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol, maxiter,
+                          factorization, driver, info):
+    """Every harmonic and co-exact eigenpair below tau (``n_other`` of them, ``harmonic`` of
+    them zero): the co-exact ones on faces (:class:`coexact.FaceProblem`), the harmonic ones as
+    the top of the projected edge operator; small problems densely, and the edge problem for
+    everything when the face iteration stalls or ``driver="arpack"``."""
+
+    dim_other = prob.M.shape[0] - prob.rank_d0
+    n_co = n_other - harmonic
+    m_extra = max(8, n_co // 10) if margin is None else int(margin)
+
+    def on_edges(factored=None):
+        return _pairs_below(
+            prob.S, prob.M, n_other, tau, margin=margin, tol=tol, maxiter=maxiter,
+            factorization=factorization, driver=driver, info=info, project=prob.project,
+            dim=dim_other, dense=lambda: _dense_coexact(prob, n_other, info), factored=factored)
+
+    if n_other == 0:
+        return np.zeros(0), np.zeros((prob.M.shape[0], 0))
+    if n_other + m_extra >= dim_other - 1 or driver != "lanczos" or n_co == 0 or not FACES:
+        return on_edges()
+    # sigma of the order of the first eigenvalue, not 1e-2 of it: the face operator's
+    # difference then loses about two digits at tau instead of four (see FaceProblem)
+    sigma = -pencil.pencil_scale(prob.S, prob.M)
+    solve = pencil.factor_shifted(prob.S, prob.M, sigma, factorization, info)
+    face = coexact.FaceProblem(mesh, prob, bc, sigma, solve)
+    rng = np.random.default_rng(0)
+    for _attempt in range(3):
+        nev = n_co + m_extra
+        if nev >= face.dim - 1:
+            break
+        v0 = face.deflate(rng.standard_normal((face.n, pencil.LANCZOS_BLOCK)))
+        ncv = min(face.n - 2 * pencil.LANCZOS_BLOCK, max(int(pencil.NCV_FACTOR * nev) + 1, 20))
+        try:
+            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0, tol=pencil.LANCZOS_TOL,
+                                                  max_restarts=pencil.LANCZOS_MAX_RESTARTS,
+                                                  nconv=n_co)
+        except lanczos.LanczosNoConvergence:
+            break
+        lam = sigma + 1.0 / theta
+        found = int(np.sum(lam < tau))
+        info["count_check"] = {"tau": float(tau), "expected": n_other,
+                               "inertia": found + harmonic}
+        if found == n_co and lam[0] > 0:
+            info["driver"] = "lanczos on faces"
+            lam, forms = lam[:n_co], face.forms(Y[:, :n_co])
+            break
+        info["retries"] = info.get("retries", 0) + 1
+        m_extra = 2 * m_extra + 8
+    else:
+        lam = None
+    if lam is None or len(lam) != n_co:  # the face iteration did not deliver: edges for all
+        info["driver"] = "lanczos on edges (face iteration stalled)"
+        return on_edges((sigma, solve))
+    if harmonic:
+        # theta = 1 / |sigma| for every harmonic form, twice the first co-exact one's at least
+        sub = {}
+        lam_h, H = _pairs_below(
+            prob.S, prob.M, harmonic, 0.5 * float(lam[0]), margin=margin, tol=tol,
+            maxiter=maxiter, factorization=factorization, driver=driver, info=sub,
+            project=prob.project, dim=dim_other, factored=(sigma, solve))
+        info["harmonic"] = {"k": len(lam_h), "count_check": sub.get("count_check")}
+        lam, forms = np.concatenate([lam_h, lam]), np.concatenate([H, forms], axis=1)
+    info["min_eval_raw"] = float(lam[0])
+    info["min_eval_raw_relative"] = float(lam[0] / tau)
+    return lam, forms
+
+
+def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, driver, info,
+                 project=None, dim=None, dense=None, factored=None):
+    """All ``expected`` eigenpairs of ``K x = lam M x`` below ``tau`` (the number known from an
+    inertia count), restricted to the range of ``project`` when given (``dim`` its dimension).
+    They must all come out below tau: one missing means the iteration skipped it."""
+    n = K.shape[0]
+    dim = n if dim is None else dim
+    if expected == 0:
+        return np.zeros(0), np.zeros((n, 0))
+    m_extra = max(8, expected // 10) if margin is None else int(margin)
+    if expected + m_extra >= dim - 1:
+        if dense is not None:
+            ev, X = dense()
+        else:
+            ev, X = pencil.dense(K, M, expected)
+            ev, X = pencil.clean(ev, X, M, info, K)
+        info["count_check"] = {"tau": float(tau), "expected": expected,
+                               "inertia": int(np.sum(ev < tau))}
+        return ev[:expected], X[:, :expected]
+    if factored is None:
+        sigma = pencil.default_shift(K, M)
+        solve = pencil.factor_shifted(K, M, sigma, factorization, info)
+    else:  # a factorization of K - sigma M made for something else
+        sigma, solve = factored
+    for _attempt in range(3):
+        sub = dict(info)
+        ev, X = pencil.shift_invert(K, M, expected, sigma, solve, margin=m_extra, tol=tol,
+                             maxiter=maxiter, info=sub, count=None, project=project,
+                             driver=driver, nconv=expected)
+        info.update(sub)
+        found = int(np.sum(ev < tau))
+        info["count_check"] = {"tau": float(tau), "expected": expected, "inertia": found}
+        if found == expected:
+            return ev, X
+        info["retries"] = info.get("retries", 0) + 1
+        m_extra = 2 * m_extra + 8
+        if expected + m_extra >= dim - 1:
+            break
+    raise SolverError(
+        f"the eigensolver found {found} eigenvalues below {tau:.6g} where the inertia says "
+        f"{expected}; raise margin, or use method='direct'."
+    )
+
+
+def _dense_coexact(prob, kc, info):
+    import scipy.linalg
+
+    S, M = prob.S.toarray(), prob.M.toarray()
+    # restrict to the complement: an M-orthonormal basis of ker(B^T)
+    Q = scipy.linalg.null_space(prob.B.T.toarray())
+    ev, Y = scipy.linalg.eigh(Q.T @ S @ Q, Q.T @ M @ Q)
+    X = Q @ Y
+    ev, X = pencil.clean(ev, X, prob.M, info, prob.S)
+    return ev[:kc], X[:, :kc]

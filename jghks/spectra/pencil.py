@@ -1,0 +1,336 @@
+"""The smallest eigenpairs of a (stiffness, mass) pencil (METHOD.md section 4).
+
+The default solver is a block thick-restart Lanczos (:mod:`jghks.linalg.lanczos`; ARPACK on
+request) in shift-invert mode around a small negative shift, with one sparse Cholesky
+factorization of ``K - sigma M`` (:mod:`jghks.linalg.factor`). Two safeguards that residuals
+alone do not give:
+
+- a *margin* of extra eigenpairs is computed and dropped, so that k does not end inside a
+  cluster that the iteration resolved only partly;
+- a *count check*: the inertia of ``K - tau M`` (Sylvester's law, read off a symmetric LDL^T-like
+  factorization) must equal the number of computed eigenvalues below ``tau``; when the
+  iteration has skipped an eigenvalue the count disagrees, and the solve is repeated with a
+  larger subspace or refused.
+
+The shift and all tolerances are relative to the pencil's own scale, so a mesh in millimetres
+and the same mesh in kilometres give eigenvalues that differ by exactly the factor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+import threadpoolctl
+
+from ..linalg import factor, lanczos
+from .spectrum import SolverError
+
+# Below this many degrees of freedom a dense generalized eigensolve is cheap and exact.
+DENSE_MAX = 1500
+# Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
+LANCZOS_BLOCK = 8
+LANCZOS_MAX_RESTARTS = 30
+# Ritz residual of the shift-inverted operator, relative to theta, for the wanted pairs.
+LANCZOS_TOL = 1e-12
+# Krylov basis size over wanted pairs: larger means fewer restarts but more Gram-Schmidt work.
+NCV_FACTOR = 2.0
+# Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
+# anything more negative means an indefinite pencil and is an error.
+ZERO_RTOL = 1e-8
+
+
+def pencil_scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
+    """A typical small eigenvalue of the pencil, in its units: trace(K) / trace(M) / n.
+
+    trace(K)/trace(M) is of the order of the mean eigenvalue, about lam_n / 2, and by Weyl's law
+    lam_j grows linearly in j, so dividing by n gives roughly the first nonzero eigenvalue.
+    """
+    tk, tm = float(K.diagonal().sum()), float(M.diagonal().sum())
+    if not (tm > 0 and np.isfinite(tk) and np.isfinite(tm)):
+        raise SolverError("the mass matrix has a non-positive or non-finite trace.")
+    return max(tk, 0.0) / tm / K.shape[0]
+
+
+def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
+    """Number of eigenvalues of ``K x = lam M x`` strictly below ``tau`` (M positive definite).
+
+    By Sylvester's law of inertia it equals the number of negative pivots of a symmetric
+    factorization ``P (K - tau M) P^T = L D L^T``. SuperLU with symmetric ordering and diagonal
+    pivoting only (no row exchanges) computes ``U = D L^T``, so the signs of ``diag(U)`` are the
+    signs of D.
+    """
+    try:
+        lu = factor.symmetric_lu(K - tau * M)
+    except factor.FactorizationError as exc:  # an exactly zero pivot: tau hit an eigenvalue
+        raise SolverError(f"inertia count at tau={tau:.6g} failed: {exc}") from exc
+    if not np.array_equal(lu.perm_r, lu.perm_c):
+        raise SolverError("inertia count: the factorization was not symmetric.")
+    return int(np.sum(lu.U.diagonal() < 0))
+
+
+def canonical_signs(X: np.ndarray) -> np.ndarray:
+    """Flip each column (in place) so that its entry of largest magnitude is positive."""
+    cols = np.arange(X.shape[1])
+    hi, lo = X[X.argmax(axis=0), cols], X[X.argmin(axis=0), cols]
+    s = np.where(hi >= -lo, 1.0, -1.0)  # no |X| temporary: fresh pages are slow on some VMs
+    X *= s
+    return X
+
+
+def clean(
+    evals: np.ndarray, evecs: np.ndarray, M: sp.spmatrix, info: dict, K: sp.spmatrix | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    order = np.argsort(evals, kind="stable")
+    if np.any(order != np.arange(len(order))):  # Lanczos returns them sorted: no copy then
+        evals, evecs = evals[order], evecs[:, order]
+    # Round-off is judged against the largest computed eigenvalue and, when K is given, the
+    # pencil's own scale: when every computed eigenvalue is a zero mode (k <= the kernel
+    # dimension, e.g. many components), the largest one is itself round-off.
+    ref = pencil_scale(K, M) * K.shape[0] if K is not None else 0.0
+    top = max(float(np.abs(evals).max()), ref, np.finfo(float).tiny)
+    if np.any(~np.isfinite(evals)) or np.any(~np.isfinite(evecs)):
+        raise SolverError("the eigensolver returned NaN or infinite values.")
+    if evals[0] < -ZERO_RTOL * top:
+        raise SolverError(
+            f"negative eigenvalue {evals[0]:.6g} (largest {top:.6g}): the stiffness matrix is "
+            "indefinite. With hodge0='dec' on a mesh with obtuse triangles, use hodge0='auto' "
+            "or 'mixed'."
+        )
+    # what the solver returned, before round-off below zero is set to zero
+    info["min_eval_raw"] = float(evals[0])
+    info["min_eval_raw_relative"] = float(evals[0] / top)
+    evals = np.maximum(evals, 0.0)
+    norms = np.sqrt(np.einsum("ik,ik->k", evecs, M @ evecs))
+    evecs /= norms  # in place: the solvers hand over arrays of their own
+    return evals, canonical_signs(evecs)
+
+
+def dense(K, M, k):
+    evals, evecs = scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=[0, k - 1])
+    return evals, evecs
+
+
+def eigenpairs(
+    stiffness: sp.spmatrix,
+    mass: sp.spmatrix,
+    k: int,
+    *,
+    solver: str = "auto",
+    margin: int | None = None,
+    check_count: bool = True,
+    tol: float = 0.0,
+    maxiter: int | None = None,
+    blas_threads: int | None = 1,
+    factorization: str = "auto",
+    driver: str = "lanczos",
+    info: dict | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The k smallest eigenpairs of ``stiffness @ x = lam * mass @ x`` (both symmetric, the mass
+    positive definite, the stiffness positive semi-definite).
+
+    Args:
+        k: number of eigenpairs, 1 <= k <= n.
+        solver: ``"shift-invert"`` (ARPACK with a sparse factorization, margin and count
+            check), ``"dense"`` (LAPACK, for small problems), ``"scipy"`` (plain
+            ``scipy.sparse.linalg.eigsh`` in shift-invert mode with scipy's own SuperLU and no
+            checks: the benchmark baseline) or ``"auto"`` (dense when n <= 1500 or
+            k + margin >= n - 1, else shift-invert).
+        margin: extra eigenpairs computed and dropped (default max(8, k // 10)); they converge
+            only loosely and place the inertia check between clusters.
+        check_count: verify with an inertia count that no eigenvalue was skipped.
+        tol: ARPACK's relative tolerance (0: machine precision).
+        maxiter: ARPACK's iteration limit.
+        blas_threads: BLAS threads during the solve (None: leave as is). The default 1 is
+            deliberate: on a shared 2-core machine 2 threads made some processes' solves 2-40x
+            slower for their whole life, while 1 thread costs at most about 1.5x.
+        factorization: ``"auto"`` (CHOLMOD when cholespy is installed, else SuperLU),
+            ``"cholmod"`` or ``"superlu"``; see :mod:`jghks.linalg.factor`.
+        driver: the iteration on the factorization: ``"lanczos"`` (block thick-restart,
+            :mod:`jghks.linalg.lanczos`; default) or ``"arpack"``.
+        info: a dict that receives what was done (solver, shift, count check).
+
+    Returns:
+        ``(evals, evecs)``: (k,) ascending, clipped at 0 within round-off, and (n, k)
+        mass-orthonormal with a deterministic sign.
+    """
+    info = {} if info is None else info
+    if blas_threads is None:
+        evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
+                                   maxiter, factorization, driver, info)
+    else:
+        with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
+            evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
+                                       maxiter, factorization, driver, info)
+    # the Lanczos result is a view into its whole basis: keep only the k vectors
+    return evals, np.ascontiguousarray(evecs)
+
+
+def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, factorization,
+                driver, info):
+    n = stiffness.shape[0]
+    if mass.shape != stiffness.shape or stiffness.shape != (n, n):
+        raise ValueError(f"stiffness {stiffness.shape} and mass {mass.shape} must be square, equal")
+    if not (isinstance(k, (int, np.integer)) and 1 <= k <= n):
+        raise ValueError(
+            f"k must be an integer in [1, {n}] (the number of degrees of freedom), got {k!r}"
+        )
+    K, M = stiffness.tocsr().astype(np.float64), mass.tocsr().astype(np.float64)
+    margin = max(8, k // 10) if margin is None else int(margin)
+    if solver == "auto":
+        solver = "dense" if (n <= DENSE_MAX or k + margin >= n - 1) else "shift-invert"
+    info["solver"] = solver
+    if solver == "dense":
+        if n > 20000:
+            raise ValueError(
+                f"a dense solve of n={n} degrees of freedom needs {8 * n * n / 2**30:.1f} GiB "
+                "per matrix; ask for fewer eigenpairs (k + margin < n - 1) to use shift-invert."
+            )
+        evals, evecs = dense(K, M, k)
+        info["count_check"] = "not needed (dense)"
+        return clean(evals, evecs, M, info, K)
+    if solver not in ("shift-invert", "scipy"):
+        raise ValueError(
+            f"solver must be 'auto', 'shift-invert', 'dense' or 'scipy', got {solver!r}"
+        )
+
+    sigma = default_shift(K, M)
+    if solver == "scipy":
+        # The baseline: plain eigsh in shift-invert mode, scipy's own factorization, no checks.
+        info.update(sigma=sigma, count_check="skipped (plain scipy)")
+        try:
+            evals, evecs = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM", tol=tol,
+                                      maxiter=maxiter)
+        except (spla.ArpackNoConvergence, RuntimeError) as exc:
+            raise SolverError(f"scipy eigsh failed: {exc}") from exc
+        return clean(evals, evecs, M, info, K)
+    solve = factor_shifted(K, M, sigma, factorization, info)
+    return shift_invert(
+        K, M, k, sigma, solve, margin=margin, tol=tol, maxiter=maxiter, info=info,
+        count=(lambda tau: count_below(K, M, tau)) if check_count else None, driver=driver,
+    )
+
+
+def default_shift(K: sp.spmatrix, M: sp.spmatrix) -> float:
+    """The shift for shift-invert: slightly below zero, on the pencil's own scale, so that
+    K - sigma M is positive definite and the solve does not depend on the unit of length."""
+    scale = pencil_scale(K, M)
+    return -1e-2 * scale if scale > 0 else -1.0
+
+
+def factor_shifted(K, M, sigma, backend, info):
+    try:
+        solve, used = factor.factorize(K - sigma * M, backend)
+    except factor.FactorizationError as exc:
+        raise SolverError(
+            f"the sparse factorization of K - sigma M failed ({exc}); the mass matrix is "
+            "probably singular (zero-area elements or an isolated degree of freedom)."
+        ) from exc
+    info["sigma"] = sigma
+    info["factorization"] = used
+    return solve
+
+
+def shift_invert(
+    K, M, k, sigma, solve, *, margin, tol=0.0, maxiter=None, info=None, count=None,
+    project=None, v0=None, driver="lanczos", nconv=None,
+):
+    """Lanczos (or ARPACK) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the
+    safeguards: ``margin`` extra pairs, and an inertia ``count(tau)`` that must match.
+
+    ``project`` (optional) is applied after every solve: a mass-orthogonal projector onto an
+    invariant subspace (the co-exact forms, say), so that Lanczos never leaves it.
+
+    ``driver``: ``"lanczos"`` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`, the default)
+    or ``"arpack"`` (scipy's eigsh with the same factorization). ``nconv``: how many of the
+    ``k + margin`` pairs must converge fully (default all; the rest only loosely).
+    """
+    info = {} if info is None else info
+    n = K.shape[0]
+    nev = k + margin
+    if nev >= n - 1:
+        raise ValueError(
+            f"shift-invert needs k + margin < n - 1 (k={k}, margin={margin}, n={n}); use "
+            "solver='dense' or a smaller k."
+        )
+    if v0 is None:
+        v0 = np.random.default_rng(0).standard_normal((n, LANCZOS_BLOCK if driver == "lanczos"
+                                                       else 1))
+        if project is not None:
+            v0 = project(v0)
+    scale = pencil_scale(K, M)
+    for attempt in range(3):
+        ncv = min(n - 1, max(int(NCV_FACTOR * nev) + 1, 20) * (attempt + 1))
+        used = driver
+        apply = solve if project is None else (lambda b: project(solve(b)))
+        if driver == "lanczos":
+            try:
+                # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
+                # (symmetric meshes) can stall it, and then ARPACK takes over
+                theta, evecs = lanczos_pairs(apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0,
+                                        nconv, diagonal_mass=project is None)
+                evals = sigma + 1.0 / theta
+            except lanczos.LanczosNoConvergence:
+                used = "arpack (block Lanczos stalled)"
+        elif driver != "arpack":
+            raise ValueError(f"driver must be 'lanczos' or 'arpack', got {driver!r}")
+        if used.startswith("arpack"):
+            op = spla.LinearOperator((n, n), matvec=apply, dtype=np.float64)
+            try:
+                evals, evecs = spla.eigsh(
+                    K, k=nev, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0[:, 0], tol=tol,
+                    ncv=ncv, maxiter=maxiter,
+                )
+            except spla.ArpackNoConvergence as exc:
+                raise SolverError(
+                    f"ARPACK did not converge for {nev} eigenpairs ({len(exc.eigenvalues)} "
+                    "converged); raise maxiter, loosen tol, or use solver='dense' on a small "
+                    "mesh."
+                ) from exc
+        info["driver"] = used
+        evals, evecs = clean(evals, evecs, M, info, K)
+        if count is None:
+            info["count_check"] = "skipped"
+            return evals[:k], evecs[:, :k]
+        # Check at the largest relative gap at or after index k, so tau sits between clusters.
+        gaps = (evals[k:] - evals[k - 1 : -1]) / np.maximum(evals[k:], scale)
+        j = k + int(np.argmax(gaps))
+        tau = 0.5 * (evals[j - 1] + evals[j])
+        found = count(tau)
+        info["count_check"] = {"tau": float(tau), "expected": j, "inertia": found}
+        if found == j:
+            return evals[:k], evecs[:, :k]
+        info["retries"] = info.get("retries", 0) + 1
+        if found < j:
+            break
+    raise SolverError(
+        f"ARPACK skipped eigenvalues: {found} lie below {tau:.6g} but {j} were computed there. "
+        "Raise margin, or use solver='dense' on a small mesh."
+    )
+
+
+def diagonal(M: sp.spmatrix) -> np.ndarray | None:
+    """The diagonal of M when M is diagonal (the lumped or DEC mass of Delta0), else None."""
+    M = M.tocsr()
+    n = M.shape[0]
+    if M.nnz == n and np.array_equal(M.indptr, np.arange(n + 1)) and np.array_equal(
+            M.indices, np.arange(n)):
+        return M.data.copy()
+    return None
+
+
+def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True):
+    """Block Lanczos on ``apply(M X)``. With a diagonal mass D the problem is solved in standard
+    form, y = D^1/2 x and op(y) = D^1/2 (K - sigma M)^-1 D^1/2 y: the same Krylov space, but the
+    basis is its own mass image, so half the memory and half the restart work."""
+    d = diagonal(M) if diagonal_mass else None
+    if d is None:
+        return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, tol=LANCZOS_TOL,
+                                          max_restarts=LANCZOS_MAX_RESTARTS, nconv=nconv)
+    s = np.sqrt(d)[:, None]
+    theta, Y = lanczos.largest_eigenpairs(lambda B: s * apply(s * B), None, nev, ncv, s * v0,
+                                          tol=LANCZOS_TOL, max_restarts=LANCZOS_MAX_RESTARTS,
+                                          nconv=nconv)
+    Y /= s
+    return theta, Y

@@ -29,7 +29,7 @@ import numpy as np
 from _machine import cpu_model  # experiments/ is on sys.path when run as a script
 
 import jghks
-from jghks import batch
+from jghks.app.workers import XLA_ONE_THREAD
 
 COMPARED = ("evals1", "hks", "ghks_trace_normalized", "ghks_det_vertex")
 
@@ -51,7 +51,7 @@ def run_config(label, meshes, store, opts, workers, dask_workers):
         t = time.perf_counter()
         # nannies set OMP/MKL/OPENBLAS_NUM_THREADS=1 by default; XLA's flag is ours to pass
         cluster = LocalCluster(n_workers=dask_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env={"XLA_FLAGS": batch.XLA_ONE_THREAD})
+                               dashboard_address=None, env={"XLA_FLAGS": XLA_ONE_THREAD})
         startup = time.perf_counter() - t
     try:
         t = time.perf_counter()

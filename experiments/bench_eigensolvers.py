@@ -59,7 +59,7 @@ METHODS = {
 
 def load(name: str, data: Path):
     import jghks
-    import jghks.shapes as shapes
+    import jghks.mesh.shapes as shapes
 
     if name.startswith("icosphere"):
         return shapes.icosphere(int(name[len("icosphere"):]))
@@ -73,7 +73,7 @@ def worker(args) -> None:
     opts = json.loads(args.opts)
     mesh = load(args.mesh, Path(args.data))
     warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
-    kind = jghks.laplacians.resolve_hodge0(mesh, "auto")
+    kind = jghks.operators.laplacians.resolve_hodge0(mesh, "auto")
     joint = opts.pop("joint", False)
     laplacian = jghks.laplacian0 if args.problem == "delta0" else jghks.laplacian1
     # timed: what a user calls; the baseline assembles its matrices, jghks's calls do so inside

@@ -43,8 +43,8 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial.distance import cdist
 
 import jghks
-import jghks.viz
-from jghks.pipeline import _x64
+import jghks.app.figures
+from jghks.app.pipeline import _x64
 
 INVARIANTS = ("smaller", "larger", "trace", "det")
 
@@ -345,7 +345,7 @@ def claim_d(cases: dict, k: int = 100, n_t: int = 5, bins=(0.0, 0.05, 0.1, 0.2, 
         dist_f = dist_v[cut.faces].mean(axis=1)
         full = _signatures(mesh, k)
         ts_all = np.asarray(full["ts"])
-        ti = jghks.viz.pick_times(ts_all, n_t)
+        ti = jghks.app.figures.pick_times(ts_all, n_t)
         ts = ts_all[ti]
         full = _signatures(mesh, k, ts=ts)
         cutN = _signatures(cut, k, ts=ts, bc0="neumann", bc1="absolute")
@@ -463,7 +463,7 @@ def main(argv=None) -> None:
     out = args.out / "claims"
     out.mkdir(parents=True, exist_ok=True)
     D = args.data
-    import jghks.shapes as shapes
+    import jghks.mesh.shapes as shapes
 
     for which in args.only.split(","):
         t0 = time.perf_counter()

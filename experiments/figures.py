@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jghks import viz
+from jghks.app import figures as jfig
 
 LABELS = {
     "smaller": "λmin(K1) / ∫tr K1",
@@ -66,7 +66,7 @@ FIGURES = {
 
 def load(name: str, data: Path):
     import jghks
-    import jghks.shapes as shapes
+    import jghks.mesh.shapes as shapes
 
     if name.startswith("square"):
         return shapes.square(int(name[len("square"):]))
@@ -95,7 +95,7 @@ def render_grid(path, panels, col_titles, row_labels, azimuth=None, elevation=15
     from matplotlib.colors import Normalize
 
     n_r, n_c = len(panels), len(panels[0])
-    vals = [[viz.face_values(np.asarray(v), f) for (_, f, v) in row] for row in panels]
+    vals = [[jfig.face_values(np.asarray(v), f) for (_, f, v) in row] for row in panels]
     if share == "row":
         lims = [[np.percentile(np.concatenate(vals[r]), [1, 99])] * n_c for r in range(n_r)]
     elif share == "column":
@@ -105,7 +105,7 @@ def render_grid(path, panels, col_titles, row_labels, azimuth=None, elevation=15
     else:
         raise ValueError(share)
     v0 = panels[0][0][0]
-    basis0 = viz.view_basis(v0, azimuth, elevation)
+    basis0 = jfig.view_basis(v0, azimuth, elevation)
     extent = np.ptp(v0 @ np.stack(basis0[:2], axis=1), axis=0)
     aspect = min(max(extent[1] / max(extent[0], 1e-12), 0.5), 1.6)
     w = 2.4
@@ -124,8 +124,8 @@ def render_grid(path, panels, col_titles, row_labels, azimuth=None, elevation=15
             saturated[r, c] = float(np.mean((v < lo) | (v > hi)))
             norm = Normalize(lo, hi, clip=True)
             ax = axes[r, c]
-            viz.draw_surface(ax, verts, faces, v, norm, cmap,
-                             viz.view_basis(verts, azimuth, elevation))
+            jfig.draw_surface(ax, verts, faces, v, norm, cmap,
+                             jfig.view_basis(verts, azimuth, elevation))
             if r == 0:
                 ax.set_title(col_titles[c], fontsize=9)
             show_bar = (share == "row" and c == n_c - 1) or (share == "column" and r == n_r - 1)
@@ -183,7 +183,7 @@ def make_figure(name: str, spec: dict, meshes: list, out: Path, k: int = 100, n_
             ts = res["ts"]  # poses: one set of time scales (the first pose's) for all
         results.append(res)
     ts = np.asarray(results[0]["ts"])
-    cols = viz.pick_times(ts, n_panels)
+    cols = jfig.pick_times(ts, n_panels)
     col_titles = [f"t = {ts[i]:.3g}" for i in cols]
     panels, labels = [], []
     z_up = spec.get("z_up", False)

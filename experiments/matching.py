@@ -104,8 +104,8 @@ BCS = {"N": ("neumann", "absolute"), "D": ("dirichlet", "relative")}
 def descriptors(mesh, k: int, ts, cache: Path | None) -> dict[str, np.ndarray]:
     """{'hks_N', 'ghks_abs', 'hks_D', 'ghks_rel'} (v, c) log descriptors; on a closed mesh the
     two boundary conditions are the same operator, so they are computed once."""
-    from jghks.descriptors import mesh_descriptors, to_numpy
-    from jghks.pipeline import mesh_hash, spectra
+    from jghks.kernels.descriptors import mesh_descriptors, to_numpy
+    from jghks.app.pipeline import mesh_hash, spectra
 
     key = hashlib.sha256(f"{mesh_hash(mesh)}-{k}-{np.asarray(ts).tobytes().hex()}".encode())
     path = cache / f"{mesh.name}-{key.hexdigest()[:16]}.npz" if cache else None
@@ -143,7 +143,7 @@ def stack(d: dict, parts) -> np.ndarray:
 # ---------------------------------------------------------------------- cuts
 def cut_shape(shape: Shape, how: str, seed: int):
     """(cut mesh, vertex map to the shape) for how = 'hole' or 'half'."""
-    from jghks.cut import keep_halfspace, remove_disc
+    from jghks.geodesics import keep_halfspace, remove_disc
 
     mesh = shape.mesh
     if how == "hole":
@@ -394,7 +394,7 @@ def plot_weights(results: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from jghks.descriptors import channel_labels
+    from jghks.kernels.descriptors import channel_labels
 
     ts = np.asarray(results["ts"])
     T = len(ts)

@@ -47,7 +47,7 @@ METHODS = ("jghks default", "scipy baseline")
 
 def load(name: str, data: Path):
     import jghks
-    import jghks.shapes as shapes
+    import jghks.mesh.shapes as shapes
 
     if name.startswith("square"):
         return shapes.square(int(name[len("square"):]))
@@ -59,7 +59,7 @@ def solve(mesh, problem: str, method: str, k: int) -> dict:
     import jghks
 
     warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
-    kind = jghks.laplacians.resolve_hodge0(mesh, "auto")
+    kind = jghks.operators.laplacians.resolve_hodge0(mesh, "auto")
     t = time.perf_counter()
     if problem == "delta0":
         if method == "scipy baseline":

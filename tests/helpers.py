@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import io
 import itertools
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -64,3 +69,39 @@ def octahedron() -> tuple[np.ndarray, np.ndarray]:
         f = [0 if sx > 0 else 1, 2 if sy > 0 else 3, 4 if sz > 0 else 5]
         faces.append(f if sx * sy * sz > 0 else f[::-1])
     return verts, np.array(faces)
+
+
+@dataclasses.dataclass
+class CliResult:
+    """What a run of the ``jghks`` command gave (the fields of ``subprocess.CompletedProcess``
+    that the tests read)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run_cli(*args, cwd=None) -> CliResult:
+    """``jghks ARGS`` in this process (``cli.main``), output captured: what a subprocess would
+    see, without a fresh interpreter, JAX start-up and compiles per call."""
+    from jghks.app import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    old = os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = cli.main([str(a) for a in args])
+            except SystemExit as exc:  # argparse: usage errors (2), --help / --version (0)
+                code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    finally:
+        os.chdir(old)
+    return CliResult(code, out.getvalue(), err.getvalue())
+
+
+def run_cli_process(*args, cwd=None) -> subprocess.CompletedProcess:
+    """``python -m jghks ARGS`` in a fresh process (the smoke tests of each subcommand)."""
+    return subprocess.run([sys.executable, "-m", "jghks", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd)

@@ -16,11 +16,12 @@ import pytest
 import trimesh
 
 import jghks
-from jghks import batch, cli, shapes
-from jghks import store as st
+from jghks.app import batch, cli, exits, workers
+from jghks.mesh import shapes
+from jghks.app import store as st
 
 ROOT = Path(__file__).resolve().parents[1]
-OPTS = dict(k=8, times=6)  # tiny: the tests are about the machinery, not the numbers
+OPTS = dict(k=8, ts=6)  # tiny: the tests are about the machinery, not the numbers
 ARGS = ["-k", "8", "--times", "6", "--no-progress"]
 BROKEN = "v 0 0 0\nv 1 0 0\nf 1 2 3\n"  # a face on a vertex that does not exist
 
@@ -63,7 +64,7 @@ def test_three_done_one_failed_then_second_run_does_no_work(folder, tmp_path, ca
     store = tmp_path / "store"
     rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "2", *ARGS[:-1]],
                       capsys)
-    assert rc == batch.EXIT_FAILED == 1
+    assert rc == exits.EXIT_FAILED == 1
     assert "3 done, 0 skipped, 1 failed" in err and "failed broken: ValueError" in err
     assert "4/4" in err and "done=3 skipped=0 failed=1" in err  # the progress bar's last state
     index = jghks.list_signatures(store)
@@ -94,7 +95,7 @@ def test_three_done_one_failed_then_second_run_does_no_work(folder, tmp_path, ca
         assert not jobs, f"re-run dispatched {[j.name for j in jobs]}"
         return iter(())
 
-    monkeypatch.setattr(batch, "_local_results", no_work)
+    monkeypatch.setattr(batch, "local_results", no_work)
     rc, err = run_cli(["batch", str(folder), "-o", str(store), *ARGS], capsys)
     assert rc == 1
     assert "0 done, 3 skipped, 1 failed" in err and "recorded earlier" in err
@@ -107,7 +108,7 @@ def test_options_and_content_decide_what_is_recomputed(folder, tmp_path):
     r = jghks.run_batch([folder], store, workers=0, progress=False, **OPTS)
     assert (len(r.done), len(r.skipped), r.failed, r.exit_status) == (3, 0, {}, 0)
     # other options: everything again, and the entries say so
-    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, times=6)
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, ts=6)
     assert len(r.done) == 3
     assert jghks.load_signatures(store, "square6")["metadata"]["parameters"]["k"] == 7
     # the same mesh written differently (new file bytes, same content): recognised, not redone
@@ -116,12 +117,12 @@ def test_options_and_content_decide_what_is_recomputed(folder, tmp_path):
         "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces.tolist())
     (folder / "square6.obj").write_text(text)
     before = entries(store)["square6"]
-    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, times=6)
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, ts=6)
     assert (len(r.done), sorted(r.skipped)) == (0, ["icosphere1", "square6", "torus10x6"])
     assert entries(store)["square6"] == before
     # a changed mesh is recomputed
     write_obj(shapes.square(7), folder / "square6.obj")
-    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, times=6)
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, ts=6)
     assert r.done == ["square6"]
     assert jghks.load_signatures(store, "square6")["verts"].shape == (49, 3)
 
@@ -205,7 +206,7 @@ def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
             os.killpg(proc.pid, signal.SIGKILL)
     assert 1 <= len(entries(store)) < n, "the run was not stopped in the middle"
     if sig == signal.SIGINT:
-        assert proc.returncode == batch.EXIT_INTERRUPTED and "(interrupted)" in err
+        assert proc.returncode == exits.EXIT_INTERRUPTED and "(interrupted)" in err
         finished = [name for name, r in jghks.list_signatures(store).items()
                     if r["status"] == "done"]
         assert set(finished) <= set(entries(store))  # the index was saved on the way out
@@ -255,7 +256,8 @@ SHARDED = textwrap.dedent("""
     import sys, jax
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp, numpy as np, jghks
-    from jghks import sharding, shapes
+    from jghks.kernels import sharding
+    from jghks.mesh import shapes
     assert len(jax.devices()) == 2, jax.devices()
     mesh = shapes.torus(15, 7)  # 210 faces, 105 vertices: the vertex axis needs padding
     s1, s0 = jghks.spectrum1(mesh, 12), jghks.spectrum0(mesh, 12)
@@ -303,13 +305,13 @@ def test_local_workers_keep_to_one_thread():
     from threadpoolctl import threadpool_info
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(1, mp_context=ctx, initializer=batch.init_worker,
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=workers.init_worker,
                              initargs=(1,)) as pool:
         blas = pool.submit(threadpool_info).result()
         xla = pool.submit(os.getenv, "XLA_FLAGS").result()
         omp = pool.submit(os.getenv, "OMP_NUM_THREADS").result()
     assert blas and all(d["num_threads"] == 1 for d in blas), blas
-    assert batch.XLA_ONE_THREAD in xla and omp == "1"
+    assert workers.XLA_ONE_THREAD in xla and omp == "1"
 
 
 def _pool_workers(parent: int) -> list[int]:

@@ -2,23 +2,16 @@
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 import jghks
-from jghks import cli, viz
-from helpers import DATA
+from jghks.app import cli, figures
+from helpers import DATA, run_cli, run_cli_process
 
 SPHERE = str(DATA / "sphere.obj")
 CUBE = str(DATA / "cube_no_bottom.obj")
-
-
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "jghks", *args], capture_output=True,
-                          text=True, cwd=cwd)
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +37,7 @@ def test_compute_writes_every_documented_key(computed):
         assert data["ghks_trace"].shape == (12, mesh.n_faces)
         assert data["ghks_det_vertex"].shape == (12, mesh.n_verts)
         meta = json.loads(str(data["metadata"]))
-        assert meta["mesh"]["sha256"] == jghks.pipeline.mesh_hash(mesh)
+        assert meta["mesh"]["sha256"] == jghks.app.pipeline.mesh_hash(mesh)
         assert meta["parameters"]["k"] == 30 and meta["spectrum1"]["hodge0"] == "dec"
         assert {"numpy", "scipy", "jax", "jghks"} <= set(meta)
         # the file's signatures are the library's
@@ -141,7 +134,7 @@ def test_failed_write_leaves_no_file(tmp_path, monkeypatch):
 def test_existing_output_survives_a_failure(tmp_path, monkeypatch):
     target = tmp_path / "keep.png"
     target.write_bytes(b"old")
-    tmp, commit, discard = viz.atomic_path(target, ".png")
+    tmp, commit, discard = figures.atomic_path(target, ".png")
     with open(tmp, "wb") as fh:
         fh.write(b"partial")
     discard()
@@ -149,13 +142,33 @@ def test_existing_output_survives_a_failure(tmp_path, monkeypatch):
 
 
 def test_demo_writes_figures_and_names_its_folder(tmp_path):
-    res = run_cli("demo", "--out", str(tmp_path / "demo"), "-k", "40", cwd=tmp_path)
+    # the README's main job, as a process of its own (the smoke test of `jghks demo`)
+    res = run_cli_process("demo", "--out", str(tmp_path / "demo"), "-k", "40", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     last = res.stdout.strip().splitlines()[-1]
     assert str(tmp_path / "demo") in last
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
     assert names == ["hand_lowres.npz", "hand_lowres.png", "spot_low_resolution.npz",
                      "spot_low_resolution.png"]
+
+
+def test_subcommands_run_as_processes(tmp_path):
+    """One fresh process per subcommand family (the in-process tests call cli.main): the
+    entry point, its imports and its exit codes as a user's shell sees them."""
+    res = run_cli_process("--version")
+    assert res.returncode == 0 and res.stdout.strip() == f"jghks {jghks.__version__}"
+    res = run_cli_process("check", CUBE)
+    assert res.returncode == 0 and "usable as it is" in res.stdout, res.stderr
+    res = run_cli_process("spectra", CUBE, "-k", "5")
+    assert res.returncode == 0 and "zero eigenvalues: 0 (beta1: 0)" in res.stdout, res.stderr
+    npz = tmp_path / "c.npz"
+    res = run_cli_process("compute", CUBE, "-o", npz, "-k", "6", "--times", "3")
+    assert res.returncode == 0 and npz.exists(), res.stderr
+    res = run_cli_process("render", npz, "-o", tmp_path / "c.png", "--panels", "2")
+    assert res.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000, res.stderr
+    res = run_cli_process("compute", tmp_path / "missing.obj", "-o", tmp_path / "m.npz")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
 
 
 def test_spectra_command_reports_beta1():
@@ -166,7 +179,7 @@ def test_spectra_command_reports_beta1():
 
 def test_console_script_entry_point_is_declared():
     text = (DATA.parents[1] / "pyproject.toml").read_text()
-    assert 'jghks = "jghks.cli:main"' in text
+    assert 'jghks = "jghks.app.cli:main"' in text
 
 
 def test_too_few_eigenpairs_for_the_time_scale_rule(tmp_path):

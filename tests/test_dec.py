@@ -5,8 +5,8 @@ import pytest
 import scipy.sparse as sp
 
 import jghks
-import jghks.shapes as shapes
-from jghks import dec
+import jghks.mesh.shapes as shapes
+from jghks.operators import dec
 from helpers import equilateral_pair, equilateral_triangle, obtuse_triangle
 
 S3 = np.sqrt(3.0)

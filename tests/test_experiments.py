@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import jghks
-import jghks.shapes as shapes
+import jghks.mesh.shapes as shapes
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
 

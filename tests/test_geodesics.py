@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import jghks
-from jghks import shapes
-from jghks.cut import keep_halfspace, remove_disc, submesh
+from jghks.mesh import shapes
+from jghks.geodesics import keep_halfspace, remove_disc, submesh
 from jghks.geodesics import HeatGeodesics, geodesic_distance
 
 

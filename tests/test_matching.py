@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 import jghks
-from jghks import descriptors as desc, matching as M, shapes, signatures as sig
+from jghks import matching as M
+from jghks.kernels import descriptors as desc, signatures as sig
+from jghks.mesh import shapes
 from jghks.geodesics import HeatGeodesics
-from jghks.cli import packaged_mesh
+from jghks.app.cli import packaged_mesh
 
 
 def synthetic(seed=0, N=3000, m=16, sig_=(0.5, 1.0, 2.0), tau=3.0):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 import jghks
-from jghks import shapes
+from jghks.mesh import shapes
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from jghks.mesh import Mesh, load_mesh
-from jghks.shapes import icosphere, square, torus
+from jghks.mesh.shapes import icosphere, square, torus
 from helpers import octahedron
 
 DATA = Path(__file__).resolve().parent / "data"

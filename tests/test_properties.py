@@ -11,7 +11,7 @@ import trimesh
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import jghks
-from jghks.shapes import square
+from jghks.mesh.shapes import square
 
 SETTINGS = settings(max_examples=4, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])

@@ -7,8 +7,6 @@ from __future__ import annotations
 import itertools
 import json
 import re
-import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -18,16 +16,11 @@ from hypothesis import given, settings, strategies as st
 import scipy.sparse.csgraph as csgraph
 
 import jghks
-from jghks import cli, resources
-from jghks.shapes import icosphere, square
-from helpers import DATA, octahedron, shared_dir
+from jghks.app import cli, resources
+from jghks.mesh.shapes import icosphere, square
+from helpers import DATA, run_cli, octahedron, shared_dir
 
 SPHERE = str(DATA / "sphere.obj")
-
-
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "jghks", *args], capture_output=True,
-                          text=True, cwd=cwd)
 
 
 def repaired(verts, faces, name="zoo"):
@@ -339,13 +332,13 @@ def small():
     ({"bc0": "robin"}, r"bc0 must be one of \['neumann', 'dirichlet'\], got 'robin'"),
     ({"bc1": "abs"}, r"bc1 must be one of"),
     ({"hodge0": "whitney"}, r"hodge0 must be one of"),
-    ({"stiffness_star1": "cotan"}, r"stiffness_star1 must be one of"),
+    ({"hodge1_stiffness": "cotan"}, r"hodge1_stiffness must be one of"),
     ({"chunk": 0}, r"chunk must be None or a whole number"),
     ({"memory_limit": 1000.0}, r"needs about .* GiB but .* GiB is available"),
 ])
 def test_parameter_errors(small, kw, pattern, monkeypatch):
     called = []
-    monkeypatch.setattr(jghks.pipeline, "spectrum0", lambda *a, **k: called.append(1))
+    monkeypatch.setattr(jghks.app.pipeline, "spectrum0", lambda *a, **k: called.append(1))
     args = {"k": 5, "ts": 4, **kw}
     with pytest.raises(ValueError, match=pattern):
         jghks.compute_signatures(small, **args)
@@ -354,7 +347,7 @@ def test_parameter_errors(small, kw, pattern, monkeypatch):
 
 def test_k_at_most_beta1_refused_before_solving(monkeypatch):
     m = jghks.load_mesh(DATA / "torus.obj")
-    monkeypatch.setattr(jghks.pipeline, "spectrum0", lambda *a, **k: pytest.fail("solved"))
+    monkeypatch.setattr(jghks.app.pipeline, "spectrum0", lambda *a, **k: pytest.fail("solved"))
     with pytest.raises(ValueError, match=r"all 2 Delta1 eigenvalues are zero.*beta1 = 2"):
         jghks.compute_signatures(m, k=2, ts=5)
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import jghks
-import jghks.shapes as shapes
-from jghks import factor
+import jghks.mesh.shapes as shapes
+from jghks.linalg import factor
 from helpers import DATA, shared_mesh
 
 
@@ -122,7 +122,7 @@ def test_real_meshes_with_zero_modes(rel):
 
 
 def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works(monkeypatch):
-    from jghks import spectra
+    from jghks.spectra import pencil
 
     mesh = MESHES["jittered square (non-Delaunay, boundary)"]
     K, M = jghks.laplacian0(mesh)
@@ -133,7 +133,7 @@ def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works(monkeypatch):
     np.testing.assert_allclose(a[0], b[0], rtol=1e-10, atol=1e-12)
     # eigenvectors agree up to sign (the eigenvalues here are simple)
     np.testing.assert_allclose(np.abs(a[1].T @ (M @ b[1])), np.eye(40), atol=1e-7)
-    monkeypatch.setattr(spectra, "LANCZOS_MAX_RESTARTS", 0)  # force the stall path
+    monkeypatch.setattr(pencil, "LANCZOS_MAX_RESTARTS", 0)  # force the stall path
     c_info = {}
     c = jghks.eigenpairs(K, M, 40, solver="shift-invert", info=c_info)
     assert c_info["driver"].startswith("arpack")
@@ -204,50 +204,51 @@ def test_split_counts_add_up_and_each_part_is_complete():
 def test_split_point_search_on_a_clustered_count():
     """_split_point brackets and bisects on a step-shaped count (clusters of 15) and steps off a
     point where the count fails (an eigenvalue hit exactly)."""
-    from jghks import spectra
+    from jghks.spectra import exact_sequence
 
     calls = []
 
     def counts(tau):
         calls.append(tau)
         if len(calls) == 1:
-            raise spectra.SolverError("zero pivot")
+            raise jghks.SolverError("zero pivot")
         total = 15 * int(tau // 10.0)  # jumps by 15 at every multiple of 10
         return total // 2, total - total // 2
 
-    tau, (a, b) = spectra._split_point(100, counts, area=2 * np.pi)
+    tau, (a, b) = exact_sequence._split_point(100, counts, area=2 * np.pi)
     assert 100 <= a + b <= 138 and len(calls) < 12
-    with pytest.raises(spectra.SolverError, match="could not find"):
-        spectra._split_point(100, lambda tau: (0, 0), area=1.0)
+    with pytest.raises(jghks.SolverError, match="could not find"):
+        exact_sequence._split_point(100, lambda tau: (0, 0), area=1.0)
 
 
 def test_a_part_that_misses_eigenvalues_is_refused():
     """The completeness check: asking for one more eigenvalue below tau than there are (as an
     iteration that skipped one would look) raises instead of returning a wrong spectrum."""
-    from jghks import spectra
+    from jghks.spectra import exact_sequence
 
     mesh = shapes.icosphere(3)
     K, M = jghks.laplacian0(mesh)
     tau = 25.0  # between l = 4 (about 20) and l = 5 (about 30): 25 eigenvalues below
     n = jghks.count_below(K, M, tau)
-    ev, _ = spectra._pairs_below(K, M, n, tau, margin=None, tol=0.0, maxiter=None,
+    ev, _ = exact_sequence._pairs_below(K, M, n, tau, margin=None, tol=0.0, maxiter=None,
                                  factorization="auto", driver="lanczos", info={})
     assert len(ev) == n and ev[-1] < tau
     with pytest.raises(jghks.SolverError, match="inertia says"):
-        spectra._pairs_below(K, M, n + 1, tau, margin=None, tol=0.0, maxiter=None,
+        exact_sequence._pairs_below(K, M, n + 1, tau, margin=None, tol=0.0, maxiter=None,
                              factorization="auto", driver="lanczos", info={})
 
 
 def test_lanczos_standard_form_for_a_diagonal_mass_equals_the_general_path():
-    from jghks import lanczos, spectra
+    from jghks.linalg import lanczos
+    from jghks.spectra import pencil
 
     mesh = shapes.square(30, jitter=0.3, seed=3)
     K, M = jghks.laplacian0(mesh, hodge0="mixed")
-    assert spectra._diagonal(M) is not None and spectra._diagonal(K) is None
-    sigma = spectra._shift(K, M)
+    assert pencil.diagonal(M) is not None and pencil.diagonal(K) is None
+    sigma = pencil.default_shift(K, M)
     solve, _ = factor.factorize(K - sigma * M)
     v0 = np.random.default_rng(0).standard_normal((K.shape[0], 8))
-    th_a, X_a = spectra._lanczos(solve, M, 30, 61, v0, None)  # standard form
+    th_a, X_a = pencil.lanczos_pairs(solve, M, 30, 61, v0, None)  # standard form
     th_b, X_b = lanczos.largest_eigenpairs(solve, M, 30, 61, v0, tol=1e-12)
     np.testing.assert_allclose(th_a, th_b, rtol=1e-11)
     for X in (X_a, X_b):
@@ -260,11 +261,11 @@ def test_lanczos_standard_form_for_a_diagonal_mass_equals_the_general_path():
 def test_face_operator_is_the_shift_inverted_2_form_pencil():
     """FaceProblem.op, built from one sparse solve, equals D^1/2 (G - sigma D)^-1 D^1/2 with the
     dense G = d1 M1^-1 d1^T and D = diag(face areas), on the constant-free subspace."""
-    from jghks import coexact, spectra
+    from jghks.spectra import coexact, pencil
 
     mesh = shapes.torus(9, 5)
     prob = coexact.CoexactProblem(mesh, "absolute")
-    sigma = -spectra._scale(prob.S, prob.M)
+    sigma = -pencil.pencil_scale(prob.S, prob.M)
     solve, _ = factor.factorize(prob.S - sigma * prob.M)
     face = coexact.FaceProblem(mesh, prob, "absolute", sigma, solve)
     D1 = prob.D1.toarray()
@@ -281,14 +282,14 @@ def test_face_operator_is_the_shift_inverted_2_form_pencil():
 def test_coexact_on_faces_equals_coexact_on_edges(name, bc, monkeypatch):
     """The face formulation (the default) and the projected edge problem give the same Delta1
     spectrum, harmonic forms included (the torus has two)."""
-    from jghks import spectra
+    from jghks.spectra import exact_sequence
 
     mesh = MESHES[name]
     if bc == "relative" and mesh.is_closed:
         pytest.skip("relative = absolute on a closed mesh")
     faces = jghks.spectrum1(mesh, 40, bc=bc, threads=1)
     assert faces.info["coexact"]["driver"] == "lanczos on faces"
-    monkeypatch.setattr(spectra, "FACES", False)
+    monkeypatch.setattr(exact_sequence, "FACES", False)
     edges = jghks.spectrum1(mesh, 40, bc=bc, threads=1)
     assert edges.info["coexact"]["driver"] == "lanczos"
     np.testing.assert_allclose(faces.evals, edges.evals, rtol=1e-9, atol=1e-10)

@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 
 import jghks
-import jghks.shapes as shapes
+import jghks.mesh.shapes as shapes
 from helpers import DATA, obtuse_triangle, rigid_motion, shared_dir
 
 

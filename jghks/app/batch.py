@@ -24,13 +24,11 @@ import numpy as np
 from .._deprecation import renamed_keywords
 from .._version import __version__
 from . import store as st
+from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from .workers import Job, connect, dask_results, local_results, require_distributed
 
 #: File types searched for in folders (what :func:`jghks.load_mesh` reads).
 MESH_SUFFIXES = (".obj", ".off", ".ply", ".stl")
-
-#: Exit statuses of ``jghks batch``.
-EXIT_OK, EXIT_FAILED, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 @dataclass

@@ -25,11 +25,11 @@ from ..mesh import Mesh, check_mesh, largest_component, load_mesh
 from ..operators.laplacians import HodgeFallbackWarning, resolve_hodge0
 from ..spectra import SolverError, spectrum0, spectrum1
 from . import figures
+from .exits import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_NEEDS_REPAIR, EXIT_OK
 from .files import atomic_path
 from .pipeline import OUTPUT_KEYS, compute_signatures
 from .resources import check_fits
 
-EXIT_OK, EXIT_NEEDS_REPAIR, EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 # Meshes shipped in the package (credits in jghks/data/CREDITS.txt).
 DEFAULT_MESHES = ("spot_low_resolution.obj", "hand_lowres.obj")

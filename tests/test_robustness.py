@@ -584,7 +584,7 @@ def test_cut_separates_three_sheets_on_one_edge():
     with pytest.raises(ValueError, match=r"\b1\b non-manifold edges"):
         jghks.Mesh.from_arrays(v, f)
     m, lines = repaired(v, f)
-    assert m.n_faces == 5 and int(m._edge_face_count.max()) == 2
+    assert m.n_faces == 5 and int(m.edge_face_count.max()) == 2
     # C comes off as its own triangle; A, B and the two ring faces stay one piece
     assert m.n_components == 2
     assert sorted(np.bincount(m.vertex_components[m.faces[:, 0]])) == [1, 4]

@@ -105,3 +105,13 @@ def run_cli_process(*args, cwd=None) -> subprocess.CompletedProcess:
     """``python -m jghks ARGS`` in a fresh process (the smoke tests of each subcommand)."""
     return subprocess.run([sys.executable, "-m", "jghks", *map(str, args)], capture_output=True,
                           text=True, cwd=cwd)
+
+
+def ref_edge_face_count(faces) -> dict[tuple[int, int], int]:
+    """Brute force: {(lower, higher) vertex pair: number of faces using that edge}."""
+    count: dict[tuple[int, int], int] = {}
+    for f in faces:
+        for j in range(3):
+            e = tuple(sorted((int(f[j]), int(f[(j + 1) % 3]))))
+            count[e] = count.get(e, 0) + 1
+    return count

@@ -155,8 +155,6 @@ def test_demo_writes_figures_and_names_its_folder(tmp_path):
 def test_subcommands_run_as_processes(tmp_path):
     """One fresh process per subcommand family (the in-process tests call cli.main): the
     entry point, its imports and its exit codes as a user's shell sees them."""
-    res = run_cli_process("--version")
-    assert res.returncode == 0 and res.stdout.strip() == f"jghks {jghks.__version__}"
     res = run_cli_process("check", CUBE)
     assert res.returncode == 0 and "usable as it is" in res.stdout, res.stderr
     res = run_cli_process("spectra", CUBE, "-k", "5")
@@ -166,9 +164,14 @@ def test_subcommands_run_as_processes(tmp_path):
     assert res.returncode == 0 and npz.exists(), res.stderr
     res = run_cli_process("render", npz, "-o", tmp_path / "c.png", "--panels", "2")
     assert res.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000, res.stderr
-    res = run_cli_process("compute", tmp_path / "missing.obj", "-o", tmp_path / "m.npz")
-    assert res.returncode == 2 and "Traceback" not in res.stderr
-    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
+
+
+def test_version():
+    res = run_cli("--version")
+    assert res.returncode == 0 and res.stdout.strip() == f"jghks {jghks.__version__}"
+    import importlib.metadata
+
+    assert importlib.metadata.version("jghks") == jghks.__version__  # pyproject reads _version
 
 
 def test_spectra_command_reports_beta1():

@@ -230,25 +230,28 @@ def test_connected_components_live_in_topology_only():
 
 
 # ---------------------------------------------------------------------- deprecated spellings
-@pytest.mark.parametrize("old, new", [("jghks.shapes", "jghks.mesh.shapes"),
-                                      ("jghks.viz", "jghks.app.figures"),
-                                      ("jghks.pipeline", "jghks.app.pipeline"),
-                                      ("jghks.descriptors", "jghks.kernels.descriptors")])
-def test_old_module_paths_warn_and_give_the_new_module(old, new):
+MOVED = [("jghks.shapes", "jghks.mesh.shapes"), ("jghks.viz", "jghks.app.figures"),
+         ("jghks.pipeline", "jghks.app.pipeline"), ("jghks.descriptors", "jghks.kernels.descriptors")]
+
+
+def test_old_module_paths_warn_and_give_the_new_module():
+    """``import jghks.<old>`` in a fresh interpreter (where nothing imported it yet): a
+    DeprecationWarning naming the new place, then the very same module object."""
     code = textwrap.dedent(f"""
-        import importlib, warnings, sys
-        warnings.simplefilter("error")
-        new = importlib.import_module({new!r})
-        try:
-            importlib.import_module({old!r})
-        except DeprecationWarning as w:
-            assert {new!r} in str(w), w
-        else:
-            raise SystemExit("no warning")
-        warnings.simplefilter("ignore")
-        assert importlib.import_module({old!r}) is new
-        import jghks
-        assert getattr(jghks, {old.split('.')[1]!r}) is new
+        import importlib, warnings
+        for old, new in {MOVED!r}:
+            warnings.simplefilter("error")
+            target = importlib.import_module(new)
+            try:
+                importlib.import_module(old)
+            except DeprecationWarning as w:
+                assert new in str(w), w
+            else:
+                raise SystemExit("no warning for " + old)
+            warnings.simplefilter("ignore")
+            assert importlib.import_module(old) is target
+            import jghks
+            assert getattr(jghks, old.split(".")[1]) is target
         print("ok")
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

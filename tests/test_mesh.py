@@ -19,7 +19,7 @@ import pytest
 
 from jghks.mesh import Mesh, load_mesh
 from jghks.mesh.shapes import icosphere, square, torus
-from helpers import octahedron
+from helpers import octahedron, ref_edge_face_count
 
 DATA = Path(__file__).resolve().parent / "data"
 SHARED = Path(
@@ -106,15 +106,6 @@ def annulus(n=12, w=0.3):
 # ====================================================================== brute-force references
 def ref_edges(faces):
     return sorted({tuple(sorted((int(f[j]), int(f[(j + 1) % 3])))) for f in faces for j in range(3)})
-
-
-def ref_edge_face_count(faces):
-    count = {}
-    for f in faces:
-        for j in range(3):
-            e = tuple(sorted((int(f[j]), int(f[(j + 1) % 3]))))
-            count[e] = count.get(e, 0) + 1
-    return count
 
 
 def ref_interior_edges_of_face(faces, fi):

@@ -11,21 +11,13 @@ from hypothesis import given, settings, strategies as st
 
 import jghks
 from jghks.mesh import geometry, shapes, topology
-
-
-def brute_edge_counts(faces):
-    count = {}
-    for f in faces:
-        for j in range(3):
-            e = tuple(sorted((int(f[j]), int(f[(j + 1) % 3]))))
-            count[e] = count.get(e, 0) + 1
-    return count
+from helpers import ref_edge_face_count
 
 
 def brute_fans(faces, n_verts):
     """Number of fans per vertex: corners at v joined when their faces share an edge (v, w)
     that has exactly two faces (a union-find over corners)."""
-    count = brute_edge_counts(faces)
+    count = ref_edge_face_count(faces)
     parent = list(range(3 * len(faces)))
 
     def find(x):
@@ -61,7 +53,7 @@ def test_incidence_and_fans_match_brute_force_on_any_soup(faces):
     faces = np.asarray(faces, np.int64)
     n = int(faces.max()) + 1
     inc = topology.incidence(faces)
-    ref = brute_edge_counts(faces)
+    ref = ref_edge_face_count(faces)
     assert {tuple(map(int, e)): int(c) for e, c in zip(inc.edges, inc.face_count)} == ref
     # signs: +1 where the half-edge runs lower -> higher
     for f, (row, srow) in enumerate(zip(inc.face_edges, inc.face_signs)):

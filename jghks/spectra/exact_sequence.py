@@ -109,6 +109,8 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
             info[key] = sub[key]
     info["coexact"] = {"k": len(lam_c), "count_check": sub.get("count_check"),
                        "driver": sub.get("driver")}
+    if "face_iteration" in sub:
+        info["coexact"]["face_iteration"] = sub["face_iteration"]
     info["count_check"] = {"tau": float(tau), "expected": n_exact + n_other,
                            "inertia": n_exact + n_other}
     n_harm = int(np.sum(lam_c <= 1e-8 * max(float(tau), 1e-300)))
@@ -222,32 +224,35 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol
     solve = pencil.factor_shifted(prob.S, prob.M, sigma, factorization, info)
     face = coexact.FaceProblem(mesh, prob, bc, sigma, solve)
     rng = np.random.default_rng(0)
+    lam = forms = None  # stays None unless an attempt delivers every co-exact pair below tau
+    stalled = "3 attempts found too few co-exact pairs below tau"
     for _attempt in range(3):
         nev = n_co + m_extra
         if nev >= face.dim - 1:
+            stalled = f"{nev} pairs wanted of a {face.dim}-dimensional face problem"
             break
         v0 = face.deflate(rng.standard_normal((face.n, pencil.LANCZOS_BLOCK)))
         ncv = min(face.n - 2 * pencil.LANCZOS_BLOCK, max(int(pencil.NCV_FACTOR * nev) + 1, 20))
         try:
-            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0, tol=pencil.LANCZOS_TOL,
+            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0,
+                                                  tol=pencil.LANCZOS_TOL,
                                                   max_restarts=pencil.LANCZOS_MAX_RESTARTS,
                                                   nconv=n_co)
-        except lanczos.LanczosNoConvergence:
+        except lanczos.LanczosNoConvergence as exc:
+            stalled = f"no convergence ({exc})"
             break
-        lam = sigma + 1.0 / theta
-        found = int(np.sum(lam < tau))
+        lam_all = sigma + 1.0 / theta
+        found = int(np.sum(lam_all < tau))
         info["count_check"] = {"tau": float(tau), "expected": n_other,
                                "inertia": found + harmonic}
-        if found == n_co and lam[0] > 0:
+        if found == n_co and lam_all[0] > 0:
             info["driver"] = "lanczos on faces"
-            lam, forms = lam[:n_co], face.forms(Y[:, :n_co])
+            lam, forms = lam_all[:n_co], face.forms(Y[:, :n_co])
             break
         info["retries"] = info.get("retries", 0) + 1
         m_extra = 2 * m_extra + 8
-    else:
-        lam = None
-    if lam is None or len(lam) != n_co:  # the face iteration did not deliver: edges for all
-        info["driver"] = "lanczos on edges (face iteration stalled)"
+    if lam is None:  # the face iteration did not deliver: the edge problem for everything
+        info["face_iteration"] = f"stalled: {stalled}; solved on edges"
         return on_edges((sigma, solve))
     if harmonic:
         # theta = 1 / |sigma| for every harmonic form, twice the first co-exact one's at least

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import platform
 import time
@@ -35,11 +34,9 @@ def _x64():
 
 
 def mesh_hash(mesh: Mesh) -> str:
-    """SHA-256 of the vertex positions (float64) and faces (int64): identifies the input."""
-    h = hashlib.sha256()
-    h.update(np.ascontiguousarray(mesh.verts, dtype="<f8").tobytes())
-    h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
-    return h.hexdigest()
+    """SHA-256 of the vertex positions (float64) and faces (int64): identifies the input
+    (:attr:`jghks.Mesh.sha256`)."""
+    return mesh.sha256
 
 
 @renamed_keywords(stiffness_star1="hodge1_stiffness")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 
 import numpy as np
 
@@ -200,6 +201,15 @@ class Mesh:
         n = self.face_normals
         g = [np.cross(n, p[:, (j + 2) % 3] - p[:, (j + 1) % 3]) for j in range(3)]
         return _readonly(np.stack(g, axis=1) / (2.0 * self.areas)[:, None, None])
+
+    @functools.cached_property
+    def sha256(self) -> str:
+        """SHA-256 of the positions (float64) and faces (int64): identifies the content (two
+        poses with the same connectivity differ), e.g. in a solve record or a cache key."""
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self.verts, dtype="<f8").tobytes())
+        h.update(np.ascontiguousarray(self.faces, dtype="<i8").tobytes())
+        return h.hexdigest()
 
     # ------------------------------------------------------------------ combinatorics
     @functools.cached_property

@@ -40,6 +40,7 @@ def spectrum1(
     - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
+    check_hint(spectrum0_hint, mesh, bc, kind)
     keep = laplacians.free_dofs(mesh, 1, bc)
     info = {
         "operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
@@ -65,6 +66,34 @@ def spectrum1(
             evals, evecs, _ = exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
                                               threads=threads, **solver_options)
     return Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
+
+
+def check_hint(hint: Spectrum | None, mesh: Mesh, bc: str, kind: str) -> None:
+    """Refuse a Delta0 ``spectrum0_hint`` that is not this mesh's with the matching boundary
+    condition and star: reusing another pose's spectrum gives wrong Delta1 pairs (0.1 reused a
+    pose pair's silently, relative residual 0.998)."""
+    if hint is None:
+        return
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    if not isinstance(hint, Spectrum) or hint.degree != 0:
+        raise ValueError("spectrum0_hint must be a Delta0 Spectrum (jghks.spectrum0)")
+    info = hint.info or {}
+    problems = []
+    if info.get("mesh_sha256") != mesh.sha256:
+        problems.append("it was computed on another mesh (its fingerprint "
+                        f"{str(info.get('mesh_sha256'))[:12]} is not this mesh's "
+                        f"{mesh.sha256[:12]}: a pose of the same connectivity counts as "
+                        "another mesh)" if info.get("mesh_sha256") else
+                        "it carries no mesh fingerprint (not made by jghks.spectrum0)")
+    if info.get("bc") != bc0:
+        problems.append(f"its boundary condition is {info.get('bc')!r}, Delta1 with bc={bc!r} "
+                        f"needs {bc0!r}")
+    if info.get("hodge0") != kind:
+        problems.append(f"its hodge0 is {info.get('hodge0')!r}, this solve uses {kind!r}")
+    if problems:
+        raise ValueError(f"{mesh.name}: spectrum0_hint cannot be used: {'; '.join(problems)}. "
+                         f"Pass jghks.spectrum0(mesh, k, bc={bc0!r}, hodge0={kind!r}) of this "
+                         "mesh, or no hint.")
 
 
 def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str = "auto",

@@ -85,7 +85,8 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
                 if not _prefix_below(s, bc0, kind, n0, tau, None):
                     raise SolverError(f"Delta0 disagrees with the inertia at {tau:.6g}")
                 return s, False
-            sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind, "hodge0_requested": kind}
+            sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind, "hodge0_requested": kind,
+                    "mesh_sha256": mesh.sha256}
             ev0, X0 = _pairs_below(K0, M0, n0, tau, info=sub0, **opts)
             return Spectrum(ev0, embed(X0, keep0, mesh.n_verts), 0, sub0), False
 

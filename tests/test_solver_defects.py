@@ -1,6 +1,9 @@
 """Regression tests for the eigensolver defects of issue 14, each reproduced on 0.1 first."""
 
+import functools
+
 import numpy as np
+import scipy.linalg
 import pytest
 
 import jghks
@@ -68,3 +71,65 @@ def test_a_hint_from_another_pose_is_refused():
     plain = jghks.spectrum1(a, 40, hodge0="mixed", method="direct")
     np.testing.assert_allclose(with_hint.evals, plain.evals, rtol=1e-9, atol=1e-10)
     assert _residual(a, with_hint, "absolute") < 1e-8
+
+
+def identical_copies(n: int, subdivisions: int = 2) -> jghks.Mesh:
+    s = shapes.icosphere(subdivisions)
+    verts = np.concatenate([s.verts + [3.0 * i, 0.0, 0.0] for i in range(n)])
+    faces = np.concatenate([s.faces + i * s.n_verts for i in range(n)])
+    return jghks.Mesh.from_arrays(verts, faces, name=f"{n} x icosphere{subdivisions}")
+
+
+@pytest.fixture(scope="module")
+def twelve_spheres():
+    mesh = identical_copies(12)
+    K, M = jghks.laplacian0(mesh)
+    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    return mesh, dense
+
+
+@pytest.mark.parametrize("k", [13, 20, 47, 48, 49])
+def test_k_inside_a_cluster_of_identical_parts(twelve_spheres, k):
+    """0.1: 12 disjoint identical spheres, k = 20 (inside the 36-fold cluster at lam ~ 2):
+    'ARPACK skipped eigenvalues: 12 lie below 1.99999 but 20 were computed there', although
+    the pairs were right (the count was taken at a round-off gap). Now tau sits in a real gap,
+    the margin widens when there is none, and the record says so."""
+    mesh, dense = twelve_spheres
+    info = {}
+    K, M = jghks.laplacian0(mesh)
+    ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
+    np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
+    check = info["count_check"]
+    assert check["inertia"] == check["expected"] >= k
+    gap_at = check["expected"]
+    assert dense[gap_at] - dense[gap_at - 1] > 1e-6 * dense[gap_at]  # a real gap
+    if 12 < k and k + 8 <= 48:  # the default margin ends inside the cluster
+        assert "tau fell inside a cluster" in check["widened"]
+    spec1 = jghks.spectrum1(mesh, k, method="exact-sequence", threads=1)
+    direct = jghks.spectrum1(mesh, k, method="direct", solver="shift-invert")
+    np.testing.assert_allclose(spec1.evals, direct.evals, rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("k", [3, 4, 5, 8, 9, 10, 15, 16, 17, 24, 25, 26, 35, 36, 37, 48, 49,
+                               50, 63, 64, 65, 80, 81, 82, 99, 100, 101])
+def test_sphere_clusters_at_every_l_boundary(k):
+    """k at and beside every l^2 boundary of the sphere's clusters, with the production
+    solver (not the dense path small meshes take)."""
+    mesh = _sphere3()
+    K, M = jghks.laplacian0(mesh)
+    dense = _sphere3_dense()
+    ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert")
+    np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
+    R = K @ X - (M @ X) * ev
+    assert np.abs(R).max() < 1e-8 * abs(K).max()
+
+
+@functools.lru_cache(maxsize=1)
+def _sphere3():
+    return shapes.icosphere(3)
+
+
+@functools.lru_cache(maxsize=1)
+def _sphere3_dense():
+    K, M = jghks.laplacian0(_sphere3())
+    return scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)

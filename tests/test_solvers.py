@@ -233,7 +233,7 @@ def test_a_part_that_misses_eigenvalues_is_refused():
     ev, _ = exact_sequence._pairs_below(K, M, n, tau, margin=None, tol=0.0, maxiter=None,
                                  factorization="auto", driver="lanczos", info={})
     assert len(ev) == n and ev[-1] < tau
-    with pytest.raises(jghks.SolverError, match="inertia says"):
+    with pytest.raises(jghks.SolverError, match="inertia count says 26"):
         exact_sequence._pairs_below(K, M, n + 1, tau, margin=None, tol=0.0, maxiter=None,
                              factorization="auto", driver="lanczos", info={})
 

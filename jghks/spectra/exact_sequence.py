@@ -112,8 +112,9 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
                        "driver": sub.get("driver")}
     if "face_iteration" in sub:
         info["coexact"]["face_iteration"] = sub["face_iteration"]
-    info["count_check"] = {"tau": float(tau), "expected": n_exact + n_other,
-                           "inertia": n_exact + n_other}
+    # the inertia counts at tau against what the two parts computed below it
+    info["count_check"] = {"tau": float(tau), "inertia": n_exact + n_other,
+                           "computed": len(lam_e) + len(lam_c)}
     n_harm = int(np.sum(lam_c <= 1e-8 * max(float(tau), 1e-300)))
     if n_harm != harmonic:
         raise SolverError(f"found {n_harm} harmonic 1-forms where the topology says {harmonic}")
@@ -159,7 +160,23 @@ def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
     if spec0.k < max(n0, at_least or 0):
         return False
     ev = np.asarray(spec0.evals)
-    return (n0 == 0 or float(ev[n0 - 1]) < tau) and (spec0.k == n0 or float(ev[n0]) >= tau)
+    return ((n0 == 0 or float(ev[n0 - 1]) < tau * (1 + TAU_RTOL))
+            and (spec0.k == n0 or float(ev[n0]) >= tau * (1 - TAU_RTOL)))
+
+
+#: Relative width at which the search for the split point stops narrowing a bracket: then a
+#: cluster straddles k and the parts compute all of it (0.1 bisected to 1e-6: up to 46
+#: factorizations on 12 identical spheres).
+SPLIT_RTOL = 1e-3
+
+#: Computed eigenvalues within this relative distance of tau count on either side of it (they
+#: are accurate to ~1e-12; the inertia count decides which of them are below tau).
+TAU_RTOL = 1e-9
+
+
+def _below(ev: np.ndarray, tau: float) -> tuple[int, int]:
+    """(computed eigenvalues certainly below tau, those below or within round-off of it)."""
+    return int(np.sum(ev < tau * (1 - TAU_RTOL))), int(np.sum(ev < tau * (1 + TAU_RTOL)))
 
 
 def _split_point(k, counts, area, slack=0.3):
@@ -185,8 +202,8 @@ def _split_point(k, counts, area, slack=0.3):
                 return best
         else:
             lo = tau
-        if best is not None and hi - lo <= 1e-6 * hi:
-            break
+        if best is not None and hi - lo <= SPLIT_RTOL * hi:
+            break  # the count jumps past k (1 + slack) + 8 by a whole cluster: take hi
         if lo > 0.0 and np.isfinite(hi):
             tau = np.sqrt(lo * hi)
         else:  # N grows about linearly in tau: aim 10 % past k
@@ -243,10 +260,10 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol
             stalled = f"no convergence ({exc})"
             break
         lam_all = sigma + 1.0 / theta
-        found = int(np.sum(lam_all < tau))
+        lo, hi = _below(lam_all, tau)
         info["count_check"] = {"tau": float(tau), "expected": n_other,
-                               "inertia": found + harmonic}
-        if found == n_co and lam_all[0] > 0:
+                               "computed_below": lo + harmonic, "computed_near": hi - lo}
+        if lo <= n_co <= hi and lam_all[0] > 0:
             info["driver"] = "lanczos on faces"
             lam, forms = lam_all[:n_co], face.forms(Y[:, :n_co])
             break
@@ -286,7 +303,7 @@ def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, dr
             ev, X = pencil.dense(K, M, expected)
             ev, X = pencil.clean(ev, X, M, info, K)
         info["count_check"] = {"tau": float(tau), "expected": expected,
-                               "inertia": int(np.sum(ev < tau))}
+                               "computed_below": int(np.sum(ev < tau))}
         return ev[:expected], X[:, :expected]
     if factored is None:
         sigma = pencil.default_shift(K, M)
@@ -299,17 +316,19 @@ def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, dr
                              maxiter=maxiter, info=sub, count=None, project=project,
                              driver=driver, nconv=expected)
         info.update(sub)
-        found = int(np.sum(ev < tau))
-        info["count_check"] = {"tau": float(tau), "expected": expected, "inertia": found}
-        if found == expected:
-            return ev, X
+        lo, hi = _below(ev, tau)
+        found = hi
+        info["count_check"] = {"tau": float(tau), "expected": expected, "computed_below": lo,
+                               "computed_near": hi - lo}
+        if lo <= expected <= hi:
+            return ev[:expected], X[:, :expected]
         info["retries"] = info.get("retries", 0) + 1
         m_extra = 2 * m_extra + 8
         if expected + m_extra >= dim - 1:
             break
     raise SolverError(
-        f"the eigensolver found {found} eigenvalues below {tau:.6g} where the inertia says "
-        f"{expected}; raise margin, or use method='direct'."
+        f"the eigensolver found {found} eigenvalues below {tau:.6g} where the inertia count "
+        f"says {expected}; raise margin, or use method='direct'."
     )
 
 

@@ -260,8 +260,10 @@ def shift_invert(
         if project is not None:
             v0 = project(v0)
     scale = pencil_scale(K, M)
-    for attempt in range(3):
-        ncv = min(n - 1, max(int(NCV_FACTOR * nev) + 1, 20) * (attempt + 1))
+    ncv_factor, widened, attempts = 1, [], 0
+    while True:
+        attempts += 1
+        ncv = min(n - 1, max(int(NCV_FACTOR * nev) + 1, 20) * ncv_factor)
         used = driver
         apply = solve if project is None else (lambda b: project(solve(b)))
         if driver == "lanczos":
@@ -269,7 +271,7 @@ def shift_invert(
                 # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
                 # (symmetric meshes) can stall it, and then ARPACK takes over
                 theta, evecs = lanczos_pairs(apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0,
-                                        nconv, diagonal_mass=project is None)
+                                             nconv, diagonal_mass=project is None)
                 evals = sigma + 1.0 / theta
             except lanczos.LanczosNoConvergence:
                 used = "arpack (block Lanczos stalled)"
@@ -293,21 +295,81 @@ def shift_invert(
         if count is None:
             info["count_check"] = "skipped"
             return evals[:k], evecs[:, :k]
-        # Check at the largest relative gap at or after index k, so tau sits between clusters.
-        gaps = (evals[k:] - evals[k - 1 : -1]) / np.maximum(evals[k:], scale)
-        j = k + int(np.argmax(gaps))
+        # Count at the largest *real* gap at or after index k: one wider than round-off, so
+        # that tau lies between clusters and the inertia count cannot split a cluster.
+        j = real_gap(evals, k, scale)
+        if j is None:  # k .. nev all inside one cluster: compute more pairs and look again
+            cluster = nev - cluster_start(evals, k, scale)
+            if nev >= n - 2 or len(widened) >= 4:
+                raise SolverError(
+                    f"the {k}th eigenvalue {evals[k - 1]:.6g} lies inside a cluster of at least "
+                    f"{cluster} eigenvalues that {nev} pairs do not get past"
+                    + (f" (retried with margins {', '.join(map(str, widened))})" if widened
+                       else "") + "; use solver='dense' on a small mesh, or another k.")
+            margin = min(n - 2 - k, max(2 * margin, margin + 2 * cluster))
+            nev = k + margin
+            widened.append(margin)
+            info["count_check"] = {"widened": (f"tau fell inside a cluster of >= {cluster} "
+                                               f"eigenvalues; retried with margin {margin}")}
+            continue
         tau = 0.5 * (evals[j - 1] + evals[j])
         found = count(tau)
         info["count_check"] = {"tau": float(tau), "expected": j, "inertia": found}
+        if widened:
+            info["count_check"]["widened"] = (f"tau fell inside a cluster; retried with margins "
+                                              f"{', '.join(map(str, widened))}")
         if found == j:
             return evals[:k], evecs[:, :k]
         info["retries"] = info.get("retries", 0) + 1
-        if found < j:
+        if found < j or ncv_factor >= 3:
+            break
+        # The iteration skipped some: a cluster of more copies than the block has columns
+        # (block Lanczos finds at most that many copies of one eigenvalue). A wider block
+        # (fresh random columns) and a larger subspace, computing past the count.
+        ncv_factor += 1
+        b = v0.shape[1]
+        wider = min(max(2 * b, b + found - j), max(b, (n - 2 * nev) // 4))
+        if wider > b:
+            extra = np.random.default_rng(attempts).standard_normal((n, wider - b))
+            v0 = np.concatenate([v0, project(extra) if project is not None else extra], axis=1)
+        margin = max(margin, found - k + max(8, k // 10))
+        nev = k + margin
+        if nev >= n - 2:
             break
     raise SolverError(
-        f"ARPACK skipped eigenvalues: {found} lie below {tau:.6g} but {j} were computed there. "
-        "Raise margin, or use solver='dense' on a small mesh."
+        f"the eigensolver ({used}) skipped eigenvalues: the inertia count says {found} lie below "
+        f"{tau:.6g}, where it computed {j} (at a gap of relative width "
+        f"{(evals[j] - evals[j - 1]) / max(evals[j], scale):.2g}). Raise margin, or use "
+        "solver='dense' on a small mesh."
     )
+
+
+#: Relative width above which a gap between computed eigenvalues is real, not round-off: the
+#: wanted pairs converge to ~1e-12 relative, so this leaves six digits of safety.
+GAP_RTOL = 1e-6
+
+
+def _relative_gaps(evals: np.ndarray, k: int, scale: float) -> np.ndarray:
+    """gaps[i] = (evals[k + i] - evals[k + i - 1]) / max(evals[k + i], scale)."""
+    return (evals[k:] - evals[k - 1:-1]) / np.maximum(evals[k:], scale)
+
+
+def real_gap(evals: np.ndarray, k: int, scale: float) -> int | None:
+    """The index j >= k of the widest relative gap between evals[j-1] and evals[j] among the
+    computed ones, if it is real (wider than :data:`GAP_RTOL`); None when every gap from k on
+    is round-off (k ends inside a cluster that the computed pairs do not get past)."""
+    gaps = _relative_gaps(evals, k, scale)
+    if len(gaps) == 0 or gaps.max() <= GAP_RTOL:
+        return None
+    return k + int(np.argmax(gaps))
+
+
+def cluster_start(evals: np.ndarray, k: int, scale: float) -> int:
+    """First index of the cluster (eigenvalues joined by gaps of round-off) holding evals[k-1]."""
+    i = k - 1
+    while i > 0 and (evals[i] - evals[i - 1]) / max(evals[i], scale) <= GAP_RTOL:
+        i -= 1
+    return i
 
 
 def diagonal(M: sp.spmatrix) -> np.ndarray | None:

@@ -133,3 +133,50 @@ def _sphere3():
 def _sphere3_dense():
     K, M = jghks.laplacian0(_sphere3())
     return scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+
+
+def _dense_count(K, M, tau):
+    return int(np.sum(scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True) < tau))
+
+
+def test_inertia_counts_on_adversarial_pencils_are_right_or_refused():
+    """The unpivoted LDL^T behind count_below is not backward stable for an indefinite
+    K - tau M (0.1 only detected an exactly zero pivot). Every count must now equal the dense
+    one or be refused with a SolverError, never be silently wrong: tau on, and within 1e-14
+    of, eigenvalues; tiny leading pivots; random sparse pencils."""
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(7)
+    cases = []
+    for mesh in (shapes.icosphere(2), shapes.square(12, jitter=0.35, seed=3)):
+        K, M = jghks.laplacian1(mesh)
+        cases.append((K, M))
+    for n in (30, 60):
+        A = sp.random(n, n, density=0.1, random_state=rng.integers(1 << 30))
+        K = (A @ A.T + sp.diags(rng.uniform(0, 1, n))).tocsr()
+        M = sp.diags(rng.uniform(0.5, 2.0, n)).tocsr()
+        cases.append((K, M))
+    # a planted tiny pivot: [[d, 1], [1, 0]] blocks, indefinite, element growth 1/d
+    blocks = [sp.csr_matrix(np.array([[d, 1.0], [1.0, 0.0]])) for d in (1e-15, 1e-9, 1e-3)]
+    cases.append((sp.block_diag(blocks).tocsr(), sp.identity(6, format="csr")))
+    certified = refused = 0
+    for K, M in cases:
+        ev = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+        taus = list(rng.uniform(ev.min() - 1, ev.max(), 6)) + [ev[len(ev) // 2]]
+        taus += [ev[len(ev) // 3] * (1 + 1e-14), ev[len(ev) // 4] * (1 - 1e-14) + 1e-300, 0.0]
+        for tau in taus:
+            try:
+                c = jghks.count_below(K, M, float(tau))
+            except jghks.SolverError as exc:
+                assert "not reliable" in str(exc) or "failed" in str(exc)
+                refused += 1
+                continue
+            certified += 1
+            exact = _dense_count(K, M, tau)
+            near = np.sum(np.abs(ev - tau) <= 1e-10 * max(1.0, abs(tau)))
+            assert abs(c - exact) <= near, (c, exact, tau)  # on an eigenvalue: either side
+    assert certified > 3 * refused  # the check refuses the ill-conditioned ones only
+    # the planted case at tau = 0: 0.1 counted 0 where 3 eigenvalues are below (silently)
+    K, M = cases[-1]
+    with pytest.raises(jghks.SolverError, match="not reliable"):
+        jghks.count_below(K, M, 0.0)

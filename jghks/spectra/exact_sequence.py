@@ -165,9 +165,9 @@ def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
 
 
 #: Relative width at which the search for the split point stops narrowing a bracket: then a
-#: cluster straddles k and the parts compute all of it (0.1 bisected to 1e-6: up to 46
-#: factorizations on 12 identical spheres).
-SPLIT_RTOL = 1e-3
+#: cluster straddles k and the parts compute all of it (0.1 bisected to 1e-6: 46
+#: factorizations on 12 identical spheres, k = 40).
+SPLIT_RTOL = 1e-2
 
 #: Computed eigenvalues within this relative distance of tau count on either side of it (they
 #: are accurate to ~1e-12; the inertia count decides which of them are below tau).
@@ -192,8 +192,8 @@ def _split_point(k, counts, area, slack=0.3):
     for _ in range(40):
         try:
             c = counts(tau)
-        except SolverError:  # tau hit an eigenvalue exactly: move off it
-            tau *= 1.0 + 1e-7
+        except SolverError:  # tau on (or within round-off of) an eigenvalue: move off it
+            tau *= 1.0 + 1e-4
             continue
         total = sum(c)
         if total >= k:

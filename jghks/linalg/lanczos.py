@@ -95,6 +95,42 @@ def _subtract(W, V, c):
     return blas.dgemm(-1.0, V, c, 1.0, W, overwrite_c=True)
 
 
+#: A direction of a new block is deficient when its M-norm after orthogonalization is below
+#: this fraction of the block's norm before it (what is left is round-off).
+DEFLATE_RTOL = 1e-10
+
+
+def _deflate(W, G, scale2, V, MV, out_W, out_MW, mass, fresh, rng):
+    """Column-wise deflation of a rank-deficient new block W (``G = W^T M W``): keep its
+    numerically independent directions and replace only the deficient ones by fresh
+    directions (``fresh(F)``: the operator applied to random vectors, so they stay in its
+    range), M-orthogonal to the basis V and to the kept ones. Writes the new block into
+    ``out_W`` / ``out_MW`` and returns the coupling R with W = Q R up to the dropped part, whose
+    norm is below DEFLATE_RTOL times the block's: the Lanczos relation, and with it the
+    residual estimate, stays valid to that accuracy (0.1 replaced the whole block and set
+    R = 0, breaking both)."""
+    n, b = W.shape
+    lam, U = np.linalg.eigh(0.5 * (G + G.T))
+    good = lam > DEFLATE_RTOL**2 * scale2
+    g = int(good.sum())
+    root = np.sqrt(lam[good])
+    block = np.empty((n, b), order="F")
+    block[:, :g] = W @ (U[:, good] / root)  # M-orthonormal up to round-off
+    if g < b:
+        F = fresh(rng.standard_normal((n, b - g)))
+        for _p in range(2):
+            F = _subtract(F, V, MV.T @ F)
+            if g:
+                F -= block[:, :g] @ (mass(block[:, :g]).T @ F)
+        block[:, g:] = F
+    Mblock = mass(block)
+    R2 = _m_orthonormalize(block, Mblock, block.T @ Mblock, out_W, out_MW)
+    if R2 is None:
+        raise LanczosNoConvergence("could not extend the Krylov basis")
+    # W ~ block[:, :g] diag(root) U_g^T = Q R2[:, :g] diag(root) U_g^T
+    return R2[:, :g] @ (root[:, None] * U[:, good].T)
+
+
 def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, nconv=None):
     """The ``nev`` largest eigenpairs (theta descending, X M-orthonormal) of
     ``X -> solve_op(M X)``.
@@ -140,25 +176,23 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
             c = MVj[:, lo:].T @ W
             W = _subtract(W, Vj[:, lo:], c)
             coef[lo:] += c
+            removed = np.sum(c * c, axis=0)  # squared norms taken out (Pythagoras)
             R = None
             for _pass in range(3):  # full passes: one, rarely two or three
                 c = MVj.T @ W
                 W = _subtract(W, Vj, c)
                 coef += c
+                removed += np.sum(c * c, axis=0)
                 MW = mass(W)
                 G = W.T @ MW
                 if np.all(np.diag(G) >= REORTH_ETA**2 * (np.diag(G) + np.sum(c * c, axis=0))):
                     R = _m_orthonormalize(W, MW, G, out_W, out_MW)
                     break
             H[: j + b, j : j + b] = coef
-            if R is None:  # (near) invariant subspace: go on with fresh directions
-                W = np.asfortranarray(solve_op(mass(rng.standard_normal((n, b)))))
-                for _p in range(2):
-                    W = _subtract(W, Vj, MVj.T @ W)
-                MW = mass(W)
-                if _m_orthonormalize(W, MW, W.T @ MW, out_W, out_MW) is None:
-                    raise LanczosNoConvergence("could not extend the Krylov basis")
-                R = np.zeros((b, b))
+            if R is None:  # (near) invariant subspace in some columns: deflate those only
+                scale2 = float(np.max(np.diag(G) + removed))  # the new block's norm before
+                R = _deflate(W, G, scale2, Vj, MVj, out_W, out_MW, mass,
+                             lambda F: np.asfortranarray(solve_op(mass(F))), rng)
             H[j + b : j + 2 * b, j : j + b] = R
         T = np.triu(H[:m, :m])
         T = T + np.triu(T, 1).T

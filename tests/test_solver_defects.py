@@ -212,3 +212,44 @@ def test_block_lanczos_with_exact_eigenvectors_in_the_start_block(n_exact, with_
     R = op(MX) - X * theta  # the true residual of the operator X -> op(M X)
     assert np.linalg.norm(R, axis=0).max() < 1e-9
     np.testing.assert_allclose(X.T @ MX, np.eye(20), atol=1e-10)
+
+
+def test_hodge0_whitney_is_refused_for_delta1_on_every_path():
+    """0.1: refused by the direct path, accepted by the exact sequence, so whether the
+    operator was allowed depended on the mesh size (method='auto' picks by size)."""
+    small, large = shapes.square(8), shapes.square(30)
+    for mesh, method in ((small, "auto"), (large, "auto"), (large, "exact-sequence"),
+                         (large, "direct")):
+        with pytest.raises(ValueError, match="hodge0='whitney' .* not diagonal"):
+            jghks.spectrum1(mesh, 10, hodge0="whitney", method=method)
+    with pytest.raises(ValueError, match="not diagonal"):
+        jghks.spectra01(large, 10, 10, hodge0="whitney")
+    assert jghks.spectrum0(large, 10, hodge0="whitney").info["hodge0"] == "whitney"
+
+
+def test_tol_and_maxiter_reach_the_lanczos_driver(monkeypatch):
+    """0.1: tol and maxiter were ARPACK's only; the default Lanczos driver ignored them."""
+    seen = []
+    real = lanczos.largest_eigenpairs
+
+    def recording(*args, **kwargs):
+        seen.append((kwargs["tol"], kwargs["max_restarts"]))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(lanczos, "largest_eigenpairs", recording)
+    mesh = shapes.square(30, jitter=0.1, seed=4)
+    K, M = jghks.laplacian0(mesh, hodge0="mixed")
+    jghks.eigenpairs(K, M, 20, solver="shift-invert", tol=1e-9, maxiter=50)
+    assert seen and set(seen) == {(1e-9, 50)}
+    seen.clear()
+    jghks.spectrum1(mesh, 20, hodge0="mixed", method="exact-sequence", tol=1e-9, maxiter=50,
+                    threads=1)
+    assert seen and set(seen) == {(1e-9, 50)}  # the face iteration and the Delta0 part
+    seen.clear()
+    jghks.eigenpairs(K, M, 20, solver="shift-invert")
+    assert set(seen) == {(1e-12, 30)}  # the defaults
+    for bad in ({"tol": -1.0}, {"tol": float("nan")}, {"maxiter": 0}, {"maxiter": 2.5}):
+        with pytest.raises(ValueError, match="tol must be|maxiter must be"):
+            jghks.eigenpairs(K, M, 20, solver="shift-invert", **bad)
+        with pytest.raises(ValueError, match="tol must be|maxiter must be"):
+            jghks.spectrum1(mesh, 20, hodge0="mixed", **bad)

@@ -9,7 +9,7 @@ from ..mesh import Mesh
 from ..operators import laplacians
 from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
-from .pencil import DENSE_MAX, eigenpairs
+from .pencil import DENSE_MAX, check_tolerances, eigenpairs
 from .spectrum import Spectrum, embed
 
 
@@ -40,6 +40,7 @@ def spectrum1(
     - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
+    check_delta1_options(mesh, kind, solver_options)
     check_hint(spectrum0_hint, mesh, bc, kind)
     keep = laplacians.free_dofs(mesh, 1, bc)
     info = {
@@ -66,6 +67,18 @@ def spectrum1(
             evals, evecs, _ = exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
                                               threads=threads, **solver_options)
     return Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
+
+
+def check_delta1_options(mesh: Mesh, kind: str, solver_options: dict) -> None:
+    """What every Delta1 path accepts, checked once before any work: a diagonal 0-form star
+    (0.1 refused hodge0='whitney' on the direct path but accepted it on the exact sequence, so
+    the operator depended on the mesh size) and the iteration's tol / maxiter."""
+    if kind == "whitney":
+        raise ValueError(
+            f"{mesh.name}: hodge0='whitney' (the P1 mass) is not diagonal, so Delta1's "
+            "stiffness S d0 hodge0^-1 d0^T S would be dense; use 'auto', 'dec', 'mixed' or "
+            "'barycentric' for Delta1 (Delta0 alone accepts 'whitney').")
+    check_tolerances(solver_options.get("tol", 0.0), solver_options.get("maxiter"))
 
 
 def check_hint(hint: Spectrum | None, mesh: Mesh, bc: str, kind: str) -> None:
@@ -108,6 +121,7 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
     one after the other.
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
+    check_delta1_options(mesh, kind, solver_options)
     bc0 = "neumann" if bc == "absolute" else "dirichlet"
     keep = laplacians.free_dofs(mesh, 1, bc)
     n0_dofs = len(laplacians.free_dofs(mesh, 0, bc0))

@@ -252,10 +252,8 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol
         v0 = face.deflate(rng.standard_normal((face.n, pencil.LANCZOS_BLOCK)))
         ncv = min(face.n - 2 * pencil.LANCZOS_BLOCK, max(int(pencil.NCV_FACTOR * nev) + 1, 20))
         try:
-            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0,
-                                                  tol=pencil.LANCZOS_TOL,
-                                                  max_restarts=pencil.LANCZOS_MAX_RESTARTS,
-                                                  nconv=n_co)
+            theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0, nconv=n_co,
+                                                  **pencil.lanczos_limits(tol, maxiter))
         except lanczos.LanczosNoConvergence as exc:
             stalled = f"no convergence ({exc})"
             break

@@ -164,8 +164,9 @@ def eigenpairs(
         margin: extra eigenpairs computed and dropped (default max(8, k // 10)); they converge
             only loosely and place the inertia check between clusters.
         check_count: verify with an inertia count that no eigenvalue was skipped.
-        tol: ARPACK's relative tolerance (0: machine precision).
-        maxiter: ARPACK's iteration limit.
+        tol: relative tolerance of the iteration (0: machine precision), for the Lanczos
+            driver and ARPACK alike.
+        maxiter: restart limit of the iteration (Lanczos restarts, ARPACK iterations).
         blas_threads: BLAS threads during the solve (None: leave as is). The default 1 is
             deliberate: on a shared 2-core machine 2 threads made some processes' solves 2-40x
             slower for their whole life, while 1 thread costs at most about 1.5x.
@@ -180,6 +181,7 @@ def eigenpairs(
         mass-orthonormal with a deterministic sign.
     """
     info = {} if info is None else info
+    check_tolerances(tol, maxiter)
     if blas_threads is None:
         evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
                                    maxiter, factorization, driver, info)
@@ -295,7 +297,8 @@ def shift_invert(
                 # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
                 # (symmetric meshes) can stall it, and then ARPACK takes over
                 theta, evecs = lanczos_pairs(apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0,
-                                             nconv, diagonal_mass=project is None)
+                                             nconv, diagonal_mass=project is None, tol=tol,
+                                             maxiter=maxiter)
                 evals = sigma + 1.0 / theta
             except lanczos.LanczosNoConvergence:
                 used = "arpack (block Lanczos stalled)"
@@ -406,17 +409,31 @@ def diagonal(M: sp.spmatrix) -> np.ndarray | None:
     return None
 
 
-def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True):
+def lanczos_limits(tol: float = 0.0, maxiter: int | None = None) -> dict:
+    """The Lanczos driver's tolerance and restart limit for the user's ``tol`` / ``maxiter``
+    (ARPACK's meaning: 0 is machine precision, i.e. :data:`LANCZOS_TOL`; maxiter restarts)."""
+    return {"tol": float(tol) if tol > 0 else LANCZOS_TOL,
+            "max_restarts": LANCZOS_MAX_RESTARTS if maxiter is None else int(maxiter)}
+
+
+def check_tolerances(tol, maxiter) -> None:
+    """``tol`` >= 0 and finite, ``maxiter`` None or a positive integer (the same on every path)."""
+    if not (isinstance(tol, (int, float, np.floating)) and np.isfinite(tol) and tol >= 0):
+        raise ValueError(f"tol must be a finite number >= 0 (0: machine precision), got {tol!r}")
+    if maxiter is not None and not (isinstance(maxiter, (int, np.integer)) and maxiter >= 1):
+        raise ValueError(f"maxiter must be None or a positive integer, got {maxiter!r}")
+
+
+def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True, tol=0.0, maxiter=None):
     """Block Lanczos on ``apply(M X)``. With a diagonal mass D the problem is solved in standard
     form, y = D^1/2 x and op(y) = D^1/2 (K - sigma M)^-1 D^1/2 y: the same Krylov space, but the
     basis is its own mass image, so half the memory and half the restart work."""
     d = diagonal(M) if diagonal_mass else None
+    limits = lanczos_limits(tol, maxiter)
     if d is None:
-        return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, tol=LANCZOS_TOL,
-                                          max_restarts=LANCZOS_MAX_RESTARTS, nconv=nconv)
+        return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, nconv=nconv, **limits)
     s = np.sqrt(d)[:, None]
     theta, Y = lanczos.largest_eigenpairs(lambda B: s * apply(s * B), None, nev, ncv, s * v0,
-                                          tol=LANCZOS_TOL, max_restarts=LANCZOS_MAX_RESTARTS,
-                                          nconv=nconv)
+                                          nconv=nconv, **limits)
     Y /= s
     return theta, Y

@@ -253,3 +253,63 @@ def test_tol_and_maxiter_reach_the_lanczos_driver(monkeypatch):
             jghks.eigenpairs(K, M, 20, solver="shift-invert", **bad)
         with pytest.raises(ValueError, match="tol must be|maxiter must be"):
             jghks.spectrum1(mesh, 20, hodge0="mixed", **bad)
+
+
+def _soup_of_triangles(n, seed=0):
+    rng = np.random.default_rng(seed)
+    verts = np.concatenate([rng.standard_normal((3, 3)) * 0.3 + [3.0 * i, 0, 0]
+                            for i in range(n)])
+    return jghks.Mesh.from_arrays(verts, np.arange(3 * n).reshape(n, 3), name=f"{n} triangles")
+
+
+def _check_against_whole(mesh, spec, K, M, keep, k):
+    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)[:k]
+    np.testing.assert_allclose(spec.evals, dense, rtol=1e-9, atol=1e-10)
+    X = spec.evecs[keep]
+    assert np.abs(K @ X - (M @ X) * spec.evals).max() < 1e-9 * abs(K).max()
+    np.testing.assert_allclose(X.T @ (M @ X), np.eye(k), atol=1e-10)
+
+
+def test_many_components_are_solved_apart():
+    """0.1: 1000 disjoint triangles, k = 5, took 14 minutes (the Delta0 part asked the
+    iterative solver for k + beta0 pairs). Components are independent problems: now each is
+    solved apart, small ones densely on their block, and merged."""
+    import time
+
+    mesh = _soup_of_triangles(1000)
+    t = time.perf_counter()
+    s0, s1 = jghks.spectra01(mesh, 5, 5, hodge0="mixed")
+    assert time.perf_counter() - t < 60  # minutes in 0.1; ~2 s here
+    assert s0.info["components"]["drivers"] == {"dense": 1000}
+    np.testing.assert_array_equal(s0.evals, 0.0)  # one zero mode per component
+    small = _soup_of_triangles(150, seed=1)
+    for spec, (K, M), keep in (
+            (jghks.spectrum0(small, 40, hodge0="mixed"), jghks.laplacian0(small, hodge0="mixed"),
+             jghks.free_dofs(small, 0, "neumann")),
+            (jghks.spectrum1(small, 40, hodge0="mixed"), jghks.laplacian1(small, hodge0="mixed"),
+             jghks.free_dofs(small, 1, "absolute"))):
+        _check_against_whole(small, spec, K, M, keep, 40)
+
+
+def test_components_of_different_sizes_merge_into_the_whole_spectrum():
+    """A large sphere (iterative solver), a small torus and triangles (dense blocks), every
+    boundary condition: the merged pairs are the whole pencil's."""
+    parts = [shapes.icosphere(3), shapes.torus(10, 6), _soup_of_triangles(5, seed=2)]
+    verts, faces, offset = [], [], 0
+    for i, p in enumerate(parts):
+        verts.append(p.verts + [6.0 * i, 0, 0])
+        faces.append(p.faces + offset)
+        offset += p.n_verts
+    mesh = jghks.Mesh.from_arrays(np.concatenate(verts), np.concatenate(faces), name="mixed")
+    assert mesh.n_components == 7
+    for bc in ("absolute", "relative"):
+        bc0 = "neumann" if bc == "absolute" else "dirichlet"
+        s0, s1 = jghks.spectra01(mesh, 30, 30, bc=bc, hodge0="mixed")
+        _check_against_whole(mesh, s0, *jghks.laplacian0(mesh, bc=bc0, hodge0="mixed"),
+                             jghks.free_dofs(mesh, 0, bc0), 30)
+        _check_against_whole(mesh, s1, *jghks.laplacian1(mesh, bc=bc, hodge0="mixed"),
+                             jghks.free_dofs(mesh, 1, bc), 30)
+        if bc == "absolute":
+            assert s1.n_zero() == mesh.betti1 == 2  # the torus's harmonic forms
+            assert s0.info["components"]["drivers"] == {"lanczos": 1, "dense": 6}
+            assert s1.info["components"]["drivers"] == {"exact-sequence": 1, "dense": 6}

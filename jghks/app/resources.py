@@ -8,7 +8,7 @@ The estimate is meant to be somewhat on the high side (a refusal can be overridd
   measured SuperLU (L + U) nonzeros were 4.6 to 8.1 n log2 n on 0.8k-35k unknowns (spot, bob),
   taken as 8 n log2 n at 12 bytes each (value and index), twice per pencil (the shifted factor
   and the inertia-count factorization), plus the grounded cotan matrix of the co-exact solve;
-- dense solves (n <= 1500): the two dense matrices and LAPACK's workspace, 4 n^2 doubles;
+- dense solves (n <= DENSE_MAX): the two dense matrices and LAPACK's workspace, 4 n^2 doubles;
 - Lanczos: 1.5 bases of ncv = 2 (k + margin) + 1 vectors, plus the eigenvectors kept;
 - signatures: every (t, f) and (t, v) output array in float64, the Whitney vectors, and the
   chunked kernel's (t, chunk * 4) blocks.

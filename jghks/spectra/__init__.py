@@ -1,8 +1,10 @@
 """Stage 3, spectra (host numpy/scipy, float64): the smallest eigenpairs of the Laplacians.
 
 - :mod:`~jghks.spectra.spectrum`: :class:`Spectrum`, the hand-off to the JAX kernels;
-- :mod:`~jghks.spectra.pencil`: any (stiffness, mass) pencil: shift-invert Lanczos, inertia
-  counts (:func:`eigenpairs`, :func:`count_below`);
+- :mod:`~jghks.spectra.pencil`: any (stiffness, mass) pencil: shift-invert Lanczos
+  (:func:`eigenpairs`); :mod:`~jghks.spectra.inertia`: certified inertia counts
+  (:func:`count_below`) and real gaps;
+- :mod:`~jghks.spectra.components`: meshes of several components, one at a time;
 - :mod:`~jghks.spectra.delta0`: :func:`spectrum0`;
 - :mod:`~jghks.spectra.coexact`, :mod:`~jghks.spectra.exact_sequence`: Delta1 as the union of
   its exact part (from Delta0) and its harmonic and co-exact part;
@@ -11,5 +13,6 @@
 
 from .delta0 import spectrum0 as spectrum0
 from .delta1 import spectra01 as spectra01, spectrum1 as spectrum1
-from .pencil import count_below as count_below, eigenpairs as eigenpairs
+from .inertia import count_below as count_below
+from .pencil import eigenpairs as eigenpairs
 from .spectrum import SolverError as SolverError, Spectrum as Spectrum

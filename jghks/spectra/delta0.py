@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from ..mesh import Mesh
 from ..operators import laplacians
-from .pencil import eigenpairs
+from .components import by_component
+from .pencil import check_tolerances, eigenpairs
 from .spectrum import Spectrum, embed
 
 
@@ -16,11 +17,19 @@ def spectrum0(
     hodge0: str = "auto",
     **solver_options,
 ) -> Spectrum:
-    """k smallest eigenpairs of Delta0 (Laplace-Beltrami), see :func:`laplacians.laplacian0`."""
+    """k smallest eigenpairs of Delta0 (Laplace-Beltrami), see :func:`laplacians.laplacian0`.
+
+    A mesh of several components is solved one component at a time
+    (:mod:`jghks.spectra.components`)."""
     kind = laplacians.resolve_hodge0(mesh, hodge0)
-    K, M = laplacians.laplacian0(mesh, bc=bc, hodge0=kind)
-    keep = laplacians.free_dofs(mesh, 0, bc)
     info = {"operator": "Delta0", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
             "mesh_sha256": mesh.sha256}
+    if mesh.n_components > 1:  # block diagonal: each component apart, then merged
+        check_tolerances(solver_options.get("tol", 0.0), solver_options.get("maxiter"))
+        return by_component(mesh, k, 0, bc, lambda sub, kc: spectrum0(
+            sub, kc, bc=bc, hodge0=kind, **solver_options), info,
+            pencil=lambda: laplacians.laplacian0(mesh, bc=bc, hodge0=kind))
+    K, M = laplacians.laplacian0(mesh, bc=bc, hodge0=kind)
+    keep = laplacians.free_dofs(mesh, 0, bc)
     evals, evecs = eigenpairs(K, M, k, info=info, **solver_options)
     return Spectrum(evals, embed(evecs, keep, mesh.n_verts), 0, info)

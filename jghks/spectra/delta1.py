@@ -7,6 +7,7 @@ import threadpoolctl
 
 from ..mesh import Mesh
 from ..operators import laplacians
+from .components import by_component
 from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
 from .pencil import DENSE_MAX, check_tolerances, eigenpairs
@@ -57,6 +58,11 @@ def spectrum1(
         raise ValueError("method='exact-sequence' needs hodge1_stiffness='whitney' (with the DEC "
                          "star the exact forms are not eigenvectors); use method='direct'.")
     info["method"] = method
+    if mesh.n_components > 1:  # block diagonal: each component apart, then merged
+        return by_component(mesh, k, 1, bc, lambda sub, kc: spectrum1(
+            sub, kc, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind, method=method,
+            **solver_options), info, pencil=lambda: laplacians.laplacian1(
+                mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind))
     threads = solver_options.pop("threads", None)
     if method == "direct":
         K, M = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind)
@@ -127,6 +133,9 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
     n0_dofs = len(laplacians.free_dofs(mesh, 0, bc0))
     if not (isinstance(k0, (int, np.integer)) and 1 <= k0 <= n0_dofs):
         raise ValueError(f"k0 must be an integer in [1, {n0_dofs}], got {k0!r}")
+    if mesh.n_components > 1:  # one component at a time, each with its own joint solve
+        return _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=threads,
+                                       blas_threads=blas_threads, **solver_options)
     if len(keep) <= DENSE_MAX:  # small: the plain paths are as fast
         s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, blas_threads=blas_threads,
                        **solver_options)
@@ -139,3 +148,14 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
                                            delta0_k=k0, **solver_options)
     s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, s0.info)
     return s0, Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
+
+
+def _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=None, **options):
+    """Both spectra of a mesh of several components, each operator one component at a time
+    (small components densely on their block; the large ones share nothing across the two
+    operators, which costs at most the Delta0 part twice)."""
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, **options)
+    s1 = spectrum1(mesh, k1, bc=bc, hodge0=kind, threads=threads, **options)
+    s0.info["hodge0_requested"] = s1.info["hodge0_requested"] = hodge0
+    return s0, s1

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..linalg import lanczos
 from ..operators import laplacians
-from . import coexact, pencil
+from . import coexact, inertia, pencil
 from .delta0 import spectrum0
 from .spectrum import SolverError, Spectrum, embed
 
@@ -64,8 +64,8 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
         run = pool.submit if threads == 2 else _run_now
 
         def counts(tau):
-            c0 = run(pencil.count_below, K0, M0, tau)
-            c1 = pencil.count_below(prob.S, prob.M, tau) - prob.rank_d0
+            c0 = run(inertia.count_below, K0, M0, tau)
+            c1 = inertia.count_below(prob.S, prob.M, tau) - prob.rank_d0
             return c0.result() - beta0, c1
 
         tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)

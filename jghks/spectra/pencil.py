@@ -25,10 +25,13 @@ import scipy.sparse.linalg as spla
 import threadpoolctl
 
 from ..linalg import factor, lanczos
+from .inertia import cluster_start, count_below, real_gap
 from .spectrum import SolverError
 
-# Below this many degrees of freedom a dense generalized eigensolve is cheap and exact.
-DENSE_MAX = 1500
+# Up to this many degrees of freedom a dense generalized eigensolve is faster (measured on this
+# 2-core VM, k = 10 and 40: dense/sparse time 0.9 for Delta1 at n = 533 and 1.2 for Delta0 at
+# n = 484, 2.6-8x slower from n = 900; 0.1 used 1500, where dense took 2.4 s against 0.4 s).
+DENSE_MAX = 400
 # Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
 LANCZOS_BLOCK = 8
 LANCZOS_MAX_RESTARTS = 30
@@ -51,47 +54,6 @@ def pencil_scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
     if not (tm > 0 and np.isfinite(tk) and np.isfinite(tm)):
         raise SolverError("the mass matrix has a non-positive or non-finite trace.")
     return max(tk, 0.0) / tm / K.shape[0]
-
-
-#: Largest normwise backward error of the unpivoted LDL^T behind an inertia count that is
-#: trusted: a stable factorization gives ~1e-15; element growth on an indefinite K - tau M
-#: shows up here, and then the count is refused rather than believed.
-INERTIA_BACKWARD_TOL = 1e-10
-
-
-def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
-    """Number of eigenvalues of ``K x = lam M x`` strictly below ``tau`` (M positive definite).
-
-    By Sylvester's law of inertia it equals the number of negative pivots of a symmetric
-    factorization ``P (K - tau M) P^T = L D L^T``. SuperLU with symmetric ordering and diagonal
-    pivoting only (no row exchanges) computes ``U = D L^T``, so the signs of ``diag(U)`` are the
-    signs of D. Without pivoting that factorization is not backward stable for an indefinite
-    matrix, so the count is certified by its backward error: one solve with a random right-hand
-    side must have a normwise backward error below :data:`INERTIA_BACKWARD_TOL`; then the count
-    is that of a matrix within that distance of ``K - tau M``, hence right whenever tau is
-    farther than that from every eigenvalue. Otherwise (a tiny pivot, tau on an eigenvalue) a
-    :class:`SolverError` says so, and callers move tau.
-    """
-    A = (K - tau * M).tocsc()
-    try:
-        lu = factor.symmetric_lu(A)
-    except factor.FactorizationError as exc:  # an exactly zero pivot: tau hit an eigenvalue
-        raise SolverError(f"inertia count at tau={tau:.6g} failed: {exc}") from exc
-    if not np.array_equal(lu.perm_r, lu.perm_c):
-        raise SolverError(f"inertia count at tau={tau:.6g} is not reliable: the factorization "
-                          "exchanged rows (a zero pivot), so its pivots are not an inertia")
-    x = np.random.default_rng(0).standard_normal(A.shape[0])
-    b = A @ x
-    with np.errstate(all="ignore"):
-        y = lu.solve(b)
-        norm_a = float(abs(A).sum(axis=0).max())
-        err = float(np.linalg.norm(A @ y - b, np.inf) /
-                    (norm_a * np.linalg.norm(y, np.inf) + np.linalg.norm(b, np.inf)))
-    if not err <= INERTIA_BACKWARD_TOL:
-        raise SolverError(f"inertia count at tau={tau:.6g} is not reliable: the unpivoted "
-                          f"LDL^T of K - tau M has backward error {err:.1e} (tau is too close "
-                          "to an eigenvalue, or the pencil is ill-conditioned there)")
-    return int(np.sum(lu.U.diagonal() < 0))
 
 
 def canonical_signs(X: np.ndarray) -> np.ndarray:
@@ -159,7 +121,7 @@ def eigenpairs(
         solver: ``"shift-invert"`` (ARPACK with a sparse factorization, margin and count
             check), ``"dense"`` (LAPACK, for small problems), ``"scipy"`` (plain
             ``scipy.sparse.linalg.eigsh`` in shift-invert mode with scipy's own SuperLU and no
-            checks: the benchmark baseline) or ``"auto"`` (dense when n <= 1500 or
+            checks: the benchmark baseline) or ``"auto"`` (dense when n <= DENSE_MAX (400) or
             k + margin >= n - 1, else shift-invert).
         margin: extra eigenpairs computed and dropped (default max(8, k // 10)); they converge
             only loosely and place the inertia check between clusters.
@@ -292,7 +254,9 @@ def shift_invert(
         ncv = min(n - 1, max(int(NCV_FACTOR * nev) + 1, 20) * ncv_factor)
         used = driver
         apply = solve if project is None else (lambda b: project(solve(b)))
-        if driver == "lanczos":
+        if driver == "lanczos" and nev + 3 * v0.shape[1] > n:
+            used = "arpack (the Lanczos basis does not fit n)"
+        elif driver == "lanczos":
             try:
                 # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
                 # (symmetric meshes) can stall it, and then ARPACK takes over
@@ -369,34 +333,6 @@ def shift_invert(
         f"{(evals[j] - evals[j - 1]) / max(evals[j], scale):.2g}). Raise margin, or use "
         "solver='dense' on a small mesh."
     )
-
-
-#: Relative width above which a gap between computed eigenvalues is real, not round-off: the
-#: wanted pairs converge to ~1e-12 relative, so this leaves six digits of safety.
-GAP_RTOL = 1e-6
-
-
-def _relative_gaps(evals: np.ndarray, k: int, scale: float) -> np.ndarray:
-    """gaps[i] = (evals[k + i] - evals[k + i - 1]) / max(evals[k + i], scale)."""
-    return (evals[k:] - evals[k - 1:-1]) / np.maximum(evals[k:], scale)
-
-
-def real_gap(evals: np.ndarray, k: int, scale: float) -> int | None:
-    """The index j >= k of the widest relative gap between evals[j-1] and evals[j] among the
-    computed ones, if it is real (wider than :data:`GAP_RTOL`); None when every gap from k on
-    is round-off (k ends inside a cluster that the computed pairs do not get past)."""
-    gaps = _relative_gaps(evals, k, scale)
-    if len(gaps) == 0 or gaps.max() <= GAP_RTOL:
-        return None
-    return k + int(np.argmax(gaps))
-
-
-def cluster_start(evals: np.ndarray, k: int, scale: float) -> int:
-    """First index of the cluster (eigenvalues joined by gaps of round-off) holding evals[k-1]."""
-    i = k - 1
-    while i > 0 and (evals[i] - evals[i - 1]) / max(evals[i], scale) <= GAP_RTOL:
-        i -= 1
-    return i
 
 
 def diagonal(M: sp.spmatrix) -> np.ndarray | None:

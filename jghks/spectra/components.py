@@ -1,0 +1,104 @@
+"""Meshes of several connected components: the Laplacians are block diagonal, one block per
+component, so each component is solved on its own and the spectra are merged.
+
+0.1 solved them together: the Delta0 part alone asked the iterative solver for k + beta0
+pairs, so a mesh of 1000 disjoint triangles took 14 minutes for k = 5. Apart, the small
+components go to the dense solver and the cost grows with the mesh, not with beta0 squared.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+
+import numpy as np
+
+from ..mesh import Mesh
+from ..operators import laplacians
+from .spectrum import Spectrum
+
+
+def split(mesh: Mesh) -> list[tuple[Mesh, np.ndarray, np.ndarray]]:
+    """(component mesh, its vertex ids, its edge ids in ``mesh``) for every component.
+
+    Vertex ids are increasing, so local edge (a, b) with a < b is global edge
+    (ids[a], ids[b]) with the same orientation, and the faces keep their order and sign.
+    """
+    comp = mesh.vertex_components
+    face_comp = comp[mesh.faces[:, 0]]
+    n = mesh.n_verts
+    global_keys = mesh.edges[:, 0] * n + mesh.edges[:, 1]
+    parts = []
+    for c in range(mesh.n_components):
+        ids = np.flatnonzero(comp == c)
+        local = np.full(n, -1, dtype=np.int64)
+        local[ids] = np.arange(len(ids))
+        sub = Mesh.from_arrays(mesh.verts[ids], local[mesh.faces[face_comp == c]],
+                               name=f"{mesh.name}[component {c}]")
+        edge_ids = np.searchsorted(global_keys, ids[sub.edges[:, 0]] * n + ids[sub.edges[:, 1]])
+        parts.append((sub, ids, edge_ids))
+    return parts
+
+
+def merge(pieces: list[tuple[Spectrum, np.ndarray]], k: int, n: int, degree: int,
+          info: dict) -> Spectrum:
+    """The k smallest pairs of the components' spectra (``(spectrum, rows in the whole)``),
+    eigenvectors zero outside their component; ``info`` records the split."""
+    evals = np.concatenate([np.asarray(s.evals) for s, _ in pieces])
+    owner = np.concatenate([np.full(s.k, i) for i, (s, _) in enumerate(pieces)])
+    column = np.concatenate([np.arange(s.k) for s, _ in pieces])
+    order = np.argsort(evals, kind="stable")[:k]
+    X = np.zeros((n, len(order)))
+    for out, j in enumerate(order):
+        s, rows = pieces[owner[j]]
+        X[rows, out] = np.asarray(s.evecs)[:, column[j]]
+    drivers = Counter(str(s.info.get("driver") or s.info.get("method") or s.info.get("solver"))
+                      for s, _ in pieces)
+    info["components"] = {"n": len(pieces), "solved apart": True, "drivers": dict(drivers),
+                          "largest residual": max(
+                              (s.info.get("residual_max", 0.0) for s, _ in pieces), default=0.0)}
+    return Spectrum(evals[order], X, degree, info)
+
+
+def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh, int], Spectrum],
+                 info: dict, pencil: Callable[[], tuple] | None = None) -> Spectrum:
+    """The k smallest pairs of ``mesh`` from its components' (``k_c`` = k, or all a component
+    has): components with at most DENSE_MAX free degrees of freedom densely, on their block
+    of ``pencil()`` (the whole mesh's (stiffness, mass), assembled once); the others by
+    ``solve(component, k_c)``."""
+    from .pencil import DENSE_MAX, clean
+
+    keep = laplacians.free_dofs(mesh, degree, bc)
+    if not (isinstance(k, (int, np.integer)) and 1 <= k <= len(keep)):
+        raise ValueError(f"k must be an integer in [1, {len(keep)}] (the number of degrees of "
+                         f"freedom), got {k!r}")
+    pieces, KM = [], None
+    for sub, verts, edges in split(mesh):
+        rows = verts if degree == 0 else edges
+        free = np.flatnonzero(np.isin(rows, keep, assume_unique=True))
+        if len(free) == 0:
+            continue
+        kc = min(int(k), len(free))
+        if pencil is not None and len(free) <= DENSE_MAX:
+            if KM is None:
+                KM = pencil()
+            idx = np.searchsorted(keep, rows[free])
+            Kc, Mc = KM[0][idx][:, idx], KM[1][idx][:, idx]
+            sub_info = {"driver": "dense"}
+            ev, Y = clean(*_dense_pairs(Kc, Mc, kc), Mc, sub_info, Kc)
+            X = np.zeros((len(rows), kc))
+            X[free] = Y
+            pieces.append((Spectrum(ev, X, degree, sub_info), rows))
+        else:
+            pieces.append((solve(sub, kc), rows))
+    first = pieces[0][0].info
+    for key in ("solver", "method", "driver", "sigma", "factorization"):
+        if key in first:
+            info[key] = first[key]
+    return merge(pieces, int(k), mesh.n_verts if degree == 0 else mesh.n_edges, degree, info)
+
+
+def _dense_pairs(K, M, k):
+    import scipy.linalg
+
+    return scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=[0, k - 1])

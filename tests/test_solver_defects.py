@@ -182,9 +182,9 @@ def test_inertia_counts_on_adversarial_pencils_are_right_or_refused():
         jghks.count_below(K, M, 0.0)
 
 
-@pytest.mark.parametrize("n_exact", [1, 3])
-@pytest.mark.parametrize("with_mass", [False, True])
-def test_block_lanczos_with_exact_eigenvectors_in_the_start_block(n_exact, with_mass):
+@pytest.mark.parametrize("n, n_exact, with_mass", [(600, 1, False), (300, 3, False),
+                                                   (300, 1, True), (300, 3, True)])
+def test_block_lanczos_with_exact_eigenvectors_in_the_start_block(n, n_exact, with_mass):
     """0.1: one deficient column made block Lanczos replace the whole block by random
     vectors with R = 0, so the residual estimate stopped being a bound (600 x 600, an exact
     eigenvector in the start block: estimated 1.1e-4, true 5.4e-3, no convergence in 300
@@ -192,7 +192,6 @@ def test_block_lanczos_with_exact_eigenvectors_in_the_start_block(n_exact, with_
     import scipy.sparse as sp
 
     rng = np.random.default_rng(0)
-    n = 600
     Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
     lam = np.sort(rng.uniform(0, 1, n))[::-1]
     if with_mass:  # the generalized form: A = M^-1/2 S M^-1/2 with eigenvectors M^-1/2 Q

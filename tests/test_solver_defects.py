@@ -312,3 +312,78 @@ def test_components_of_different_sizes_merge_into_the_whole_spectrum():
             assert s1.n_zero() == mesh.betti1 == 2  # the torus's harmonic forms
             assert s0.info["components"]["drivers"] == {"lanczos": 1, "dense": 6}
             assert s1.info["components"]["drivers"] == {"exact-sequence": 1, "dense": 6}
+
+
+# ---------------------------------------------------------------------- certified output
+def _certified(spec, k):
+    res = spec.info["residuals"]
+    assert len(res) == k and max(res) == spec.info["residual_max"] < 1e-8
+    return spec
+
+
+def test_every_path_records_the_residual_of_every_pair():
+    mesh = shapes.square(30, jitter=0.2, seed=8)
+    _certified(jghks.spectrum0(mesh, 25, hodge0="mixed"), 25)
+    _certified(jghks.spectrum0(shapes.square(9), 12, hodge0="mixed"), 12)  # dense path
+    _certified(jghks.spectrum1(mesh, 25, hodge0="mixed", method="exact-sequence"), 25)
+    _certified(jghks.spectrum1(mesh, 25, hodge0="mixed", method="direct"), 25)
+    s0, s1 = jghks.spectra01(mesh, 20, 30, hodge0="mixed")
+    _certified(s0, 20), _certified(s1, 30)
+    two = identical_copies(2)
+    spec = jghks.spectrum1(two, 10)
+    assert spec.info["components"]["largest residual"] < 1e-8
+
+
+def test_a_wrong_result_is_refused_by_its_residual(monkeypatch):
+    """The second line of defence behind the hint check: with the check switched off, the
+    other pose's Delta0 spectrum gives pairs whose residuals refuse them (0.1 returned them,
+    residual 0.998, 'checks passed')."""
+    from jghks.spectra import delta1
+
+    a = shapes.square(30, jitter=0.1, seed=1)
+    b = shapes.square(30, jitter=0.1, seed=2)
+    hint_b = jghks.spectrum0(b, 60, hodge0="mixed")
+    hint_b.info["mesh_sha256"] = a.sha256  # a forged fingerprint
+    with pytest.raises(jghks.SolverError, match="relative residual"):
+        jghks.spectrum1(a, 40, hodge0="mixed", spectrum0_hint=hint_b, method="exact-sequence")
+    monkeypatch.setattr(delta1, "check_hint", lambda *args: None)
+    with pytest.raises(jghks.SolverError, match="relative residual"):
+        jghks.spectrum1(a, 40, hodge0="mixed", spectrum0_hint=hint_b, method="exact-sequence")
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1e6])
+def test_scale_does_not_change_the_certificate(scale):
+    mesh = shapes.square(30, jitter=0.2, seed=8)
+    big = jghks.Mesh.from_arrays(mesh.verts * scale, mesh.faces)
+    for f in (lambda m: jghks.spectrum0(m, 20, hodge0="mixed"),
+              lambda m: jghks.spectrum1(m, 20, hodge0="mixed", method="exact-sequence")):
+        ref, scaled = f(mesh), _certified(f(big), 20)
+        np.testing.assert_allclose(scaled.evals * scale**2, ref.evals, rtol=1e-8,
+                                   atol=1e-10 * ref.evals.max())
+
+
+def test_slivers_and_k_near_the_number_of_unknowns():
+    """Needle triangles (aspect ratio 1e-3) and k = n - 2 on the production solver: certified
+    pairs or one clear error, never a wrong spectrum."""
+    n = 31
+    x = np.linspace(0, 1, n)
+    verts = np.concatenate([np.stack([x, np.zeros(n), np.zeros(n)], 1),
+                            np.stack([x, np.full(n, 1e-3), np.zeros(n)], 1)])
+    faces = [[i, i + 1, n + i + 1] for i in range(n - 1)] + [[i, n + i + 1, n + i]
+                                                              for i in range(n - 1)]
+    strip = jghks.Mesh.from_arrays(verts, np.array(faces), name="sliver strip")
+    K, M = jghks.laplacian0(strip, hodge0="mixed")
+    dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    for k in (10, strip.n_verts - 30, strip.n_verts - 2):
+        info = {}
+        try:
+            ev, _ = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
+        except (jghks.SolverError, ValueError) as exc:
+            assert "\n" not in str(exc) and ("k + margin" in str(exc) or "cluster" in str(exc))
+            continue
+        np.testing.assert_allclose(ev, dense[:k], rtol=1e-8, atol=1e-8 * dense[k - 1])
+        assert info["residual_max"] < 1e-8
+    s1 = _certified(jghks.spectrum1(strip, 20, hodge0="mixed", method="exact-sequence"), 20)
+    K1, M1 = jghks.laplacian1(strip, hodge0="mixed")
+    d1 = scipy.linalg.eigh(K1.toarray(), M1.toarray(), eigvals_only=True)[:20]
+    np.testing.assert_allclose(s1.evals, d1, rtol=1e-8, atol=1e-8 * d1[-1])

@@ -131,18 +131,42 @@ def laplacian1(
     ``bc="absolute"`` uses the whole complex; ``"relative"`` drops boundary vertices and
     boundary edges from it (rows/columns of d0, d1, the stars).
     """
+    D1, star2, SD0, inv_star0, M = _delta1_factors(mesh, bc, hodge1_stiffness, hodge0)
+    K = D1.T @ star2 @ D1 + SD0 @ sp.diags(inv_star0) @ SD0.T
+    return symmetrize(K), M
+
+
+def laplacian1_operator(mesh: Mesh, bc: str = "absolute", hodge1_stiffness: str = "whitney",
+                        hodge0: str = "auto"):
+    """Delta1's stiffness as a function ``X (n, m) -> K X`` without assembling K (its factors
+    are about as sparse as the Whitney mass; K itself is three times denser), with n and the
+    mass: ``(apply, n, mass)``, for residuals of the exact-sequence solve."""
+    D1, star2, SD0, inv_star0, M = _delta1_factors(mesh, bc, hodge1_stiffness, hodge0)
+    D1T, SD0T = D1.T.tocsr(), SD0.T.tocsr()
+    w = inv_star0[:, None]
+
+    def apply(X: np.ndarray) -> np.ndarray:
+        X = np.asarray(X, dtype=np.float64)
+        flat = X.ndim == 1
+        X = X[:, None] if flat else X
+        Y = D1T @ (star2 @ (D1 @ X)) + SD0 @ (w * (SD0T @ X))
+        return Y[:, 0] if flat else Y
+
+    return apply, M.shape[0], M
+
+
+def _delta1_factors(mesh, bc, hodge1_stiffness, hodge0):
     edges = free_dofs(mesh, 1, bc)
     _check_nonempty(mesh, edges, f"bc={bc!r}")
     verts = free_dofs(mesh, 0, "neumann" if bc == "absolute" else "dirichlet")
     kind = resolve_hodge0(mesh, hodge0)
     star0 = _positive_diagonal(mesh, kind, "Delta1's stiffness")[verts]
     D0 = dec.d0(mesh)[edges][:, verts]
-    D1 = dec.d1(mesh)[:, edges]
+    D1 = dec.d1(mesh)[:, edges].tocsr()
     S = dec.hodge1(mesh, hodge1_stiffness)[edges][:, edges]
     SD0 = (S @ D0).tocsr()
-    K = D1.T @ dec.hodge2(mesh) @ D1 + SD0 @ sp.diags(1.0 / star0) @ SD0.T
-    M = dec.hodge1(mesh, "whitney")[edges][:, edges]
-    return symmetrize(K), M.tocsr()
+    M = dec.hodge1(mesh, "whitney")[edges][:, edges].tocsr()
+    return D1, dec.hodge2(mesh), SD0, 1.0 / star0, M
 
 
 def laplacian2(mesh: Mesh) -> tuple[sp.csr_matrix, sp.csr_matrix]:

@@ -10,6 +10,7 @@ from ..operators import laplacians
 from .components import by_component
 from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
+from .certify import certify
 from .pencil import DENSE_MAX, check_tolerances, eigenpairs
 from .spectrum import Spectrum, embed
 
@@ -72,7 +73,14 @@ def spectrum1(
         with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
             evals, evecs, _ = exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
                                               threads=threads, **solver_options)
+            certify_delta1(mesh, bc, kind, evals, evecs, info, solver_options.get("tol", 0.0))
     return Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
+
+
+def certify_delta1(mesh, bc, kind, evals, evecs, info, tol=0.0) -> None:
+    """The explicit residuals of exact-sequence pairs against Delta1 itself (matrix-free)."""
+    apply, n, M = laplacians.laplacian1_operator(mesh, bc=bc, hodge0=kind)
+    certify(info, (apply, n), M, evals, evecs, tol)
 
 
 def check_delta1_options(mesh: Mesh, kind: str, solver_options: dict) -> None:
@@ -146,7 +154,13 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
     with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
         evals, evecs, s0 = exact_sequence(mesh, k1, bc, kind, None, info, threads=threads,
                                            delta0_k=k0, **solver_options)
-    s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, s0.info)
+        certify_delta1(mesh, bc, kind, evals, evecs, info, solver_options.get("tol", 0.0))
+    s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, dict(s0.info))
+    if "residual_max" not in s0.info or len(s0.info["residuals"]) != k0:
+        K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
+        keep0 = laplacians.free_dofs(mesh, 0, bc0)
+        certify(s0.info, K0, M0, s0.evals, np.asarray(s0.evecs)[keep0],
+                solver_options.get("tol", 0.0))
     return s0, Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
 
 

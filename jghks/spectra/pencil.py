@@ -25,6 +25,7 @@ import scipy.sparse.linalg as spla
 import threadpoolctl
 
 from ..linalg import factor, lanczos
+from .certify import certify
 from .inertia import cluster_start, count_below, real_gap
 from .spectrum import SolverError
 
@@ -136,7 +137,8 @@ def eigenpairs(
             ``"cholmod"`` or ``"superlu"``; see :mod:`jghks.linalg.factor`.
         driver: the iteration on the factorization: ``"lanczos"`` (block thick-restart,
             :mod:`jghks.linalg.lanczos`; default) or ``"arpack"``.
-        info: a dict that receives what was done (solver, shift, count check).
+        info: a dict that receives what was done (solver, shift, count check, and the
+            relative residual of every pair: :mod:`jghks.spectra.certify`).
 
     Returns:
         ``(evals, evecs)``: (k,) ascending, clipped at 0 within round-off, and (n, k)
@@ -152,7 +154,10 @@ def eigenpairs(
             evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
                                        maxiter, factorization, driver, info)
     # the Lanczos result is a view into its whole basis: keep only the k vectors
-    return evals, np.ascontiguousarray(evecs)
+    evecs = np.ascontiguousarray(evecs)
+    if info.get("solver") != "scipy":  # the plain baseline stays plain
+        certify(info, stiffness.tocsr(), mass.tocsr(), evals, evecs, tol)
+    return evals, evecs
 
 
 def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, factorization,

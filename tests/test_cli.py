@@ -38,7 +38,7 @@ def test_compute_writes_every_documented_key(computed):
         assert data["ghks_det_vertex"].shape == (12, mesh.n_verts)
         meta = json.loads(str(data["metadata"]))
         assert meta["mesh"]["sha256"] == jghks.app.pipeline.mesh_hash(mesh)
-        assert meta["parameters"]["k"] == 30 and meta["spectrum1"]["hodge0"] == "dec"
+        assert meta["parameters"]["k"] == 30 and meta["spectrum1"]["hodge0"] == "mixed"
         assert {"numpy", "scipy", "jax", "jghks"} <= set(meta)
         # the file's signatures are the library's
         np.testing.assert_allclose(data["ghks_trace"],

@@ -261,12 +261,17 @@ def test_k_limits():
         jghks.spectrum0(m, 10, solver="shift-invert")
 
 
-def test_hodge0_fallback_is_never_silent():
+def test_hodge0_fallback_is_never_silent_and_warns_once_per_mesh():
     m = obtuse_triangle()
     with pytest.warns(jghks.HodgeFallbackWarning, match="mixed"):
-        spec = jghks.spectrum0(m, 3)
+        spec = jghks.spectrum0(m, 3, hodge0="auto")
     assert spec.info["hodge0"] == "mixed" and spec.info["hodge0_requested"] == "auto"
     assert spec.evals.min() >= 0
+    with warnings.catch_warnings():  # 0.1 warned on every call (every pose of a data set)
+        warnings.simplefilter("error")
+        assert jghks.spectrum1(m, 2, hodge0="auto").info["hodge0"] == "mixed"
+    with pytest.warns(jghks.HodgeFallbackWarning):  # another mesh: its own warning
+        jghks.spectrum0(obtuse_triangle(), 3, hodge0="auto")
     with pytest.raises(ValueError, match="hodge0='auto'"):
         jghks.spectrum0(m, 3, hodge0="dec")
     with warnings.catch_warnings():
@@ -274,10 +279,18 @@ def test_hodge0_fallback_is_never_silent():
         assert jghks.spectrum0(m, 3, hodge0="mixed").info["hodge0"] == "mixed"
 
 
-def test_paper_star_is_used_when_it_is_positive():
+def test_paper_star_is_used_by_auto_when_it_is_positive_and_the_default_is_mixed():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert jghks.spectrum1(shapes.icosphere(1), 5).info["hodge0"] == "dec"
+        assert jghks.spectrum1(shapes.icosphere(1), 5, hodge0="auto").info["hodge0"] == "dec"
+        m = obtuse_triangle()
+        spec = jghks.spectrum0(m, 3)  # the default: mixed, silently, on every mesh
+        assert spec.info["hodge0"] == spec.info["hodge0_requested"] == "mixed"
+    # on non-obtuse triangles mixed is the paper's star exactly
+    sphere = shapes.icosphere(2)
+    if (sphere.cotangents > 0).all():
+        np.testing.assert_array_equal(jghks.dual_areas(sphere, "mixed"),
+                                      jghks.dual_areas(sphere, "dec"))
 
 
 @pytest.mark.parametrize("rel", ["boundary/camelhead.off", "closed/fertility.off"])
@@ -285,8 +298,12 @@ def test_default_is_positive_semidefinite_where_the_paper_star_fails(rel):
     mesh = jghks.load_mesh(shared_dir() / "meshes" / rel)
     assert jghks.dual_areas(mesh, "dec").min() <= 0
     with pytest.warns(jghks.HodgeFallbackWarning):
-        spec = jghks.spectrum1(mesh, 10)
+        spec = jghks.spectrum1(mesh, 10, hodge0="auto")
     assert spec.info["hodge0"] == "mixed"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        default = jghks.spectrum1(mesh, 10)
+    np.testing.assert_allclose(default.evals, spec.evals, rtol=1e-10, atol=1e-12)
     assert spec.evals.min() >= 0 and spec.n_zero() == mesh.betti1
     with pytest.raises(ValueError, match="<= 0"):
         jghks.laplacian1(mesh, hodge0="dec")

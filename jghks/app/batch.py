@@ -23,6 +23,7 @@ import numpy as np
 
 from .._deprecation import renamed_keywords
 from .._version import __version__
+from ..operators.laplacians import DEFAULT_HODGE0
 from . import store as st
 from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from .workers import Job, connect, dask_results, local_results, require_distributed
@@ -124,7 +125,8 @@ def _remove_stale_temporaries(store: Path) -> None:
 
 @renamed_keywords(times="ts", stiffness_star1="hodge1_stiffness")
 def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
-              bc1: str = "absolute", hodge0: str = "auto", hodge1_stiffness: str = "whitney",
+              bc1: str = "absolute", hodge0: str = DEFAULT_HODGE0,
+              hodge1_stiffness: str = "whitney",
               workers: int = 2, scheduler=None, threads: int = 1, retry_failed: bool = False,
               progress: bool = True) -> BatchReport:
     """Compute spectra and signatures of every mesh in ``inputs`` (files or folders) into the

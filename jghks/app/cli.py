@@ -22,7 +22,7 @@ import numpy as np
 
 from .._version import __version__
 from ..mesh import Mesh, check_mesh, largest_component, load_mesh
-from ..operators.laplacians import HodgeFallbackWarning, resolve_hodge0
+from ..operators.laplacians import DEFAULT_HODGE0, HodgeFallbackWarning, resolve_hodge0
 from ..spectra import SolverError, spectrum0, spectrum1
 from . import figures
 from .exits import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_NEEDS_REPAIR, EXIT_OK
@@ -75,9 +75,12 @@ def _add_operator_options(p: argparse.ArgumentParser) -> None:
                    help="boundary condition of Delta0 (default neumann)")
     p.add_argument("--bc1", choices=["absolute", "relative"], default="absolute",
                    help="boundary condition of Delta1 (default absolute)")
-    p.add_argument("--hodge0", choices=["auto", "dec", "mixed", "barycentric"], default="auto",
-                   help="0-form star: 'auto' = the paper's circumcentric 'dec' where it is "
-                        "positive, else 'mixed' with a warning (default auto)")
+    p.add_argument("--hodge0", choices=["mixed", "dec", "auto", "barycentric"],
+                   default=DEFAULT_HODGE0,
+                   help="0-form star: 'mixed' (Meyer et al.'s Voronoi area, the default: "
+                        "as accurate as the paper's and always positive), 'dec' (the paper's "
+                        "circumcentric area, refused where <= 0), 'auto' ('dec' where positive, "
+                        "else 'mixed' with a warning) or 'barycentric'")
     p.add_argument("--hodge1-stiffness", "--stiffness-star1", choices=["whitney", "dec"],
                    default="whitney", action=_DeprecatedSpelling,
                    help="1-form star on the stiffness side of Delta1 (default whitney; "
@@ -157,7 +160,8 @@ def _parse_times(text: str):
         ts = np.array([float(x) for x in text.split(",") if x.strip()])
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"--times takes a count (e.g. 100) or a comma-separated list (e.g. 0.1,1,10), got {text!r}"
+            "--times takes a count (e.g. 100) or a comma-separated list (e.g. 0.1,1,10), "
+            f"got {text!r}"
         ) from None
     if len(ts) == 0 or np.any(ts <= 0) or not np.all(np.isfinite(ts)):
         raise argparse.ArgumentTypeError("time scales must be positive and finite")
@@ -315,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "with the package")
     p.add_argument("--out", default="jghks-demo", help="output folder (default ./jghks-demo)")
     p.add_argument("-k", type=int, default=100, help="eigenpairs per operator (default 100)")
-    p.set_defaults(run=_cmd_demo, bc0="neumann", bc1="absolute", hodge0="auto",
+    p.set_defaults(run=_cmd_demo, bc0="neumann", bc1="absolute", hodge0=DEFAULT_HODGE0,
                    hodge1_stiffness="whitney")
 
     from . import batch  # `jghks batch`: its own module (jghks/app/batch.py)

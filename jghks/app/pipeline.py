@@ -19,6 +19,7 @@ from ..kernels.frames import face_geometry
 from ..kernels.sharding import ghks_invariants_sharded
 from ..kernels.signatures import GHKS_INVARIANTS
 from ..mesh import Mesh
+from ..operators.laplacians import DEFAULT_HODGE0
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
@@ -41,7 +42,7 @@ def mesh_hash(mesh: Mesh) -> str:
 
 @renamed_keywords(stiffness_star1="hodge1_stiffness")
 def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absolute",
-            hodge0: str = "auto", hodge1_stiffness: str = "whitney",
+            hodge0: str = DEFAULT_HODGE0, hodge1_stiffness: str = "whitney",
             progress: Callable[[str], None] | None = None, timings: bool = False):
     """The Delta0 and Delta1 spectra (k pairs each, fewer on tiny meshes) as a pair.
 
@@ -81,7 +82,7 @@ def compute_signatures(
     *,
     bc0: str = "neumann",
     bc1: str = "absolute",
-    hodge0: str = "auto",
+    hodge0: str = DEFAULT_HODGE0,
     hodge1_stiffness: str = "whitney",
     chunk: int | None = 16384,
     progress: Callable[[str], None] | None = None,

@@ -105,8 +105,8 @@ class MeshReport:
             f"  non-manifold edges {self.non_manifold_edges}, non-manifold vertices "
             f"{self.non_manifold_vertices}, misoriented edges {self.misoriented_edges}",
             f"  circumcentric star0 <= 0 at {opt(self.nonpositive_star0)} vertices "
-            "(hodge0='auto' then uses 'mixed'), non-Delaunay edges "
-            f"{opt(self.non_delaunay_share, '{:.1%}')}",
+            "(hodge0='dec' is refused there; the default 'mixed' is positive), "
+            f"non-Delaunay edges {opt(self.non_delaunay_share, '{:.1%}')}",
         ]
         if self.loads:
             lines.append("  usable as it is" + (

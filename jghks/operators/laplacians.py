@@ -8,10 +8,14 @@ The 0-form star ``hodge0`` enters the mass of Delta0 and, inverted, the co-exact
 Delta1's stiffness. The paper's choice is the DEC (signed circumcentric) dual area, which is zero
 or negative at some vertices of real meshes; then Delta0's mass is indefinite and Delta1's
 stiffness ``... + S d0 hodge0^-1 d0^T S`` is indefinite too, and the solver returns large negative
-eigenvalues. The default ``hodge0="auto"`` therefore uses ``"dec"`` where every dual area is
-positive, and the always-positive ``"mixed"`` Voronoi area (identical to ``"dec"`` on
-non-obtuse triangles) otherwise, with a :class:`HodgeFallbackWarning`. ``hodge0="dec"`` keeps the
-paper's choice exactly (and refuses when it is not positive definite).
+eigenvalues. The default is therefore the always-positive ``"mixed"`` Voronoi area of Meyer et
+al. (identical to ``"dec"`` on non-obtuse triangles), for every mesh
+(:data:`DEFAULT_HODGE0`): measured against the closed forms (``experiments/hodge0_choice.py``)
+it is as accurate as ``"dec"`` where that is positive, it never fails, and a data set gets one
+operator for all its meshes (0.1's default ``"auto"`` fell back on every TOSCA and Sumner pose
+and kept ``"dec"`` elsewhere, one warning per call). ``hodge0="dec"`` keeps the paper's choice
+exactly (and refuses when it is not positive definite); ``"auto"`` is still accepted: ``"dec"``
+where positive, else ``"mixed"`` with a :class:`HodgeFallbackWarning`, once per mesh.
 """
 
 from __future__ import annotations
@@ -21,17 +25,25 @@ import warnings
 import numpy as np
 import scipy.sparse as sp
 
+import weakref
+
 from . import dec
 from ..mesh import Mesh
+
+#: The 0-form star when none is asked for (see the module docstring for the evidence).
+DEFAULT_HODGE0 = "mixed"
+
+#: Meshes already warned about by hodge0="auto" (one warning per mesh, not per call).
+_WARNED: weakref.WeakSet = weakref.WeakSet()
 
 
 class HodgeFallbackWarning(UserWarning):
     """``hodge0="auto"`` replaced the paper's circumcentric star by the mixed Voronoi area."""
 
 
-def resolve_hodge0(mesh: Mesh, hodge0: str = "auto") -> str:
+def resolve_hodge0(mesh: Mesh, hodge0: str = DEFAULT_HODGE0) -> str:
     """The 0-form star kind actually used for ``hodge0`` (``"auto"`` resolved, with a warning
-    when it falls back)."""
+    the first time it falls back on a mesh)."""
     if hodge0 != "auto":
         if hodge0 not in dec.HODGE0_KINDS:
             raise ValueError(
@@ -42,11 +54,14 @@ def resolve_hodge0(mesh: Mesh, hodge0: str = "auto") -> str:
     bad = areas <= 0
     if not bad.any():
         return "dec"
+    if mesh in _WARNED:
+        return "mixed"
+    _WARNED.add(mesh)
     warnings.warn(
         f"{mesh.name}: the circumcentric (DEC) dual area is <= 0 at {bad.sum()} vertices "
         f"(min {areas.min():.3g} L^2), which makes the Laplacians indefinite; using the mixed "
         "Voronoi area (Meyer et al. 2003) instead. Pass hodge0='dec' to insist on the paper's "
-        "star, or hodge0='mixed' to silence this warning.",
+        "star, or hodge0='mixed' (the default) to silence this warning.",
         HodgeFallbackWarning,
         stacklevel=3,
     )
@@ -101,7 +116,7 @@ def _check_nonempty(mesh: Mesh, keep: np.ndarray, what: str) -> None:
 
 
 def laplacian0(
-    mesh: Mesh, bc: str = "neumann", hodge0: str = "auto"
+    mesh: Mesh, bc: str = "neumann", hodge0: str = DEFAULT_HODGE0
 ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """Delta0 (Laplace-Beltrami): stiffness d0^T hodge1_dec d0 (cotan, L^0), mass hodge0 (L^2).
 
@@ -121,7 +136,7 @@ def laplacian1(
     mesh: Mesh,
     bc: str = "absolute",
     hodge1_stiffness: str = "whitney",
-    hodge0: str = "auto",
+    hodge0: str = DEFAULT_HODGE0,
 ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """Delta1 of the paper (section 5.2), in weak form on edges.
 
@@ -137,7 +152,7 @@ def laplacian1(
 
 
 def laplacian1_operator(mesh: Mesh, bc: str = "absolute", hodge1_stiffness: str = "whitney",
-                        hodge0: str = "auto"):
+                        hodge0: str = DEFAULT_HODGE0):
     """Delta1's stiffness as a function ``X (n, m) -> K X`` without assembling K (its factors
     are about as sparse as the Whitney mass; K itself is three times denser), with n and the
     mass: ``(apply, n, mass)``, for residuals of the exact-sequence solve."""

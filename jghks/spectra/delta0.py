@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..mesh import Mesh
 from ..operators import laplacians
+from ..operators.laplacians import DEFAULT_HODGE0
 from .components import by_component
 from .pencil import check_tolerances, eigenpairs
 from .spectrum import Spectrum, embed
@@ -14,7 +15,7 @@ def spectrum0(
     k: int,
     *,
     bc: str = "neumann",
-    hodge0: str = "auto",
+    hodge0: str = DEFAULT_HODGE0,
     **solver_options,
 ) -> Spectrum:
     """k smallest eigenpairs of Delta0 (Laplace-Beltrami), see :func:`laplacians.laplacian0`.

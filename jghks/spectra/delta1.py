@@ -7,6 +7,7 @@ import threadpoolctl
 
 from ..mesh import Mesh
 from ..operators import laplacians
+from ..operators.laplacians import DEFAULT_HODGE0
 from .components import by_component
 from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
@@ -21,7 +22,7 @@ def spectrum1(
     *,
     bc: str = "absolute",
     hodge1_stiffness: str = "whitney",
-    hodge0: str = "auto",
+    hodge0: str = DEFAULT_HODGE0,
     method: str = "auto",
     spectrum0_hint: Spectrum | None = None,
     **solver_options,
@@ -123,7 +124,7 @@ def check_hint(hint: Spectrum | None, mesh: Mesh, bc: str, kind: str) -> None:
                          "mesh, or no hint.")
 
 
-def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str = "auto",
+def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str = DEFAULT_HODGE0,
               threads: int | None = None, blas_threads: int | None = 1,
               **solver_options) -> tuple[Spectrum, Spectrum]:
     """Delta0 (k0 pairs) and Delta1 (k1 pairs, Whitney stars, exact sequence) in one solve.

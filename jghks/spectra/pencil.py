@@ -235,7 +235,8 @@ def shift_invert(
     ``project`` (optional) is applied after every solve: a mass-orthogonal projector onto an
     invariant subspace (the co-exact forms, say), so that Lanczos never leaves it.
 
-    ``driver``: ``"lanczos"`` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`, the default)
+    ``driver``: ``"lanczos"`` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`, the
+    default)
     or ``"arpack"`` (scipy's eigsh with the same factorization). ``nconv``: how many of the
     ``k + margin`` pairs must converge fully (default all; the rest only loosely).
     """

@@ -236,9 +236,8 @@ def shift_invert(
     invariant subspace (the co-exact forms, say), so that Lanczos never leaves it.
 
     ``driver``: ``"lanczos"`` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`, the
-    default)
-    or ``"arpack"`` (scipy's eigsh with the same factorization). ``nconv``: how many of the
-    ``k + margin`` pairs must converge fully (default all; the rest only loosely).
+    default) or ``"arpack"`` (scipy's eigsh with the same factorization). ``nconv``: how many
+    of the ``k + margin`` pairs must converge fully (default all; the rest only loosely).
     """
     info = {} if info is None else info
     n = K.shape[0]

@@ -387,3 +387,20 @@ def test_slivers_and_k_near_the_number_of_unknowns():
     K1, M1 = jghks.laplacian1(strip, hodge0="mixed")
     d1 = scipy.linalg.eigh(K1.toarray(), M1.toarray(), eigvals_only=True)[:20]
     np.testing.assert_allclose(s1.evals, d1, rtol=1e-8, atol=1e-8 * d1[-1])
+
+
+@functools.lru_cache(maxsize=1)
+def _sphere4():
+    mesh = shapes.icosphere(4)
+    K, M = jghks.laplacian0(mesh)
+    return K, M, scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+
+
+@pytest.mark.parametrize("k", [143, 144, 145, 224, 225, 226, 288, 289, 290])
+def test_sphere_clusters_at_large_l_boundaries(k):
+    """The same at l = 12, 15 and 17 (k up to 290) on a finer sphere."""
+    K, M, dense = _sphere4()
+    info = {}
+    ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
+    np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
+    assert info["residual_max"] < 1e-8

@@ -73,7 +73,8 @@ def worker(args) -> None:
     opts = json.loads(args.opts)
     mesh = load(args.mesh, Path(args.data))
     warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
-    kind = jghks.operators.laplacians.resolve_hodge0(mesh, jghks.operators.laplacians.DEFAULT_HODGE0)
+    lap = jghks.operators.laplacians
+    kind = lap.resolve_hodge0(mesh, lap.DEFAULT_HODGE0)
     joint = opts.pop("joint", False)
     laplacian = jghks.laplacian0 if args.problem == "delta0" else jghks.laplacian1
     # timed: what a user calls; the baseline assembles its matrices, jghks's calls do so inside

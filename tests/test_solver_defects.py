@@ -280,6 +280,7 @@ def test_many_components_are_solved_apart():
     s0, s1 = jghks.spectra01(mesh, 5, 5, hodge0="mixed")
     assert time.perf_counter() - t < 60  # minutes in 0.1; ~2 s here
     assert s0.info["components"]["drivers"] == {"dense": 1000}
+    assert 0 < s1.info["components"]["largest residual"] < 1e-8  # every block certified
     np.testing.assert_array_equal(s0.evals, 0.0)  # one zero mode per component
     small = _soup_of_triangles(150, seed=1)
     for spec, (K, M), keep in (

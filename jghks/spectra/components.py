@@ -15,6 +15,8 @@ import numpy as np
 
 from ..mesh import Mesh
 from ..operators import laplacians
+from .certify import certify
+from .pencil import DENSE_MAX, clean
 from .spectrum import Spectrum
 
 
@@ -66,8 +68,6 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
     has): components with at most DENSE_MAX free degrees of freedom densely, on their block
     of ``pencil()`` (the whole mesh's (stiffness, mass), assembled once); the others by
     ``solve(component, k_c)``."""
-    from .pencil import DENSE_MAX, clean
-
     keep = laplacians.free_dofs(mesh, degree, bc)
     if not (isinstance(k, (int, np.integer)) and 1 <= k <= len(keep)):
         raise ValueError(f"k must be an integer in [1, {len(keep)}] (the number of degrees of "
@@ -86,6 +86,7 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
             Kc, Mc = KM[0][idx][:, idx], KM[1][idx][:, idx]
             sub_info = {"driver": "dense"}
             ev, Y = clean(*_dense_pairs(Kc, Mc, kc), Mc, sub_info, Kc)
+            certify(sub_info, Kc, Mc, ev, Y)
             X = np.zeros((len(rows), kc))
             X[free] = Y
             pieces.append((Spectrum(ev, X, degree, sub_info), rows))

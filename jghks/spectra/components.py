@@ -17,7 +17,7 @@ from ..mesh import Mesh
 from ..operators import laplacians
 from .certify import certify
 from .pencil import DENSE_MAX, clean
-from .spectrum import Spectrum
+from .spectrum import Spectrum, check_k
 
 
 def split(mesh: Mesh) -> list[tuple[Mesh, np.ndarray, np.ndarray]]:
@@ -69,9 +69,7 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
     of ``pencil()`` (the whole mesh's (stiffness, mass), assembled once); the others by
     ``solve(component, k_c)``."""
     keep = laplacians.free_dofs(mesh, degree, bc)
-    if not (isinstance(k, (int, np.integer)) and 1 <= k <= len(keep)):
-        raise ValueError(f"k must be an integer in [1, {len(keep)}] (the number of degrees of "
-                         f"freedom), got {k!r}")
+    check_k(k, len(keep))
     pieces, KM = [], None
     for sub, verts, edges in split(mesh):
         rows = verts if degree == 0 else edges

@@ -13,7 +13,7 @@ from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
 from .certify import certify
 from .pencil import DENSE_MAX, check_tolerances, eigenpairs
-from .spectrum import Spectrum, embed
+from .spectrum import Spectrum, check_k, embed
 
 
 def spectrum1(
@@ -140,8 +140,7 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
     bc0 = "neumann" if bc == "absolute" else "dirichlet"
     keep = laplacians.free_dofs(mesh, 1, bc)
     n0_dofs = len(laplacians.free_dofs(mesh, 0, bc0))
-    if not (isinstance(k0, (int, np.integer)) and 1 <= k0 <= n0_dofs):
-        raise ValueError(f"k0 must be an integer in [1, {n0_dofs}], got {k0!r}")
+    check_k(k0, n0_dofs, "k0")
     if mesh.n_components > 1:  # one component at a time, each with its own joint solve
         return _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=threads,
                                        blas_threads=blas_threads, **solver_options)

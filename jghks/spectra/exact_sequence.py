@@ -14,7 +14,7 @@ from ..linalg import lanczos
 from ..operators import laplacians
 from . import coexact, inertia, pencil
 from .delta0 import spectrum0
-from .spectrum import SolverError, Spectrum, embed
+from .spectrum import SolverError, Spectrum, check_k, embed
 
 # The co-exact part on faces (coexact.FaceProblem); False: on edges with the projector (tests).
 FACES = True
@@ -51,9 +51,7 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
     keep = laplacians.free_dofs(mesh, 1, bc)
     keep0 = laplacians.free_dofs(mesh, 0, bc0)
     n = len(keep)
-    if not (isinstance(k, (int, np.integer)) and 1 <= k <= n):
-        raise ValueError(f"k must be an integer in [1, {n}] (the number of degrees of freedom), "
-                         f"got {k!r}")
+    check_k(k, n)
     prob = coexact.CoexactProblem(mesh, bc, factorization)
     K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
     beta0 = K0.shape[0] - prob.rank_d0  # zero modes of that Delta0

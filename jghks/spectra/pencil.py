@@ -27,7 +27,7 @@ import threadpoolctl
 from ..linalg import factor, lanczos
 from .certify import certify
 from .inertia import cluster_start, count_below, real_gap
-from .spectrum import SolverError
+from .spectrum import SolverError, check_k
 
 # Up to this many degrees of freedom a dense generalized eigensolve is faster (measured on this
 # 2-core VM, k = 10 and 40: dense/sparse time 0.9 for Delta1 at n = 533 and 1.2 for Delta0 at
@@ -165,10 +165,7 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
     n = stiffness.shape[0]
     if mass.shape != stiffness.shape or stiffness.shape != (n, n):
         raise ValueError(f"stiffness {stiffness.shape} and mass {mass.shape} must be square, equal")
-    if not (isinstance(k, (int, np.integer)) and 1 <= k <= n):
-        raise ValueError(
-            f"k must be an integer in [1, {n}] (the number of degrees of freedom), got {k!r}"
-        )
+    check_k(k, n)
     K, M = stiffness.tocsr().astype(np.float64), mass.tocsr().astype(np.float64)
     margin = max(8, k // 10) if margin is None else int(margin)
     if solver == "auto":

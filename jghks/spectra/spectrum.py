@@ -12,6 +12,13 @@ import jax
 import numpy as np
 
 
+def check_k(k, n: int, name: str = "k") -> None:
+    """The one check of a number of eigenpairs: an integer in [1, n], n the degrees of freedom."""
+    if not (isinstance(k, (int, np.integer)) and not isinstance(k, bool) and 1 <= k <= n):
+        raise ValueError(f"{name} must be an integer in [1, {n}] (the number of degrees of "
+                         f"freedom), got {k!r}")
+
+
 class SolverError(RuntimeError):
     """The eigensolver failed or its result did not pass a check; the message says what to do."""
 

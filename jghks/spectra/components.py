@@ -90,10 +90,6 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
             pieces.append((Spectrum(ev, X, degree, sub_info), rows))
         else:
             pieces.append((solve(sub, kc), rows))
-    first = pieces[0][0].info
-    for key in ("solver", "method", "driver", "sigma", "factorization"):
-        if key in first:
-            info[key] = first[key]
     return merge(pieces, int(k), mesh.n_verts if degree == 0 else mesh.n_edges, degree, info)
 
 

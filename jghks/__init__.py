@@ -65,6 +65,12 @@ from .operators import (
     laplacian2 as laplacian2,
 )
 from .spectra import (
+    Arpack as Arpack,
+    Auto as Auto,
+    Dense as Dense,
+    Lanczos as Lanczos,
+    PlainEigsh as PlainEigsh,
+    ShiftInvert as ShiftInvert,
     SolverError as SolverError,
     Spectrum as Spectrum,
     count_below as count_below,

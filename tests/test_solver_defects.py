@@ -405,3 +405,51 @@ def test_sphere_clusters_at_large_l_boundaries(k):
     ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
     np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
     assert info["residual_max"] < 1e-8
+
+
+# ---------------------------------------------------------------------- solver objects
+def test_solver_objects_validate_once_and_mean_the_same_on_every_path():
+    """0.1 had four string modes (solver, driver, method, factorization) plus module globals
+    that tests monkeypatched; the solvers are now small frozen objects passed as solver=."""
+    for bad in (lambda: jghks.Lanczos(block=0), lambda: jghks.Lanczos(tol=-1.0),
+                lambda: jghks.Lanczos(ncv_factor=0.5), lambda: jghks.Arpack(maxiter=0),
+                lambda: jghks.ShiftInvert(factorization="umfpack"),
+                lambda: jghks.ShiftInvert(iteration="lanczos"), lambda: jghks.Auto(dense_max=0)):
+        with pytest.raises(ValueError):
+            bad()
+    a, b = jghks.ShiftInvert(jghks.Lanczos(tol=1e-10)), jghks.ShiftInvert(jghks.Lanczos(tol=1e-9))
+    assert a != b and hash(jghks.ShiftInvert()) == hash(jghks.ShiftInvert())  # frozen, hashable
+    with pytest.raises(dataclasses_frozen_error()):
+        jghks.Lanczos().tol = 1.0
+    mesh = shapes.square(30, jitter=0.2, seed=8)
+    K, M = jghks.laplacian0(mesh)
+    with pytest.raises(TypeError, match="inside the solver object"):
+        jghks.eigenpairs(K, M, 10, solver=jghks.ShiftInvert(), driver="arpack")
+    info_a, info_b, info_c = {}, {}, {}
+    ev_a, _ = jghks.eigenpairs(K, M, 30, solver=jghks.ShiftInvert(jghks.Arpack()), info=info_a)
+    ev_b, _ = jghks.eigenpairs(K, M, 30, solver="shift-invert", driver="arpack", info=info_b)
+    ev_c, _ = jghks.eigenpairs(K, M, 30, solver=jghks.ShiftInvert(jghks.Lanczos(block=4)),
+                               info=info_c)
+    assert info_a["driver"] == info_b["driver"] == "arpack" and info_c["driver"] == "lanczos"
+    np.testing.assert_allclose(ev_a, ev_b, rtol=1e-12)
+    np.testing.assert_allclose(ev_c, ev_a, rtol=1e-10, atol=1e-12)
+    info = {}
+    jghks.eigenpairs(K, M, 10, solver=jghks.Auto(dense_max=10), info=info)
+    assert info["solver"] == "shift-invert"
+    jghks.eigenpairs(K, M, 10, solver=jghks.Auto(dense_max=10**4), info=info)
+    assert info["solver"] == "dense"
+    # Delta1: the exact sequence takes the same objects, the direct path too
+    ref = jghks.spectrum1(mesh, 20)
+    for solver in (jghks.ShiftInvert(jghks.Lanczos(block=4)), jghks.ShiftInvert(jghks.Arpack()),
+                   jghks.Dense(), jghks.Auto(dense_max=10**5)):
+        spec = jghks.spectrum1(mesh, 20, solver=solver)
+        np.testing.assert_allclose(spec.evals, ref.evals, rtol=1e-9, atol=1e-10)
+    assert jghks.spectrum1(mesh, 20, solver=jghks.Dense()).info["method"] == "direct"
+    with pytest.raises(ValueError, match="runs shift-invert"):
+        jghks.spectrum1(mesh, 20, solver=jghks.Dense(), method="exact-sequence")
+
+
+def dataclasses_frozen_error():
+    import dataclasses
+
+    return dataclasses.FrozenInstanceError

@@ -121,9 +121,7 @@ def test_real_meshes_with_zero_modes(rel):
     assert _residual(mesh, fast, "absolute") < 1e-8
 
 
-def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works(monkeypatch):
-    from jghks.spectra import pencil
-
+def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works():
     mesh = MESHES["jittered square (non-Delaunay, boundary)"]
     K, M = jghks.laplacian0(mesh)
     a_info, b_info = {}, {}
@@ -133,9 +131,10 @@ def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works(monkeypatch):
     np.testing.assert_allclose(a[0], b[0], rtol=1e-10, atol=1e-12)
     # eigenvectors agree up to sign (the eigenvalues here are simple)
     np.testing.assert_allclose(np.abs(a[1].T @ (M @ b[1])), np.eye(40), atol=1e-7)
-    monkeypatch.setattr(pencil, "LANCZOS_MAX_RESTARTS", 0)  # force the stall path
+    # force the stall path: no restarts allowed (0.1 monkeypatched a module global for this)
     c_info = {}
-    c = jghks.eigenpairs(K, M, 40, solver="shift-invert", info=c_info)
+    c = jghks.eigenpairs(K, M, 40, solver=jghks.ShiftInvert(jghks.Lanczos(max_restarts=0)),
+                         info=c_info)
     assert c_info["driver"].startswith("arpack")
     np.testing.assert_allclose(c[0], b[0], rtol=1e-12, atol=1e-12)
 
@@ -230,12 +229,11 @@ def test_a_part_that_misses_eigenvalues_is_refused():
     K, M = jghks.laplacian0(mesh)
     tau = 25.0  # between l = 4 (about 20) and l = 5 (about 30): 25 eigenvalues below
     n = jghks.count_below(K, M, tau)
-    ev, _ = exact_sequence._pairs_below(K, M, n, tau, margin=None, tol=0.0, maxiter=None,
-                                 factorization="auto", driver="lanczos", info={})
+    solver = jghks.ShiftInvert()
+    ev, _ = exact_sequence._pairs_below(K, M, n, tau, solver=solver, info={})
     assert len(ev) == n and ev[-1] < tau
     with pytest.raises(jghks.SolverError, match="inertia count says 26"):
-        exact_sequence._pairs_below(K, M, n + 1, tau, margin=None, tol=0.0, maxiter=None,
-                             factorization="auto", driver="lanczos", info={})
+        exact_sequence._pairs_below(K, M, n + 1, tau, solver=solver, info={})
 
 
 def test_lanczos_standard_form_for_a_diagonal_mass_equals_the_general_path():

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import os
 
-from ..spectra.pencil import DENSE_MAX  # below it, a dense solve
+from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
 
 SAFETY = 1.25
 

@@ -1,6 +1,9 @@
 """Stage 3, spectra (host numpy/scipy, float64): the smallest eigenpairs of the Laplacians.
 
 - :mod:`~jghks.spectra.spectrum`: :class:`Spectrum`, the hand-off to the JAX kernels;
+- :mod:`~jghks.spectra.solvers`: the solvers as frozen objects (:class:`Auto`,
+  :class:`ShiftInvert` with :class:`Lanczos` or :class:`Arpack`, :class:`Dense`,
+  :class:`PlainEigsh`), passed as ``solver=``;
 - :mod:`~jghks.spectra.pencil`: any (stiffness, mass) pencil: shift-invert Lanczos
   (:func:`eigenpairs`); :mod:`~jghks.spectra.inertia`: certified inertia counts
   (:func:`count_below`) and real gaps;
@@ -15,4 +18,12 @@ from .delta0 import spectrum0 as spectrum0
 from .delta1 import spectra01 as spectra01, spectrum1 as spectrum1
 from .inertia import count_below as count_below
 from .pencil import eigenpairs as eigenpairs
+from .solvers import (
+    Arpack as Arpack,
+    Auto as Auto,
+    Dense as Dense,
+    Lanczos as Lanczos,
+    PlainEigsh as PlainEigsh,
+    ShiftInvert as ShiftInvert,
+)
 from .spectrum import SolverError as SolverError, Spectrum as Spectrum

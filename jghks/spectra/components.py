@@ -16,7 +16,8 @@ import numpy as np
 from ..mesh import Mesh
 from ..operators import laplacians
 from .certify import certify
-from .pencil import DENSE_MAX, clean
+from .pencil import clean
+from .solvers import DENSE_MAX
 from .spectrum import Spectrum, check_k
 
 

@@ -6,7 +6,8 @@ from ..mesh import Mesh
 from ..operators import laplacians
 from ..operators.laplacians import DEFAULT_HODGE0
 from .components import by_component
-from .pencil import check_tolerances, eigenpairs
+from .pencil import eigenpairs
+from .solvers import pop_solver
 from .spectrum import Spectrum, embed
 
 
@@ -25,12 +26,12 @@ def spectrum0(
     kind = laplacians.resolve_hodge0(mesh, hodge0)
     info = {"operator": "Delta0", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
             "mesh_sha256": mesh.sha256}
+    solver = pop_solver(solver_options)  # what is left: blas_threads
     if mesh.n_components > 1:  # block diagonal: each component apart, then merged
-        check_tolerances(solver_options.get("tol", 0.0), solver_options.get("maxiter"))
         return by_component(mesh, k, 0, bc, lambda sub, kc: spectrum0(
-            sub, kc, bc=bc, hodge0=kind, **solver_options), info,
+            sub, kc, bc=bc, hodge0=kind, solver=solver, **solver_options), info,
             pencil=lambda: laplacians.laplacian0(mesh, bc=bc, hodge0=kind))
     K, M = laplacians.laplacian0(mesh, bc=bc, hodge0=kind)
     keep = laplacians.free_dofs(mesh, 0, bc)
-    evals, evecs = eigenpairs(K, M, k, info=info, **solver_options)
+    evals, evecs = eigenpairs(K, M, k, solver=solver, info=info, **solver_options)
     return Spectrum(evals, embed(evecs, keep, mesh.n_verts), 0, info)

@@ -12,7 +12,10 @@ from .components import by_component
 from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
 from .certify import certify
-from .pencil import DENSE_MAX, check_tolerances, eigenpairs
+from .pencil import eigenpairs
+from .solvers import (
+    DENSE_MAX, Auto, Dense, PlainEigsh, iteration_tol, pop_solver, sparse_part,
+)
 from .spectrum import Spectrum, check_k, embed
 
 
@@ -43,7 +46,8 @@ def spectrum1(
     - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
-    check_delta1_options(mesh, kind, solver_options)
+    check_delta1_options(mesh, kind)
+    solver = pop_solver(solver_options)  # what is left: threads, blas_threads
     check_hint(spectrum0_hint, mesh, bc, kind)
     keep = laplacians.free_dofs(mesh, 1, bc)
     info = {
@@ -52,10 +56,11 @@ def spectrum1(
     }
     if method not in ("auto", "exact-sequence", "direct"):
         raise ValueError(f"method must be 'auto', 'exact-sequence' or 'direct', got {method!r}")
-    plain = solver_options.get("solver", "auto") in ("dense", "scipy")
+    plain = isinstance(solver, (Dense, PlainEigsh))
+    dense_max = solver.dense_max if isinstance(solver, Auto) else DENSE_MAX
     if method == "auto":
         method = ("exact-sequence" if hodge1_stiffness == "whitney" and not plain
-                  and len(keep) > DENSE_MAX else "direct")
+                  and len(keep) > dense_max else "direct")
     if method == "exact-sequence" and hodge1_stiffness != "whitney":
         raise ValueError("method='exact-sequence' needs hodge1_stiffness='whitney' (with the DEC "
                          "star the exact forms are not eigenvectors); use method='direct'.")
@@ -63,18 +68,21 @@ def spectrum1(
     if mesh.n_components > 1:  # block diagonal: each component apart, then merged
         return by_component(mesh, k, 1, bc, lambda sub, kc: spectrum1(
             sub, kc, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind, method=method,
-            **solver_options), info, pencil=lambda: laplacians.laplacian1(
+            solver=solver, **solver_options), info, pencil=lambda: laplacians.laplacian1(
                 mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind))
     threads = solver_options.pop("threads", None)
     if method == "direct":
         K, M = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind)
-        evals, evecs = eigenpairs(K, M, k, info=info, **solver_options)
+        evals, evecs = eigenpairs(K, M, k, solver=solver, info=info, **solver_options)
     else:
         blas_threads = solver_options.pop("blas_threads", 1)
+        if solver_options:
+            raise TypeError(f"spectrum1: unknown options {sorted(solver_options)}")
         with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
             evals, evecs, _ = exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
-                                              threads=threads, **solver_options)
-            certify_delta1(mesh, bc, kind, evals, evecs, info, solver_options.get("tol", 0.0))
+                                             solver=sparse_part(solver, "method='exact-sequence'"),
+                                             threads=threads)
+            certify_delta1(mesh, bc, kind, evals, evecs, info, iteration_tol(solver))
     return Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
 
 
@@ -84,7 +92,7 @@ def certify_delta1(mesh, bc, kind, evals, evecs, info, tol=0.0) -> None:
     certify(info, (apply, n), M, evals, evecs, tol)
 
 
-def check_delta1_options(mesh: Mesh, kind: str, solver_options: dict) -> None:
+def check_delta1_options(mesh: Mesh, kind: str) -> None:
     """What every Delta1 path accepts, checked once before any work: a diagonal 0-form star
     (0.1 refused hodge0='whitney' on the direct path but accepted it on the exact sequence, so
     the operator depended on the mesh size) and the iteration's tol / maxiter."""
@@ -93,7 +101,6 @@ def check_delta1_options(mesh: Mesh, kind: str, solver_options: dict) -> None:
             f"{mesh.name}: hodge0='whitney' (the P1 mass) is not diagonal, so Delta1's "
             "stiffness S d0 hodge0^-1 d0^T S would be dense; use 'auto', 'dec', 'mixed' or "
             "'barycentric' for Delta1 (Delta0 alone accepts 'whitney').")
-    check_tolerances(solver_options.get("tol", 0.0), solver_options.get("maxiter"))
 
 
 def check_hint(hint: Spectrum | None, mesh: Mesh, bc: str, kind: str) -> None:
@@ -136,31 +143,35 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
     one after the other.
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
-    check_delta1_options(mesh, kind, solver_options)
+    check_delta1_options(mesh, kind)
+    solver = pop_solver(solver_options)
+    if solver_options:
+        raise TypeError(f"spectra01: unknown options {sorted(solver_options)}")
     bc0 = "neumann" if bc == "absolute" else "dirichlet"
     keep = laplacians.free_dofs(mesh, 1, bc)
     n0_dofs = len(laplacians.free_dofs(mesh, 0, bc0))
     check_k(k0, n0_dofs, "k0")
     if mesh.n_components > 1:  # one component at a time, each with its own joint solve
         return _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=threads,
-                                       blas_threads=blas_threads, **solver_options)
-    if len(keep) <= DENSE_MAX:  # small: the plain paths are as fast
-        s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, blas_threads=blas_threads,
-                       **solver_options)
+                                       blas_threads=blas_threads, solver=solver)
+    dense_max = solver.dense_max if isinstance(solver, Auto) else DENSE_MAX
+    if len(keep) <= dense_max or isinstance(solver, (Dense, PlainEigsh)):
+        # small (the plain paths are as fast), or a solver the exact sequence does not run
+        s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, blas_threads=blas_threads, solver=solver)
         return s0, spectrum1(mesh, k1, bc=bc, hodge0=kind, spectrum0_hint=s0,
-                             blas_threads=blas_threads, threads=threads, **solver_options)
+                             blas_threads=blas_threads, threads=threads, solver=solver)
     info = {"operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
             "hodge1_stiffness": "whitney", "hodge1_mass": "whitney", "method": "exact-sequence"}
     with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
-        evals, evecs, s0 = exact_sequence(mesh, k1, bc, kind, None, info, threads=threads,
-                                           delta0_k=k0, **solver_options)
-        certify_delta1(mesh, bc, kind, evals, evecs, info, solver_options.get("tol", 0.0))
+        evals, evecs, s0 = exact_sequence(mesh, k1, bc, kind, None, info,
+                                          solver=sparse_part(solver, "spectra01"),
+                                          threads=threads, delta0_k=k0)
+        certify_delta1(mesh, bc, kind, evals, evecs, info, iteration_tol(solver))
     s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, dict(s0.info))
     if "residual_max" not in s0.info or len(s0.info["residuals"]) != k0:
         K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
         keep0 = laplacians.free_dofs(mesh, 0, bc0)
-        certify(s0.info, K0, M0, s0.evals, np.asarray(s0.evecs)[keep0],
-                solver_options.get("tol", 0.0))
+        certify(s0.info, K0, M0, s0.evals, np.asarray(s0.evecs)[keep0], iteration_tol(solver))
     return s0, Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
 
 

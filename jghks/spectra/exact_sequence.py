@@ -14,15 +14,15 @@ from ..linalg import lanczos
 from ..operators import laplacians
 from . import coexact, inertia, pencil
 from .delta0 import spectrum0
+from .solvers import Lanczos, ShiftInvert, sparse_part
 from .spectrum import SolverError, Spectrum, check_k, embed
 
 # The co-exact part on faces (coexact.FaceProblem); False: on edges with the projector (tests).
 FACES = True
 
 
-def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter=None,
-                    check_count=True, factorization="auto", solver="auto", driver="lanczos",
-                    threads=None, delta0_k=None):
+def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftInvert(),
+                   threads=None, delta0_k=None):
     """Delta1's k smallest eigenpairs as the union of two smaller problems, split at a point tau.
 
     Inertia counts (Sylvester) say how many eigenvalues of each part lie below tau: the nonzero
@@ -30,8 +30,8 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
     known kernel rank(d0)). tau is chosen, from Weyl's law and then the counts, so that the two
     together hold at least k; each part then computes exactly its own count, no more, and must
     find all of them below tau, which is the completeness check. So nothing is computed twice
-    and no guess of the exact/co-exact split is needed (``check_count`` has no effect here:
-    the counts are how the work is divided).
+    and no guess of the exact/co-exact split is needed (``solver.check_count`` has no effect
+    here: the counts are how the work is divided). ``solver`` is a :class:`ShiftInvert`.
 
     The two parts are independent, so with ``threads=2`` the Delta0 part runs in a second
     thread beside the co-exact one (each BLAS call stays single-threaded; numpy, CHOLMOD and
@@ -41,8 +41,7 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
     Returns ``(evals, evecs, spectrum0)`` with the Delta0 spectrum that was used or computed.
     """
 
-    if solver not in ("auto", "shift-invert"):
-        raise ValueError(f"method='exact-sequence' runs shift-invert; got solver={solver!r}")
+    solver = sparse_part(solver, "method='exact-sequence'")
     threads = default_threads() if threads is None else int(threads)
     if threads not in (1, 2):
         raise ValueError(f"threads must be 1 or 2, got {threads!r}")
@@ -52,7 +51,7 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
     keep0 = laplacians.free_dofs(mesh, 0, bc0)
     n = len(keep)
     check_k(k, n)
-    prob = coexact.CoexactProblem(mesh, bc, factorization)
+    prob = coexact.CoexactProblem(mesh, bc, solver.factorization)
     K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
     beta0 = K0.shape[0] - prob.rank_d0  # zero modes of that Delta0
     harmonic = coexact.kernel_dimension_of_S(mesh, bc) - prob.rank_d0
@@ -75,25 +74,22 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, margin=None, tol=0.0, maxiter
             reused from the hint when it has them."""
             if _prefix_below(spec0, bc0, kind, n0, tau, delta0_k):
                 return spec0, True
-            opts = dict(margin=margin, tol=tol, maxiter=maxiter, factorization=factorization,
-                        driver=driver)
             if delta0_k is not None and delta0_k > n0:
                 s = spectrum0(mesh, int(delta0_k), bc=bc0, hodge0=kind, blas_threads=None,
-                              **opts)
+                              solver=solver)
                 if not _prefix_below(s, bc0, kind, n0, tau, None):
                     raise SolverError(f"Delta0 disagrees with the inertia at {tau:.6g}")
                 return s, False
             sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind, "hodge0_requested": kind,
                     "mesh_sha256": mesh.sha256}
-            ev0, X0 = _pairs_below(K0, M0, n0, tau, info=sub0, **opts)
+            ev0, X0 = _pairs_below(K0, M0, n0, tau, solver=solver, info=sub0)
             return Spectrum(ev0, embed(X0, keep0, mesh.n_verts), 0, sub0), False
 
         job0 = run(delta0_part)
         # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
         sub = {}
         lam_c, forms_c = _harmonic_and_coexact(
-            mesh, prob, bc, n_other, harmonic, tau, margin=margin, tol=tol, maxiter=maxiter,
-            factorization=factorization, driver=driver, info=sub)
+            mesh, prob, bc, n_other, harmonic, tau, solver=solver, info=sub)
         spec0, reused = job0.result()
     info["delta0"] = {"k": spec0.k, "reused": reused,
                       "count_check": spec0.info.get("count_check"),
@@ -213,31 +209,32 @@ def _split_point(k, counts, area, slack=0.3):
     return best
 
 
-def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol, maxiter,
-                          factorization, driver, info):
+def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, solver: ShiftInvert,
+                          info):
     """Every harmonic and co-exact eigenpair below tau (``n_other`` of them, ``harmonic`` of
     them zero): the co-exact ones on faces (:class:`coexact.FaceProblem`), the harmonic ones as
     the top of the projected edge operator; small problems densely, and the edge problem for
-    everything when the face iteration stalls or ``driver="arpack"``."""
+    everything when the face iteration stalls or the iteration is :class:`Arpack`."""
 
     dim_other = prob.M.shape[0] - prob.rank_d0
     n_co = n_other - harmonic
-    m_extra = max(8, n_co // 10) if margin is None else int(margin)
+    m_extra = pencil.default_margin(n_co, solver)
+    iteration = solver.iteration
 
     def on_edges(factored=None):
         return _pairs_below(
-            prob.S, prob.M, n_other, tau, margin=margin, tol=tol, maxiter=maxiter,
-            factorization=factorization, driver=driver, info=info, project=prob.project,
+            prob.S, prob.M, n_other, tau, solver=solver, info=info, project=prob.project,
             dim=dim_other, dense=lambda: _dense_coexact(prob, n_other, info), factored=factored)
 
     if n_other == 0:
         return np.zeros(0), np.zeros((prob.M.shape[0], 0))
-    if n_other + m_extra >= dim_other - 1 or driver != "lanczos" or n_co == 0 or not FACES:
+    if (n_other + m_extra >= dim_other - 1 or not isinstance(iteration, Lanczos) or n_co == 0
+            or not FACES):
         return on_edges()
     # sigma of the order of the first eigenvalue, not 1e-2 of it: the face operator's
     # difference then loses about two digits at tau instead of four (see FaceProblem)
     sigma = -pencil.pencil_scale(prob.S, prob.M)
-    solve = pencil.factor_shifted(prob.S, prob.M, sigma, factorization, info)
+    solve = pencil.factor_shifted(prob.S, prob.M, sigma, solver.factorization, info)
     face = coexact.FaceProblem(mesh, prob, bc, sigma, solve)
     rng = np.random.default_rng(0)
     lam = forms = None  # stays None unless an attempt delivers every co-exact pair below tau
@@ -247,11 +244,12 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol
         if nev >= face.dim - 1:
             stalled = f"{nev} pairs wanted of a {face.dim}-dimensional face problem"
             break
-        v0 = face.deflate(rng.standard_normal((face.n, pencil.LANCZOS_BLOCK)))
-        ncv = min(face.n - 2 * pencil.LANCZOS_BLOCK, max(int(pencil.NCV_FACTOR * nev) + 1, 20))
+        v0 = face.deflate(rng.standard_normal((face.n, iteration.block)))
+        ncv = min(face.n - 2 * iteration.block, max(int(iteration.ncv_factor * nev) + 1, 20))
         try:
             theta, Y = lanczos.largest_eigenpairs(face.op, None, nev, ncv, v0, nconv=n_co,
-                                                  **pencil.lanczos_limits(tol, maxiter))
+                                                  tol=iteration.tol,
+                                                  max_restarts=iteration.max_restarts)
         except lanczos.LanczosNoConvergence as exc:
             stalled = f"no convergence ({exc})"
             break
@@ -272,8 +270,7 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol
         # theta = 1 / |sigma| for every harmonic form, twice the first co-exact one's at least
         sub = {}
         lam_h, H = _pairs_below(
-            prob.S, prob.M, harmonic, 0.5 * float(lam[0]), margin=margin, tol=tol,
-            maxiter=maxiter, factorization=factorization, driver=driver, info=sub,
+            prob.S, prob.M, harmonic, 0.5 * float(lam[0]), solver=solver, info=sub,
             project=prob.project, dim=dim_other, factored=(sigma, solve))
         info["harmonic"] = {"k": len(lam_h), "count_check": sub.get("count_check")}
         lam, forms = np.concatenate([lam_h, lam]), np.concatenate([H, forms], axis=1)
@@ -282,7 +279,7 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, margin, tol
     return lam, forms
 
 
-def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, driver, info,
+def _pairs_below(K, M, expected, tau, *, solver: ShiftInvert, info,
                  project=None, dim=None, dense=None, factored=None):
     """All ``expected`` eigenpairs of ``K x = lam M x`` below ``tau`` (the number known from an
     inertia count), restricted to the range of ``project`` when given (``dim`` its dimension).
@@ -291,7 +288,7 @@ def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, dr
     dim = n if dim is None else dim
     if expected == 0:
         return np.zeros(0), np.zeros((n, 0))
-    m_extra = max(8, expected // 10) if margin is None else int(margin)
+    m_extra = pencil.default_margin(expected, solver)
     if expected + m_extra >= dim - 1:
         if dense is not None:
             ev, X = dense()
@@ -303,14 +300,14 @@ def _pairs_below(K, M, expected, tau, *, margin, tol, maxiter, factorization, dr
         return ev[:expected], X[:, :expected]
     if factored is None:
         sigma = pencil.default_shift(K, M)
-        solve = pencil.factor_shifted(K, M, sigma, factorization, info)
+        solve = pencil.factor_shifted(K, M, sigma, solver.factorization, info)
     else:  # a factorization of K - sigma M made for something else
         sigma, solve = factored
     for _attempt in range(3):
         sub = dict(info)
-        ev, X = pencil.shift_invert(K, M, expected, sigma, solve, margin=m_extra, tol=tol,
-                             maxiter=maxiter, info=sub, count=None, project=project,
-                             driver=driver, nconv=expected)
+        ev, X = pencil.shift_invert(K, M, expected, sigma, solve, margin=m_extra,
+                                    iteration=solver.iteration, info=sub, count=None,
+                                    project=project, nconv=expected)
         info.update(sub)
         lo, hi = _below(ev, tau)
         found = hi

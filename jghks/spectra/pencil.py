@@ -27,19 +27,11 @@ import threadpoolctl
 from ..linalg import factor, lanczos
 from .certify import certify
 from .inertia import cluster_start, count_below, real_gap
+from .solvers import (
+    Arpack, Auto, Dense, Lanczos, PlainEigsh, ShiftInvert, Solver, as_solver, iteration_tol,
+)
 from .spectrum import SolverError, check_k
 
-# Up to this many degrees of freedom a dense generalized eigensolve is faster (measured on this
-# 2-core VM, k = 10 and 40: dense/sparse time 0.9 for Delta1 at n = 533 and 1.2 for Delta0 at
-# n = 484, 2.6-8x slower from n = 900; 0.1 used 1500, where dense took 2.4 s against 0.4 s).
-DENSE_MAX = 400
-# Vectors per block in the Lanczos driver: 8 was fastest on 10k-30k unknowns (4 and 12 slower).
-LANCZOS_BLOCK = 8
-LANCZOS_MAX_RESTARTS = 30
-# Ritz residual of the shift-inverted operator, relative to theta, for the wanted pairs.
-LANCZOS_TOL = 1e-12
-# Krylov basis size over wanted pairs: larger means fewer restarts but more Gram-Schmidt work.
-NCV_FACTOR = 2.0
 # Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
 # anything more negative means an indefinite pencil and is an error.
 ZERO_RTOL = 1e-8
@@ -104,39 +96,32 @@ def eigenpairs(
     mass: sp.spmatrix,
     k: int,
     *,
-    solver: str = "auto",
-    margin: int | None = None,
-    check_count: bool = True,
-    tol: float = 0.0,
-    maxiter: int | None = None,
+    solver: str | Solver = "auto",
     blas_threads: int | None = 1,
-    factorization: str = "auto",
-    driver: str = "lanczos",
     info: dict | None = None,
+    margin: int | None = None,
+    check_count: bool | None = None,
+    tol: float | None = None,
+    maxiter: int | None = None,
+    factorization: str | None = None,
+    driver: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The k smallest eigenpairs of ``stiffness @ x = lam * mass @ x`` (both symmetric, the mass
     positive definite, the stiffness positive semi-definite).
 
     Args:
         k: number of eigenpairs, 1 <= k <= n.
-        solver: ``"shift-invert"`` (ARPACK with a sparse factorization, margin and count
-            check), ``"dense"`` (LAPACK, for small problems), ``"scipy"`` (plain
-            ``scipy.sparse.linalg.eigsh`` in shift-invert mode with scipy's own SuperLU and no
-            checks: the benchmark baseline) or ``"auto"`` (dense when n <= DENSE_MAX (400) or
-            k + margin >= n - 1, else shift-invert).
-        margin: extra eigenpairs computed and dropped (default max(8, k // 10)); they converge
-            only loosely and place the inertia check between clusters.
-        check_count: verify with an inertia count that no eigenvalue was skipped.
-        tol: relative tolerance of the iteration (0: machine precision), for the Lanczos
-            driver and ARPACK alike.
-        maxiter: restart limit of the iteration (Lanczos restarts, ARPACK iterations).
+        solver: a solver object (:mod:`jghks.spectra.solvers`): :class:`Auto` (the default:
+            :class:`Dense` up to DENSE_MAX = 400 unknowns or when k + margin >= n - 1, else
+            :class:`ShiftInvert`), :class:`ShiftInvert` (a sparse factorization, block Lanczos
+            or ARPACK, margin and count check), :class:`Dense` (LAPACK) or :class:`PlainEigsh`
+            (plain ``scipy.sparse.linalg.eigsh``, the benchmark baseline). The 0.1 strings
+            ``"auto"``, ``"shift-invert"``, ``"dense"``, ``"scipy"`` with the keywords
+            ``margin``, ``check_count``, ``tol``, ``maxiter``, ``factorization`` and ``driver``
+            still work (:func:`jghks.spectra.solvers.as_solver`).
         blas_threads: BLAS threads during the solve (None: leave as is). The default 1 is
             deliberate: on a shared 2-core machine 2 threads made some processes' solves 2-40x
             slower for their whole life, while 1 thread costs at most about 1.5x.
-        factorization: ``"auto"`` (CHOLMOD when cholespy is installed, else SuperLU),
-            ``"cholmod"`` or ``"superlu"``; see :mod:`jghks.linalg.factor`.
-        driver: the iteration on the factorization: ``"lanczos"`` (block thick-restart,
-            :mod:`jghks.linalg.lanczos`; default) or ``"arpack"``.
         info: a dict that receives what was done (solver, shift, count check, and the
             relative residual of every pair: :mod:`jghks.spectra.certify`).
 
@@ -145,33 +130,32 @@ def eigenpairs(
         mass-orthonormal with a deterministic sign.
     """
     info = {} if info is None else info
-    check_tolerances(tol, maxiter)
+    solver = as_solver(solver, driver=driver, factorization=factorization, margin=margin,
+                       check_count=check_count, tol=tol, maxiter=maxiter)
     if blas_threads is None:
-        evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
-                                   maxiter, factorization, driver, info)
+        evals, evecs = _eigenpairs(stiffness, mass, k, solver, info)
     else:
         with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
-            evals, evecs = _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol,
-                                       maxiter, factorization, driver, info)
+            evals, evecs = _eigenpairs(stiffness, mass, k, solver, info)
     # the Lanczos result is a view into its whole basis: keep only the k vectors
     evecs = np.ascontiguousarray(evecs)
-    if info.get("solver") != "scipy":  # the plain baseline stays plain
-        certify(info, stiffness.tocsr(), mass.tocsr(), evals, evecs, tol)
+    if not isinstance(solver, PlainEigsh):  # the plain baseline stays plain
+        certify(info, stiffness.tocsr(), mass.tocsr(), evals, evecs, iteration_tol(solver))
     return evals, evecs
 
 
-def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, factorization,
-                driver, info):
+def _eigenpairs(stiffness, mass, k, solver: Solver, info):
     n = stiffness.shape[0]
     if mass.shape != stiffness.shape or stiffness.shape != (n, n):
         raise ValueError(f"stiffness {stiffness.shape} and mass {mass.shape} must be square, equal")
     check_k(k, n)
     K, M = stiffness.tocsr().astype(np.float64), mass.tocsr().astype(np.float64)
-    margin = max(8, k // 10) if margin is None else int(margin)
-    if solver == "auto":
-        solver = "dense" if (n <= DENSE_MAX or k + margin >= n - 1) else "shift-invert"
-    info["solver"] = solver
-    if solver == "dense":
+    if isinstance(solver, Auto):
+        m = default_margin(k, solver.sparse)
+        solver = Dense() if (n <= solver.dense_max or k + m >= n - 1) else solver.sparse
+    info["solver"] = {Dense: "dense", PlainEigsh: "scipy", ShiftInvert: "shift-invert"}[
+        type(solver)]
+    if isinstance(solver, Dense):
         if n > 20000:
             raise ValueError(
                 f"a dense solve of n={n} degrees of freedom needs {8 * n * n / 2**30:.1f} GiB "
@@ -180,26 +164,26 @@ def _eigenpairs(stiffness, mass, k, solver, margin, check_count, tol, maxiter, f
         evals, evecs = dense(K, M, k)
         info["count_check"] = "not needed (dense)"
         return clean(evals, evecs, M, info, K)
-    if solver not in ("shift-invert", "scipy"):
-        raise ValueError(
-            f"solver must be 'auto', 'shift-invert', 'dense' or 'scipy', got {solver!r}"
-        )
-
     sigma = default_shift(K, M)
-    if solver == "scipy":
+    if isinstance(solver, PlainEigsh):
         # The baseline: plain eigsh in shift-invert mode, scipy's own factorization, no checks.
         info.update(sigma=sigma, count_check="skipped (plain scipy)")
         try:
-            evals, evecs = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM", tol=tol,
-                                      maxiter=maxiter)
+            evals, evecs = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM", tol=solver.tol,
+                                      maxiter=solver.maxiter)
         except (spla.ArpackNoConvergence, RuntimeError) as exc:
             raise SolverError(f"scipy eigsh failed: {exc}") from exc
         return clean(evals, evecs, M, info, K)
-    solve = factor_shifted(K, M, sigma, factorization, info)
+    solve = factor_shifted(K, M, sigma, solver.factorization, info)
     return shift_invert(
-        K, M, k, sigma, solve, margin=margin, tol=tol, maxiter=maxiter, info=info,
-        count=(lambda tau: count_below(K, M, tau)) if check_count else None, driver=driver,
+        K, M, k, sigma, solve, margin=default_margin(k, solver), iteration=solver.iteration,
+        info=info, count=(lambda tau: count_below(K, M, tau)) if solver.check_count else None,
     )
+
+
+def default_margin(k: int, solver: ShiftInvert) -> int:
+    """The margin of ``solver`` for k pairs (its own, or max(8, k // 10))."""
+    return max(8, k // 10) if solver.margin is None else int(solver.margin)
 
 
 def default_shift(K: sp.spmatrix, M: sp.spmatrix) -> float:
@@ -223,8 +207,8 @@ def factor_shifted(K, M, sigma, backend, info):
 
 
 def shift_invert(
-    K, M, k, sigma, solve, *, margin, tol=0.0, maxiter=None, info=None, count=None,
-    project=None, v0=None, driver="lanczos", nconv=None,
+    K, M, k, sigma, solve, *, margin, iteration: Lanczos | Arpack = Lanczos(), info=None,
+    count=None, project=None, v0=None, nconv=None,
 ):
     """Lanczos (or ARPACK) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the
     safeguards: ``margin`` extra pairs, and an inertia ``count(tau)`` that must match.
@@ -232,9 +216,9 @@ def shift_invert(
     ``project`` (optional) is applied after every solve: a mass-orthogonal projector onto an
     invariant subspace (the co-exact forms, say), so that Lanczos never leaves it.
 
-    ``driver``: ``"lanczos"`` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`, the
-    default) or ``"arpack"`` (scipy's eigsh with the same factorization). ``nconv``: how many
-    of the ``k + margin`` pairs must converge fully (default all; the rest only loosely).
+    ``iteration``: :class:`Lanczos` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`,
+    the default) or :class:`Arpack` (scipy's eigsh with the same factorization). ``nconv``: how
+    many of the ``k + margin`` pairs must converge fully (default all; the rest loosely).
     """
     info = {} if info is None else info
     n = K.shape[0]
@@ -244,8 +228,13 @@ def shift_invert(
             f"shift-invert needs k + margin < n - 1 (k={k}, margin={margin}, n={n}); use "
             "solver='dense' or a smaller k."
         )
+    lanczos_driver = isinstance(iteration, Lanczos)
+    driver = "lanczos" if lanczos_driver else "arpack"
+    ncv_factor0 = iteration.ncv_factor if lanczos_driver else 2.0
+    arpack = iteration if not lanczos_driver else Arpack(
+        0.0 if iteration.tol == Lanczos.tol else iteration.tol)  # what takes over on a stall
     if v0 is None:
-        v0 = np.random.default_rng(0).standard_normal((n, LANCZOS_BLOCK if driver == "lanczos"
+        v0 = np.random.default_rng(0).standard_normal((n, iteration.block if lanczos_driver
                                                        else 1))
         if project is not None:
             v0 = project(v0)
@@ -253,7 +242,7 @@ def shift_invert(
     ncv_factor, widened, attempts = 1, [], 0
     while True:
         attempts += 1
-        ncv = min(n - 1, max(int(NCV_FACTOR * nev) + 1, 20) * ncv_factor)
+        ncv = min(n - 1, max(int(ncv_factor0 * nev) + 1, 20) * ncv_factor)
         used = driver
         apply = solve if project is None else (lambda b: project(solve(b)))
         if driver == "lanczos" and nev + 3 * v0.shape[1] > n:
@@ -263,19 +252,17 @@ def shift_invert(
                 # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
                 # (symmetric meshes) can stall it, and then ARPACK takes over
                 theta, evecs = lanczos_pairs(apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0,
-                                             nconv, diagonal_mass=project is None, tol=tol,
-                                             maxiter=maxiter)
+                                             nconv, diagonal_mass=project is None,
+                                             iteration=iteration)
                 evals = sigma + 1.0 / theta
             except lanczos.LanczosNoConvergence:
                 used = "arpack (block Lanczos stalled)"
-        elif driver != "arpack":
-            raise ValueError(f"driver must be 'lanczos' or 'arpack', got {driver!r}")
         if used.startswith("arpack"):
             op = spla.LinearOperator((n, n), matvec=apply, dtype=np.float64)
             try:
                 evals, evecs = spla.eigsh(
-                    K, k=nev, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0[:, 0], tol=tol,
-                    ncv=ncv, maxiter=maxiter,
+                    K, k=nev, M=M, sigma=sigma, which="LM", OPinv=op, v0=v0[:, 0],
+                    tol=arpack.tol, ncv=ncv, maxiter=arpack.maxiter,
                 )
             except spla.ArpackNoConvergence as exc:
                 raise SolverError(
@@ -347,27 +334,12 @@ def diagonal(M: sp.spmatrix) -> np.ndarray | None:
     return None
 
 
-def lanczos_limits(tol: float = 0.0, maxiter: int | None = None) -> dict:
-    """The Lanczos driver's tolerance and restart limit for the user's ``tol`` / ``maxiter``
-    (ARPACK's meaning: 0 is machine precision, i.e. :data:`LANCZOS_TOL`; maxiter restarts)."""
-    return {"tol": float(tol) if tol > 0 else LANCZOS_TOL,
-            "max_restarts": LANCZOS_MAX_RESTARTS if maxiter is None else int(maxiter)}
-
-
-def check_tolerances(tol, maxiter) -> None:
-    """``tol`` >= 0 and finite, ``maxiter`` None or a positive integer (the same on every path)."""
-    if not (isinstance(tol, (int, float, np.floating)) and np.isfinite(tol) and tol >= 0):
-        raise ValueError(f"tol must be a finite number >= 0 (0: machine precision), got {tol!r}")
-    if maxiter is not None and not (isinstance(maxiter, (int, np.integer)) and maxiter >= 1):
-        raise ValueError(f"maxiter must be None or a positive integer, got {maxiter!r}")
-
-
-def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True, tol=0.0, maxiter=None):
+def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True, iteration=Lanczos()):
     """Block Lanczos on ``apply(M X)``. With a diagonal mass D the problem is solved in standard
     form, y = D^1/2 x and op(y) = D^1/2 (K - sigma M)^-1 D^1/2 y: the same Krylov space, but the
     basis is its own mass image, so half the memory and half the restart work."""
     d = diagonal(M) if diagonal_mass else None
-    limits = lanczos_limits(tol, maxiter)
+    limits = {"tol": iteration.tol, "max_restarts": iteration.max_restarts}
     if d is None:
         return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, nconv=nconv, **limits)
     s = np.sqrt(d)[:, None]

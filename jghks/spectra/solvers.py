@@ -1,0 +1,204 @@
+"""The eigensolvers as small frozen objects, passed as one ``solver=`` argument (the style of
+lineax's solvers): what to run and its knobs, validated once when the object is made.
+
+    jghks.spectrum1(mesh, 100, solver=jghks.ShiftInvert(iteration=jghks.Lanczos(tol=1e-10)))
+    jghks.eigenpairs(K, M, 20, solver=jghks.Dense())
+
+The strings of 0.1 (``solver="shift-invert"``, ``driver="arpack"``, ``factorization=``,
+``margin=``, ``check_count=``, ``tol=``, ``maxiter=``) still work: :func:`as_solver` turns them
+into these objects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from ..linalg.factor import BACKENDS
+
+#: Up to this many degrees of freedom a dense generalized eigensolve is faster (measured on this
+#: 2-core VM, k = 10 and 40: dense/sparse time 0.9 for Delta1 at n = 533 and 1.2 for Delta0 at
+#: n = 484, 2.6-8x slower from n = 900; 0.1 used 1500, where dense took 2.4 s against 0.4 s).
+DENSE_MAX = 400
+
+
+def _check_tol(tol, what: str) -> None:
+    if not (isinstance(tol, (int, float)) and not isinstance(tol, bool) and math.isfinite(tol)
+            and tol >= 0):
+        raise ValueError(f"tol must be a finite number >= 0 (0: machine precision), got {tol!r}"
+                         f" ({what})")
+
+
+def _check_count(n, what: str, name: str, allow_none: bool = True) -> None:
+    if n is None and allow_none:
+        return
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        raise ValueError(f"{name} must be " + ("None or " if allow_none else "")
+                         + f"a positive integer, got {n!r} ({what})")
+
+
+@dataclasses.dataclass(frozen=True)
+class Lanczos:
+    """Block thick-restart Lanczos on the shift-inverted operator (:mod:`jghks.linalg.lanczos`).
+
+    Attributes:
+        block: vectors per block (8 was fastest on 10k-30k unknowns; 4 and 12 slower).
+        tol: Ritz residual relative to the Ritz value for the wanted pairs.
+        max_restarts: restarts before ARPACK takes over.
+        ncv_factor: basis size over wanted pairs (larger: fewer restarts, more Gram-Schmidt).
+    """
+
+    block: int = 8
+    tol: float = 1e-12
+    max_restarts: int = 30
+    ncv_factor: float = 2.0
+
+    def __post_init__(self):
+        _check_count(self.block, "Lanczos", "block", allow_none=False)
+        _check_tol(self.tol, "Lanczos")
+        if not (isinstance(self.max_restarts, int) and self.max_restarts >= 0):
+            raise ValueError(f"max_restarts must be an integer >= 0, got {self.max_restarts!r}")
+        if not self.ncv_factor >= 1.0:
+            raise ValueError(f"ncv_factor must be >= 1, got {self.ncv_factor!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Arpack:
+    """scipy's ARPACK (``eigsh``) on the same factorization. ``tol`` 0 is machine precision;
+    ``maxiter`` None is ARPACK's default."""
+
+    tol: float = 0.0
+    maxiter: int | None = None
+
+    def __post_init__(self):
+        _check_tol(self.tol, "Arpack")
+        _check_count(self.maxiter, "Arpack", "maxiter")
+
+
+@dataclasses.dataclass(frozen=True)
+class ShiftInvert:
+    """Shift-invert on one sparse factorization of ``K - sigma M``, with the safeguards.
+
+    Attributes:
+        iteration: :class:`Lanczos` (default) or :class:`Arpack`.
+        factorization: ``"auto"`` (CHOLMOD when cholespy is installed, else SuperLU),
+            ``"cholmod"`` or ``"superlu"``.
+        margin: extra pairs computed and dropped (None: max(8, k // 10)).
+        check_count: certify completeness by an inertia count in a real gap.
+    """
+
+    iteration: Lanczos | Arpack = Lanczos()
+    factorization: str = "auto"
+    margin: int | None = None
+    check_count: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.iteration, (Lanczos, Arpack)):
+            raise ValueError(f"iteration must be Lanczos(...) or Arpack(...), got "
+                             f"{self.iteration!r}")
+        if self.factorization not in BACKENDS:
+            raise ValueError(f"factorization must be one of {BACKENDS}, got "
+                             f"{self.factorization!r}")
+        if self.margin is not None and not (isinstance(self.margin, int) and self.margin >= 0):
+            raise ValueError(f"margin must be None or an integer >= 0, got {self.margin!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Dense:
+    """LAPACK on the dense matrices (small problems; refused above 20000 unknowns)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlainEigsh:
+    """Plain ``scipy.sparse.linalg.eigsh`` in shift-invert mode with scipy's own SuperLU and
+    no safeguards: the benchmark baseline (its pairs are still certified by their residuals
+    only where a caller asks)."""
+
+    tol: float = 0.0
+    maxiter: int | None = None
+
+    def __post_init__(self):
+        _check_tol(self.tol, "PlainEigsh")
+        _check_count(self.maxiter, "PlainEigsh", "maxiter")
+
+
+@dataclasses.dataclass(frozen=True)
+class Auto:
+    """:class:`Dense` up to ``dense_max`` unknowns (or when k + margin reaches n - 1), else
+    ``sparse``."""
+
+    dense_max: int = DENSE_MAX
+    sparse: ShiftInvert = ShiftInvert()
+
+    def __post_init__(self):
+        _check_count(self.dense_max, "Auto", "dense_max", allow_none=False)
+        if not isinstance(self.sparse, ShiftInvert):
+            raise ValueError(f"sparse must be ShiftInvert(...), got {self.sparse!r}")
+
+
+Solver = Auto | ShiftInvert | Dense | PlainEigsh
+_NAMES = ("auto", "shift-invert", "dense", "scipy")
+
+
+def as_solver(solver="auto", *, driver=None, factorization=None, margin=None, check_count=None,
+              tol=None, maxiter=None) -> Solver:
+    """The solver object for ``solver`` (an object, returned as it is, or one of the 0.1
+    strings with their keyword options)."""
+    legacy = {"driver": driver, "factorization": factorization, "margin": margin,
+              "check_count": check_count, "tol": tol, "maxiter": maxiter}
+    if isinstance(solver, (Auto, ShiftInvert, Dense, PlainEigsh)):
+        given = sorted(k for k, v in legacy.items() if v is not None)
+        if given:
+            raise TypeError(f"pass {', '.join(given)} inside the solver object ({solver!r}), "
+                            "not beside it")
+        return solver
+    if solver not in _NAMES:
+        raise ValueError(f"solver must be a solver object (Auto, ShiftInvert, Dense, "
+                         f"PlainEigsh) or one of {_NAMES}, got {solver!r}")
+    tol = 0.0 if tol is None else tol
+    _check_tol(tol, f"solver={solver!r}")
+    _check_count(maxiter, f"solver={solver!r}", "maxiter")
+    if solver == "dense":
+        return Dense()
+    if solver == "scipy":
+        return PlainEigsh(float(tol), maxiter)
+    driver = "lanczos" if driver is None else driver
+    if driver == "lanczos":
+        iteration = Lanczos(tol=float(tol) if tol > 0 else Lanczos.tol,
+                            max_restarts=Lanczos.max_restarts if maxiter is None else maxiter)
+    elif driver == "arpack":
+        iteration = Arpack(float(tol), maxiter)
+    else:
+        raise ValueError(f"driver must be 'lanczos' or 'arpack', got {driver!r}")
+    sparse = ShiftInvert(iteration, "auto" if factorization is None else factorization,
+                         None if margin is None else int(margin),
+                         True if check_count is None else bool(check_count))
+    return sparse if solver == "shift-invert" else Auto(sparse=sparse)
+
+
+def sparse_part(solver: Solver, what: str) -> ShiftInvert:
+    """The shift-invert solver inside ``solver`` (the exact sequence runs only that)."""
+    if isinstance(solver, Auto):
+        return solver.sparse
+    if isinstance(solver, ShiftInvert):
+        return solver
+    raise ValueError(f"{what} runs shift-invert; got solver={solver!r}")
+
+
+def iteration_tol(solver: Solver) -> float:
+    """The user's tolerance in a solver (what residual certification allows 10x of)."""
+    sparse = solver.sparse if isinstance(solver, Auto) else solver
+    if isinstance(sparse, ShiftInvert):
+        it = sparse.iteration
+        return 0.0 if isinstance(it, Lanczos) and it.tol == Lanczos.tol else float(it.tol)
+    return float(getattr(sparse, "tol", 0.0))
+
+
+_LEGACY = ("driver", "factorization", "margin", "check_count", "tol", "maxiter")
+
+
+def pop_solver(options: dict) -> Solver:
+    """Take ``solver`` and the 0.1 solver keywords out of ``options`` (a ``**kwargs`` dict; what
+    is left are thread settings) and return the solver object: validated once, at entry."""
+    legacy = {key: options.pop(key) for key in _LEGACY if key in options}
+    return as_solver(options.pop("solver", "auto"), **legacy)

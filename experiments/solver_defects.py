@@ -2,7 +2,9 @@
 
 1. dense against sparse time for small pencils (where DENSE_MAX = 400 comes from);
 2. inertia-count factorizations of the split search on 12 identical spheres (0.1: 46);
-3. 1000 disjoint triangles, k = 5 (0.1: 14 minutes for the Delta0 part).
+3. 1000 disjoint triangles, k = 5 (0.1: 14 minutes for the Delta0 part);
+4. Delta1 on icosphere5, k = 100, against plain eigsh, alternating, two runs each (certified
+   pairs: the share of the matrix-free residual check).
 
     python experiments/solver_defects.py --out experiments/out
 
@@ -98,6 +100,25 @@ def many_components():
     return "\n".join(rows)
 
 
+def delta1_speed():
+    from jghks.spectra import delta1
+
+    mesh = shapes.icosphere(5)
+    rows = ["| run | eigsh s | spectrum1 s | speed-up | residual check s |",
+            "|---:|---:|---:|---:|---:|"]
+    for run in (1, 2):
+        base = median_time(lambda: jghks.eigenpairs(*jghks.laplacian1(mesh), 100,
+                                                    solver=jghks.PlainEigsh()), 1)
+        t = time.perf_counter()
+        spec = jghks.spectrum1(mesh, 100)
+        ours = time.perf_counter() - t
+        t = time.perf_counter()
+        delta1.certify_delta1(mesh, "absolute", spec.info["hodge0"], spec.evals, spec.evecs, {})
+        check = time.perf_counter() - t
+        rows.append(f"| {run} | {base:.2f} | {ours:.2f} | {base / ours:.1f}x | {check:.3f} |")
+    return "\n".join(rows)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path("experiments/out"))
@@ -105,7 +126,8 @@ def main():
     warnings.simplefilter("ignore")
     parts = [("Dense against sparse (median of 3)", crossover()),
              ("Split search on identical spheres (Delta1)", split_search()),
-             ("Many components", many_components())]
+             ("Many components", many_components()),
+             ("Delta1 against plain eigsh (icosphere5, k = 100)", delta1_speed())]
     text = "\n\n".join(f"### {title}\n\n{table}" for title, table in parts)
     print(text)
     out = args.out / "solver_defects"

@@ -16,30 +16,33 @@ import numpy as np
 from ..mesh import Mesh
 from ..operators import laplacians
 from .certify import certify
-from .pencil import clean
+from .pencil import clean, dense
 from .solvers import DENSE_MAX
 from .spectrum import Spectrum, check_k
 
 
-def split(mesh: Mesh) -> list[tuple[Mesh, np.ndarray, np.ndarray]]:
-    """(component mesh, its vertex ids, its edge ids in ``mesh``) for every component.
+def split(mesh: Mesh) -> list[tuple[np.ndarray, np.ndarray, Callable[[], Mesh]]]:
+    """(its vertex ids, its edge ids, a builder of its own mesh) for every component.
 
     Vertex ids are increasing, so local edge (a, b) with a < b is global edge
-    (ids[a], ids[b]) with the same orientation, and the faces keep their order and sign.
+    (ids[a], ids[b]) with the same orientation, and a component mesh's edges come in the order
+    of its edge ids; the faces keep their order and sign. The mesh is built (and validated)
+    only for the components that are solved on their own, not for those solved on their block.
     """
     comp = mesh.vertex_components
     face_comp = comp[mesh.faces[:, 0]]
-    n = mesh.n_verts
-    global_keys = mesh.edges[:, 0] * n + mesh.edges[:, 1]
+    edge_comp = comp[mesh.edges[:, 0]]
     parts = []
     for c in range(mesh.n_components):
         ids = np.flatnonzero(comp == c)
-        local = np.full(n, -1, dtype=np.int64)
-        local[ids] = np.arange(len(ids))
-        sub = Mesh.from_arrays(mesh.verts[ids], local[mesh.faces[face_comp == c]],
-                               name=f"{mesh.name}[component {c}]")
-        edge_ids = np.searchsorted(global_keys, ids[sub.edges[:, 0]] * n + ids[sub.edges[:, 1]])
-        parts.append((sub, ids, edge_ids))
+
+        def build(c=c, ids=ids) -> Mesh:
+            local = np.full(mesh.n_verts, -1, dtype=np.int64)
+            local[ids] = np.arange(len(ids))
+            return Mesh.from_arrays(mesh.verts[ids], local[mesh.faces[face_comp == c]],
+                                    name=f"{mesh.name}[component {c}]")
+
+        parts.append((ids, np.flatnonzero(edge_comp == c), build))
     return parts
 
 
@@ -72,7 +75,7 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
     keep = laplacians.free_dofs(mesh, degree, bc)
     check_k(k, len(keep))
     pieces, KM = [], None
-    for sub, verts, edges in split(mesh):
+    for verts, edges, build in split(mesh):
         rows = verts if degree == 0 else edges
         free = np.flatnonzero(np.isin(rows, keep, assume_unique=True))
         if len(free) == 0:
@@ -84,17 +87,12 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
             idx = np.searchsorted(keep, rows[free])
             Kc, Mc = KM[0][idx][:, idx], KM[1][idx][:, idx]
             sub_info = {"driver": "dense"}
-            ev, Y = clean(*_dense_pairs(Kc, Mc, kc), Mc, sub_info, Kc)
+            ev, Y = clean(*dense(Kc, Mc, kc), Mc, sub_info, Kc)
             certify(sub_info, Kc, Mc, ev, Y)
             X = np.zeros((len(rows), kc))
             X[free] = Y
             pieces.append((Spectrum(ev, X, degree, sub_info), rows))
         else:
-            pieces.append((solve(sub, kc), rows))
+            pieces.append((solve(build(), kc), rows))
     return merge(pieces, int(k), mesh.n_verts if degree == 0 else mesh.n_edges, degree, info)
 
-
-def _dense_pairs(K, M, k):
-    import scipy.linalg
-
-    return scipy.linalg.eigh(K.toarray(), M.toarray(), subset_by_index=[0, k - 1])

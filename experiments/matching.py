@@ -211,12 +211,11 @@ def fit(train_pairs, stats, parts, seed, n_hard=0):
 
     data = [((stack(a, parts) - stats[0]) / stats[1], (stack(b, parts) - stats[0]) / stats[1],
              ia, ib) for a, b, ia, ib in train_pairs]
-    # about 4000 anchors in all, 63 negatives each: the (anchors, candidates, channels) block
-    # stays near 160 MB in float64 for the 80-channel combined descriptor
+    # about 4000 anchors in all, 63 negatives each, as candidate ids into the stacked target
+    # descriptors (the loss gathers them in blocks, so no (anchors, candidates, channels) array)
     per_pair = max(16, 4000 // max(1, len(data)))
-    anchors, cand = M.training_set(data, n_anchors=per_pair, n_negatives=63, seed=seed,
-                                   n_hard=n_hard)
-    sol = M.fit_time_weights(anchors, cand, reg=1e-3, rtol=1e-6, atol=1e-8, max_steps=1000)
+    train = M.training_set(data, n_anchors=per_pair, n_negatives=63, seed=seed, n_hard=n_hard)
+    sol = M.fit_time_weights(train, reg=1e-3, rtol=1e-6, atol=1e-8, max_steps=1000)
     return np.asarray(M.fitted_weights(sol)), M.converged(sol), int(sol.stats["num_steps"])
 
 

@@ -22,12 +22,29 @@ def synthetic(seed=0, N=3000, m=16, sig_=(0.5, 1.0, 2.0), tau=3.0):
     X = rng.normal(0, 1, (N, len(s)))
     C = np.concatenate([X[:, None] + s * rng.normal(size=(N, 1, len(s))),
                         X[:, None] + tau * rng.normal(size=(N, m - 1, len(s)))], axis=1)
-    return jnp.asarray(X), jnp.asarray(C), 1 / (2 * s**2) - 1 / (2 * tau**2)
+    return as_training_set(X, C), 1 / (2 * s**2) - 1 / (2 * tau**2)
+
+
+def as_training_set(X, C):
+    """Anchors (N, c) and dense candidates (N, m, c) as a TrainingSet: each candidate its own
+    target row, ids arange(N * m)."""
+    N, m, c = C.shape
+    return M.TrainingSet(jnp.asarray(X), jnp.arange(N * m, dtype=jnp.int32).reshape(N, m),
+                         jnp.asarray(C).reshape(N * m, c))
+
+
+def direct_loss(theta, data, reg=1e-3):
+    """The pre-gather formula: the (N, m, c) candidate block and its differences, written out."""
+    w = M.weights_from_params(theta)
+    diff = data.anchors[:, None, :] - data.targets[data.candidates]  # (N, m, c)
+    logits = -jnp.einsum("nmc,c->nm", diff * diff, w)
+    ce = jax.nn.logsumexp(logits, axis=1) - logits[:, 0]
+    return jnp.mean(ce) + reg * jnp.sum(w * w)
 
 
 def test_fit_recovers_known_weights():
-    X, C, w_true = synthetic()
-    sol = M.fit_time_weights(X, C, reg=0.0)
+    data, w_true = synthetic()
+    sol = M.fit_time_weights(data, reg=0.0)
     assert M.converged(sol)
     w = np.asarray(M.fitted_weights(sol))
     print("fitted", w, "true", w_true)
@@ -35,23 +52,61 @@ def test_fit_recovers_known_weights():
 
 
 def test_loss_decreases_and_jit_equals_eager():
-    X, C, _ = synthetic(N=500)
-    theta0 = M.params_from_weights(M.uniform_weights(3, X.dtype))
-    sol = M.fit_time_weights(X, C)
-    assert M.matching_loss(sol.value, X, C) < M.matching_loss(theta0, X, C)
-    eager = M.fit_time_weights.__wrapped__(X, C)  # the same function without the outer jit
+    data, _ = synthetic(N=500)
+    theta0 = M.params_from_weights(M.uniform_weights(3, data.anchors.dtype))
+    sol = M.fit_time_weights(data)
+    assert M.matching_loss(sol.value, data) < M.matching_loss(theta0, data)
+    eager = M.fit_time_weights.__wrapped__(data)  # the same function without the outer jit
     np.testing.assert_allclose(np.asarray(eager.value), np.asarray(sol.value), rtol=1e-6)
+    chunked = M.fit_time_weights(data, chunk=64)  # 8 blocks, the last one padded
+    np.testing.assert_allclose(np.asarray(chunked.value), np.asarray(sol.value), rtol=1e-6)
 
 
 def test_gradient_matches_finite_differences():
-    X, C, _ = synthetic(N=200, m=8)
+    data, _ = synthetic(N=200, m=8)
     theta = jnp.array([0.3, -0.2, 1.1])
-    g = jax.grad(M.matching_loss)(theta, X, C, 1e-2)
+    g = jax.grad(M.matching_loss)(theta, data, 1e-2)
     h = 1e-6
     for i in range(3):
         e = jnp.zeros(3).at[i].set(h)
-        fd = (M.matching_loss(theta + e, X, C, 1e-2) - M.matching_loss(theta - e, X, C, 1e-2)) / (2 * h)
+        fd = (M.matching_loss(theta + e, data, 1e-2) - M.matching_loss(theta - e, data, 1e-2)) / (2 * h)
         assert abs(float(g[i]) - float(fd)) < 1e-6 * max(1.0, abs(float(fd)))
+
+
+def test_gathered_loss_equals_the_direct_formula():
+    """The expansion |a|^2 + |y|^2 - 2 a.y with gathered rows, whole or in padded blocks, gives
+    the direct (a - y)^2 loss and gradient, on shared target rows with exact true matches."""
+    with jax.enable_x64(True):
+        rng = np.random.default_rng(5)
+        DX, DY = rng.normal(2.0, 1.5, size=(90, 12)), rng.normal(2.0, 1.5, size=(70, 12))
+        DY[:60] = DX[:60]  # exact true matches: d_w = 0, where the expansion cancels
+        pairs = [(DX, DY, np.arange(60), np.arange(60)), (DY, DX, np.arange(50), np.arange(50))]
+        data = M.training_set(pairs, n_anchors=40, n_negatives=15, n_hard=5, seed=1)
+        assert data.targets.dtype == jnp.float64
+        theta = jnp.asarray(rng.normal(size=12))
+        ref, gref = direct_loss(theta, data, 1e-2), jax.grad(direct_loss)(theta, data, 1e-2)
+        for chunk in (None, 7, 80):
+            val, g = jax.value_and_grad(M.matching_loss)(theta, data, 1e-2, chunk)
+            assert abs(float(val - ref)) < 1e-12 * abs(float(ref)), chunk
+            np.testing.assert_allclose(g, gref, rtol=1e-10, atol=1e-12)
+
+
+def test_loss_gradient_never_holds_the_candidate_block():
+    """Regression: the loss used to take (N, m, c) candidate descriptors and form their
+    differences; now its compiled gradient needs well under a quarter of that block."""
+    with jax.enable_x64(True):
+        N, m, c, R = 2048, 64, 256, 20000
+        f64 = jnp.float64
+        data = M.TrainingSet(jax.ShapeDtypeStruct((N, c), f64),
+                             jax.ShapeDtypeStruct((N, m), jnp.int32),
+                             jax.ShapeDtypeStruct((R, c), f64))
+        theta = jax.ShapeDtypeStruct((c,), f64)
+        block = N * m * c * 8
+        for f in (M.matching_loss, jax.grad(M.matching_loss)):
+            mem = jax.jit(f).lower(theta, data).compile().memory_analysis()
+            print(f, mem.temp_size_in_bytes / 1e6, "MB; block", block / 1e6, "MB")
+            assert mem.temp_size_in_bytes < block / 4
+            assert mem.argument_size_in_bytes < block / 4
 
 
 def test_params_and_weights_invert():
@@ -63,12 +118,30 @@ def test_training_set_deterministic_and_never_picks_true_as_negative():
     rng = np.random.default_rng(0)
     DX, DY = rng.normal(size=(50, 4)), rng.normal(size=(60, 4))
     ix, iy = np.arange(40), rng.permutation(60)[:40]
-    A1, C1 = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=3)
-    A2, C2 = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=3)
-    A3, _ = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=4)
-    np.testing.assert_array_equal(A1, A2) and np.testing.assert_array_equal(C1, C2)
+    A1, C1, T1 = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=3)
+    A2, C2, T2 = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=3)
+    A3, _, _ = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=20, seed=4)
+    np.testing.assert_array_equal(A1, A2)
+    np.testing.assert_array_equal(C1, C2)
+    np.testing.assert_array_equal(T1, DY)
     assert not np.array_equal(np.asarray(A1), np.asarray(A3))
-    assert A1.shape == (30, 4) and C1.shape == (30, 21, 4)
+    assert A1.shape == (30, 4) and C1.shape == (30, 21) and T1.shape == (60, 4)
+    # every anchor's first candidate is its true match, no negative is
+    src = {tuple(DX[i]): j for i, j in zip(ix, iy)}
+    true = np.array([src[tuple(a)] for a in np.asarray(A1)])
+    np.testing.assert_array_equal(C1[:, 0], true)
+    assert not np.any(np.asarray(C1[:, 1:]) == true[:, None])
+    # two pairs: one stacked table, each target's rows once, the second pair's ids offset
+    DZ = rng.normal(size=(25, 4))
+    two = M.training_set([(DX, DY, ix, iy), (DY, DZ, np.arange(20), np.arange(20))],
+                         n_anchors=30, n_negatives=20, seed=3)
+    np.testing.assert_array_equal(two.targets, np.concatenate([DY, DZ]))
+    assert two.candidates.shape == (50, 21) and two.candidates.dtype == jnp.int32
+    np.testing.assert_array_equal(two.candidates[:30], C1)  # the same draws for the first pair
+    j = np.array([int(np.flatnonzero((DY[:20] == x).all(1))[0]) for x in np.asarray(two.anchors[30:])])
+    C2 = np.asarray(two.candidates[30:])
+    np.testing.assert_array_equal(C2[:, 0], 60 + j)  # DZ's rows follow DY's 60
+    assert np.all((C2 >= 60) & (C2 < 85)) and not np.any(C2[:, 1:] == C2[:, :1])
     cand = M.sample_candidates(jax.random.PRNGKey(0), 60, jnp.asarray(iy), 50)
     assert np.all(np.asarray(cand[:, 0]) == iy)
     assert not np.any(np.asarray(cand[:, 1:]) == iy[:, None])
@@ -149,12 +222,12 @@ def test_hard_negatives_are_the_nearest_wrong_vertices():
     rng = np.random.default_rng(2)
     DX, DY = rng.normal(size=(30, 3)), rng.normal(size=(40, 3))
     ix, iy = np.arange(30), np.arange(30)
-    A, C = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=10, n_hard=4, seed=0)
-    d = ((np.asarray(A)[:, None] - DY[None]) ** 2).sum(-1)
+    A, C, _ = M.training_set([(DX, DY, ix, iy)], n_anchors=30, n_negatives=10, n_hard=4, seed=0)
+    A, C = np.asarray(A), np.asarray(C)
+    d = ((A[:, None] - DY[None]) ** 2).sum(-1)
     for a in range(30):
-        true = int(np.flatnonzero((DY == np.asarray(C)[a, 0]).all(1))[0])
-        d[a, true] = np.inf
-        hard = {int(np.flatnonzero((DY == c).all(1))[0]) for c in np.asarray(C)[a, -4:]}
-        assert hard == set(np.argsort(d[a])[:4].tolist())
+        assert (DX[C[a, 0]] == A[a]).all()  # ix == iy == arange: the true match has the anchor's id
+        d[a, C[a, 0]] = np.inf
+        assert set(C[a, -4:].tolist()) == set(np.argsort(d[a])[:4].tolist())
     with pytest.raises(ValueError, match="n_hard"):
         M.training_set([(DX, DY, ix, iy)], n_negatives=3, n_hard=4)

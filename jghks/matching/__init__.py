@@ -12,6 +12,8 @@ from .evaluate import (
     true_match_ranks as true_match_ranks,
 )
 from .fit import (
+    CHUNK_ELEMENTS as CHUNK_ELEMENTS,
+    TrainingSet as TrainingSet,
     converged as converged,
     fit_time_weights as fit_time_weights,
     fitted_weights as fitted_weights,

@@ -12,6 +12,7 @@ Importing jghks changes no global JAX configuration and loads no plotting, Dask 
 
 from ._version import __version__ as __version__
 from .app.batch import run_batch as run_batch
+from .app.multi import pad_inputs as pad_inputs, signatures_batch as signatures_batch
 from .app.pipeline import compute_signatures as compute_signatures
 from .app.store import list_signatures as list_signatures, load_signatures as load_signatures
 from .geodesics import (
@@ -22,6 +23,9 @@ from .geodesics import (
     submesh as submesh,
 )
 from .kernels import (
+    Buckets as Buckets,
+    Signatures as Signatures,
+    all_signatures as all_signatures,
     FaceGeometry as FaceGeometry,
     Invariants as Invariants,
     face_frames as face_frames,
@@ -36,6 +40,8 @@ from .kernels import (
     integrated_trace as integrated_trace,
     invariants as invariants,
     normalize_by_trace as normalize_by_trace,
+    pad_geometry as pad_geometry,
+    pad_spectrum as pad_spectrum,
     time_scales as time_scales,
     to_ambient as to_ambient,
     whitney_barycenter as whitney_barycenter,

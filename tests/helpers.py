@@ -115,3 +115,11 @@ def ref_edge_face_count(faces) -> dict[tuple[int, int], int]:
             e = tuple(sorted((int(f[j]), int(f[(j + 1) % 3]))))
             count[e] = count.get(e, 0) + 1
     return count
+
+
+def x64(enabled: bool = True):
+    """JAX in float64 (float32 with ``enabled=False``) inside a ``with`` block only: the tests
+    run in JAX's default float32 unless they ask (:func:`jghks._jax.x64`)."""
+    from jghks._jax import x64 as context
+
+    return context(enabled)

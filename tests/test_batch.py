@@ -359,3 +359,30 @@ def test_an_unreachable_scheduler_is_one_line(folder, tmp_path, capsys):
                            f"tcp://127.0.0.1:{port}", *ARGS], capsys)
     assert rc == 2 and "cannot reach a Dask scheduler" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_workers_share_compiled_programs_through_the_store(tmp_path, capsys):
+    """0.2 workers were fresh processes that compiled every kernel for every mesh; now the
+    programs of a size bucket are compiled once and kept in STORE/jax-cache, so a re-run (a
+    fresh worker) compiles nothing new."""
+    d = tmp_path / "meshes"
+    d.mkdir()
+    for m in (shapes.icosphere(2), shapes.torus(12, 6)):  # different sizes, one bucket
+        write_obj(m, d / f"{m.name}.obj")
+    store = tmp_path / "store"
+
+    def cached():
+        return sorted(p.name for p in (store / workers.COMPILE_CACHE).rglob("*") if p.is_file())
+
+    rc, _ = run_cli(["batch", str(d), "-o", str(store), "--workers", "1", *ARGS], capsys)
+    assert rc == 0 and cached()
+    first = cached()
+    (store / st.INDEX).unlink()
+    for p in (store / "entries").rglob("*.npz"):
+        p.unlink()
+    rc, err = run_cli(["batch", str(d), "-o", str(store), "--workers", "1", *ARGS], capsys)
+    assert rc == 0 and "2 done" in err
+    assert cached() == first
+    rc, _ = run_cli(["batch", str(d), "-o", str(tmp_path / "s2"), "--workers", "1",
+                     "--no-compile-cache", *ARGS], capsys)
+    assert rc == 0 and not (tmp_path / "s2" / workers.COMPILE_CACHE).exists()

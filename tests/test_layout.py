@@ -32,7 +32,7 @@ ALLOWED = {
     "app": {"base", "linalg", "mesh", "operators", "geodesics", "spectra", "kernels",
             "matching"},
 }
-BASE = {"_version", "_deprecation"}
+BASE = {"_version", "_deprecation", "_jax"}
 
 
 def stage_of(module: str) -> str:

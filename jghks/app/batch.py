@@ -26,7 +26,8 @@ from .._version import __version__
 from ..operators.laplacians import DEFAULT_HODGE0
 from . import store as st
 from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
-from .workers import Job, connect, dask_results, local_results, require_distributed
+from .workers import (COMPILE_CACHE, Job, connect, dask_results, local_results,
+                      require_distributed)
 
 #: File types searched for in folders (what :func:`jghks.load_mesh` reads).
 MESH_SUFFIXES = (".obj", ".off", ".ply", ".stl")
@@ -128,7 +129,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
               bc1: str = "absolute", hodge0: str = DEFAULT_HODGE0,
               hodge1_stiffness: str = "whitney",
               workers: int = 2, scheduler=None, threads: int = 1, retry_failed: bool = False,
-              progress: bool = True) -> BatchReport:
+              progress: bool = True, compile_cache: bool = True) -> BatchReport:
     """Compute spectra and signatures of every mesh in ``inputs`` (files or folders) into the
     store folder ``store`` (created if needed), with the options of
     :func:`jghks.compute_signatures`.
@@ -140,6 +141,11 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
     reported again without recomputing unless ``retry_failed``. Returns a :class:`BatchReport`;
     an interrupt (Ctrl-C) saves the index and raises :class:`BatchInterrupted` (a
     ``KeyboardInterrupt`` carrying the report); a re-run resumes.
+
+    ``compile_cache``: the workers keep JAX's compiled programs in ``STORE/jax-cache``
+    (:func:`jghks.app.workers.use_compile_cache`), so that meshes of one size bucket compile
+    once for the whole store, across workers and re-runs. Not with ``workers=0``, which
+    leaves this process's JAX configuration alone.
     """
     t_start = time.perf_counter()
     options = {"k": int(k),
@@ -160,6 +166,9 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
         index = st.read_index(store)
         records = index["entries"]
         opt_key = st.options_key(options)
+        in_process = scheduler is None and workers == 0
+        cache = (str((store / COMPILE_CACHE).resolve()) if compile_cache and not in_process
+                 else None)
         jobs = []
         for name, path in meshes:
             try:
@@ -178,7 +187,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
                 report.failed[name] = old["error"] + " (recorded earlier; --retry-failed)"
             else:
                 jobs.append(Job(name, str(path.resolve()), str(store.resolve()), options, fsha,
-                                threads))
+                                threads, cache))
         if scheduler is not None and jobs:
             client = connect(scheduler)  # before the progress bar: a wrong address says so
             try:
@@ -272,6 +281,8 @@ def add_parser(sub, add_operator_options, parse_times) -> None:
     p.add_argument("--retry-failed", action="store_true",
                    help="recompute meshes whose failure was recorded by an earlier run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-compile-cache", action="store_true",
+                   help=f"do not keep the workers' compiled JAX programs in STORE/{COMPILE_CACHE}")
     p.set_defaults(run=_cmd_batch)
 
 
@@ -283,7 +294,7 @@ def _cmd_batch(args) -> int:
             args.inputs, args.output, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1,
             hodge0=args.hodge0, hodge1_stiffness=args.hodge1_stiffness, workers=args.workers,
             scheduler=args.scheduler, threads=args.threads, retry_failed=args.retry_failed,
-            progress=not args.no_progress)
+            progress=not args.no_progress, compile_cache=not args.no_compile_cache)
     except ImportError as exc:
         raise ValueError(str(exc)) from None
     except BatchInterrupted as exc:

@@ -14,15 +14,14 @@ import scipy
 
 from .._deprecation import renamed_keywords
 from .._version import __version__
-from ..kernels import signatures as sig
-from ..kernels.frames import face_geometry
-from ..kernels.sharding import ghks_invariants_sharded
-from ..kernels.signatures import GHKS_INVARIANTS
+from ..kernels.padded import Buckets
+from ..kernels.signatures import DEFAULT_CHUNK, GHKS_INVARIANTS
 from ..mesh import Mesh
 from ..operators.laplacians import DEFAULT_HODGE0
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
+from .multi import pad_inputs, signatures_padded
 
 
 def _x64():
@@ -84,9 +83,10 @@ def compute_signatures(
     bc1: str = "absolute",
     hodge0: str = DEFAULT_HODGE0,
     hodge1_stiffness: str = "whitney",
-    chunk: int | None = 16384,
+    chunk: int | None = DEFAULT_CHUNK,
     progress: Callable[[str], None] | None = None,
     memory_limit: float | None = None,
+    buckets: Buckets = Buckets(),
 ) -> dict[str, np.ndarray]:
     """Spectra of Delta0 and Delta1, HKS and GHKS (raw, normalized, per vertex) as numpy arrays.
 
@@ -104,6 +104,10 @@ def compute_signatures(
     eigenvalue over all components, so the zero modes do not shift it. The signatures of small
     components are then sampled at the time scales of the largest; to study one component, cut
     the mesh first (:func:`jghks.largest_component`, ``--largest-component``).
+
+    The kernels run on inputs padded to ``buckets`` (:class:`jghks.Buckets`), so that meshes of
+    similar size share one compiled program (and, in ``jghks batch``, its persistent cache);
+    padding changes no value beyond round-off.
     """
     say = progress or (lambda msg: None)
     ts = _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk)
@@ -122,24 +126,19 @@ def compute_signatures(
     if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
         raise ValueError(_all_zero_message(mesh, k1))
     with _x64():
-        ev1 = jnp.asarray(s1.evals)
-        times = sig.time_scales(ev1, int(ts)) if np.ndim(ts) == 0 else jnp.asarray(ts, float)
-        if np.any(np.asarray(times) <= 0):
+        # padded to the size bucket: meshes of similar size share one compiled program
+        inputs = pad_inputs(mesh, s0, s1, k=k, buckets=buckets, dtype=jnp.float64)
+        res = signatures_padded(inputs, None if np.ndim(ts) == 0 else jnp.asarray(ts),
+                                n_times=int(ts) if np.ndim(ts) == 0 else None, chunk=chunk)
+        if np.any(np.asarray(res.ts) <= 0):
             raise ValueError("time scales must be positive")
-        geometry = face_geometry(mesh)
-        vectors = sig.whitney_vectors(jnp.asarray(s1.evecs), geometry)
-        # faces split over the local devices when there are several (the plain kernel on one)
-        inv = ghks_invariants_sharded(ev1, vectors, times, chunk=chunk)
-        areas = jnp.asarray(mesh.areas)
-        norm = sig.normalize_by_trace(inv, areas)
-        ev0, phi = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
         out = {
             "evals0": s0.evals,
             "evals1": s1.evals,
-            "ts": times,
-            "hks": sig.hks(ev0, phi, times),
-            "hks_scaled": sig.hks_scaled(ev0, phi, times),
-            "ghks_integrated_trace": sig.integrated_trace(inv.trace, areas),
+            "ts": res.ts,
+            "hks": res.hks,
+            "hks_scaled": res.hks_scaled,
+            "ghks_integrated_trace": res.ghks_integrated_trace,
             "verts": mesh.verts,
             "faces": mesh.faces,
             "areas": mesh.areas,
@@ -148,11 +147,9 @@ def compute_signatures(
             "face_map": np.arange(mesh.n_faces) if mesh.face_map is None else mesh.face_map,
         }
         for name in GHKS_INVARIANTS:
-            out[f"ghks_{name}"] = getattr(inv, name)
-            out[f"ghks_{name}_normalized"] = getattr(norm, name)
-            out[f"ghks_{name}_vertex"] = sig.face_to_vertex(
-                getattr(norm, name), geometry.faces, areas, mesh.n_verts
-            )
+            out[f"ghks_{name}"] = getattr(res.ghks, name)
+            out[f"ghks_{name}_normalized"] = getattr(res.ghks_normalized, name)
+            out[f"ghks_{name}_vertex"] = getattr(res.ghks_vertex, name)
         out = {key: np.asarray(val) for key, val in out.items()}
     t2 = time.perf_counter() - t
     meta = {

@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 import os
 
+from ..kernels.padded import Buckets
+from ..kernels.signatures import DEFAULT_CHUNK
 from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
 
 SAFETY = 1.25
@@ -44,14 +46,17 @@ def _solve_bytes(n: int, k: int) -> float:
 
 
 def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int,
-                   chunk: int | None = 16384) -> float:
-    """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak."""
+                   chunk: int | None = DEFAULT_CHUNK, buckets: Buckets = Buckets()) -> float:
+    """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak: the solves,
+    then the kernels on inputs padded to ``buckets`` and their results cut to the real sizes."""
     spectra = _solve_bytes(n_verts, k) + _solve_bytes(n_edges, k) + _factor_bytes(n_verts)
-    per_face_outputs = 8 * n_times * n_faces * 8.0  # 4 invariants, raw and normalized
-    per_vertex_outputs = 6 * n_times * n_verts * 8.0  # hks, hks_scaled, 4 per-vertex averages
-    vectors = k * n_faces * 2 * 8.0
-    block = n_times * min(chunk or n_faces, n_faces) * 4 * 8.0 * 3
-    kernels = per_face_outputs + per_vertex_outputs + vectors + block
+    v, e, f = (buckets.size(n) for n in (n_verts, n_edges, n_faces))
+    inputs = (v + e) * k * 8.0 + f * 40 * 8.0  # padded spectra and face geometry
+    per_face_outputs = 8 * n_times * (f + n_faces) * 8.0  # 4 invariants, raw and normalized
+    per_vertex_outputs = 6 * n_times * (v + n_verts) * 8.0  # hks, hks_scaled, 4 averages
+    vectors = k * f * 2 * 8.0 * 2  # the Whitney vectors and their gather
+    block = (3 * k + 7 * n_times) * min(chunk or f, f) * 8.0
+    kernels = inputs + per_face_outputs + per_vertex_outputs + vectors + block
     return SAFETY * (spectra + kernels + n_edges * k * 8.0)
 
 
@@ -96,7 +101,7 @@ def gib(x: float) -> str:
 
 
 def check_fits(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int, *,
-               chunk: int | None = 16384, limit: float | None = None, name: str = "mesh") -> float:
+               chunk: int | None = DEFAULT_CHUNK, limit: float | None = None, name: str = "mesh") -> float:
     """Refuse (ValueError, with the estimate and the memory available) when the computation
     would not fit; return the estimate otherwise. ``limit`` (bytes) overrides the machine's
     available memory; ``limit=float('inf')`` disables the check."""

@@ -61,6 +61,29 @@ class Job:
     options: dict
     file_sha256: str
     threads: int = 1
+    compile_cache: str | None = None  # JAX's persistent compilation cache folder, or None
+
+
+#: Folder of the store that holds JAX's persistent compilation cache (``jghks batch``).
+COMPILE_CACHE = "jax-cache"
+
+
+def use_compile_cache(folder: str | None) -> None:
+    """Point this worker process's JAX at a persistent compilation cache in ``folder``, keeping
+    every program however quick to compile: a second worker, or a re-run, then loads the
+    programs of the size buckets seen before instead of compiling them again. JAX keys each
+    entry by the program, the jax version and the device, so one folder serves every version
+    and machine that share the store. Called in worker processes only (spawned ones, Dask
+    workers), never in a user's own process (``workers=0``), whose configuration stays its
+    own."""
+    if folder is None:
+        return
+    import jax
+
+    if jax.config.jax_compilation_cache_dir != folder:
+        jax.config.update("jax_compilation_cache_dir", folder)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 def run_job(job: Job) -> dict:
@@ -85,6 +108,7 @@ def run_job(job: Job) -> dict:
             record.update(key=key, mesh_sha256=mesh_sha, n_verts=mesh.n_verts,
                           n_faces=mesh.n_faces)
             path = st.entry_path(job.store, job.name)
+            use_compile_cache(job.compile_cache)
             if st.entry_key(path) == key:  # same content under a new file, or index lost
                 return {**record, "status": "skipped", "seconds": 0.0}
             result = compute_signatures(mesh, **job.options)

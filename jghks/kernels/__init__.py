@@ -1,12 +1,16 @@
 """Stage 4, kernels (pure JAX; jit / vmap / grad friendly): face frames
 (:mod:`~jghks.kernels.frames`), Whitney vectors, GHKS, HKS and their invariants
 (:mod:`~jghks.kernels.signatures`), per-vertex descriptors for matching
-(:mod:`~jghks.kernels.descriptors`) and the multi-device versions
+(:mod:`~jghks.kernels.descriptors`), padding to size buckets and the per-mesh signature
+program (:mod:`~jghks.kernels.padded`) and the multi-device versions
 (:mod:`~jghks.kernels.sharding`). Nothing here imports scipy or the host stages.
 """
 
 from .frames import FaceGeometry as FaceGeometry, face_frames as face_frames
 from .frames import face_geometry as face_geometry
+from .padded import Buckets as Buckets, Signatures as Signatures
+from .padded import pad_geometry as pad_geometry, pad_spectrum as pad_spectrum
+from .padded import all_signatures as all_signatures
 from .signatures import (
     GHKS_INVARIANTS as GHKS_INVARIANTS,
     Invariants as Invariants,

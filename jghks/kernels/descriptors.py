@@ -79,7 +79,7 @@ def standardize(D, stats: ChannelStats):
 
 def mesh_descriptors(mesh, spec0=None, spec1=None, ts=None, *,
                      invariants: tuple[str, ...] = GHKS_INVARIANTS, scaled_hks: bool = False,
-                     log: bool = True, chunk: int | None = 16384) -> dict[str, jax.Array]:
+                     log: bool = True, chunk: int | None = sig.DEFAULT_CHUNK) -> dict[str, jax.Array]:
     """Host-side convenience: ``{"hks": (v, t), "ghks": (v, n_inv * t)}`` for the spectra given
     (either may be None), log-transformed when ``log``. ``ts`` is required."""
     if ts is None:
@@ -92,7 +92,7 @@ def mesh_descriptors(mesh, spec0=None, spec1=None, ts=None, *,
                            scaled=scaled_hks)
         out["hks"] = log_transform(d) if log else d
     if spec1 is not None:
-        geometry = face_geometry(mesh)
+        geometry = face_geometry(mesh, dtype)
         vectors = sig.whitney_vectors(jnp.asarray(spec1.evecs, dtype), geometry)
         d = ghks_descriptor(jnp.asarray(spec1.evals, dtype), vectors, geometry.faces,
                             jnp.asarray(mesh.areas, dtype), ts, n_verts=mesh.n_verts,

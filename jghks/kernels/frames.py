@@ -1,7 +1,7 @@
 """Per-face orthonormal frames and the hat-function gradients in them (METHOD.md section 5).
 
 Host-side geometry (numpy, float64), computed once per mesh from its arrays (any object with
-the attributes of a :class:`jghks.Mesh`) and handed to the JAX kernels.
+the attributes of a :class:`jghks.Mesh`) and handed to the JAX kernels as device arrays.
 
 Frame of face (i, j, k): e1 = (x_j - x_i) / |x_j - x_i|, e2 = the unit component of x_k - x_i
 orthogonal to e1, so that e1 x e2 is the face's (right-hand) normal. In it x_i = (0, 0),
@@ -15,9 +15,10 @@ x_j = (x_j, 0), x_k = (x_k, y_k) with y_k > 0, and
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 if TYPE_CHECKING:  # a Mesh is only read here; the kernels import nothing from the host stages
@@ -26,33 +27,47 @@ if TYPE_CHECKING:  # a Mesh is only read here; the kernels import nothing from t
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class FaceGeometry:
-    """What the Whitney kernels need about a mesh, as plain arrays (a JAX pytree).
+    """What the Whitney kernels need about a mesh, as arrays only (a JAX pytree with no static
+    data, so the geometries of different meshes of one padded size stack and vmap).
 
     Attributes:
         frames: (f, 2, 3) rows e1, e2 of each face's orthonormal frame (ambient coordinates).
         grads: (f, 3, 2) hat-function gradients by corner, in the face frame (L^-1).
-        face_edges: (f, 3) edge joining corners j and j+1.
+        face_edges: (f, 3) int32 edge joining corners j and j+1.
         face_signs: (f, 3) +1 / -1: the edge's orientation agrees / disagrees with j -> j+1.
         areas: (f,) face areas (L^2).
-        faces: (f, 3) vertex indices (for per-vertex averages).
-        n_verts: number of vertices (static).
+        faces: (f, 3) int32 vertex indices (for per-vertex averages).
+        vertex_areas: (v,) sum of the areas of each vertex's faces (the denominator of
+            :func:`jghks.face_to_vertex`; its length is the number of vertices).
+
+    Padding (:func:`jghks.pad_geometry`) appends faces with zero gradients, signs and areas
+    (their Whitney vectors, kernels and weights are exactly zero) and vertices with zero
+    ``vertex_areas``.
     """
 
-    frames: np.ndarray
-    grads: np.ndarray
-    face_edges: np.ndarray
-    face_signs: np.ndarray
-    areas: np.ndarray
-    faces: np.ndarray
-    n_verts: int
+    frames: Any
+    grads: Any
+    face_edges: Any
+    face_signs: Any
+    areas: Any
+    faces: Any
+    vertex_areas: Any
+
+    @property
+    def n_faces(self) -> int:
+        return int(np.shape(self.areas)[-1])
+
+    @property
+    def n_verts(self) -> int:
+        return int(np.shape(self.vertex_areas)[-1])
 
 
-def _flatten(g):
-    return (g.frames, g.grads, g.face_edges, g.face_signs, g.areas, g.faces), g.n_verts
-
-
-def _unflatten(n_verts, leaves):
-    return FaceGeometry(*leaves, n_verts=n_verts)
+_FIELDS = tuple(f.name for f in dataclasses.fields(FaceGeometry))
+jax.tree_util.register_pytree_node(
+    FaceGeometry,
+    lambda g: (tuple(getattr(g, name) for name in _FIELDS), None),
+    lambda _, leaves: FaceGeometry(*leaves),
+)
 
 
 def face_frames(mesh: Mesh) -> np.ndarray:
@@ -66,8 +81,10 @@ def face_frames(mesh: Mesh) -> np.ndarray:
     return np.stack([e1, e2], axis=1)
 
 
-def face_geometry(mesh: Mesh) -> FaceGeometry:
-    """Frames, local gradients and incidence of every face of ``mesh``."""
+def face_geometry(mesh: Mesh, dtype=None) -> FaceGeometry:
+    """Frames, local gradients and incidence of every face of ``mesh``, computed in float64 on
+    the host and handed over once as JAX arrays on the default device: floats in ``dtype``
+    (default: JAX's default float type, float32 unless x64 is on), indices int32."""
     p = mesh.verts[mesh.faces]
     frames = face_frames(mesh)
     xj = np.linalg.norm(p[:, 1] - p[:, 0], axis=1)
@@ -82,15 +99,13 @@ def face_geometry(mesh: Mesh) -> FaceGeometry:
         ],
         axis=1,
     )
+    faces = np.asarray(mesh.faces)
+    areas = np.asarray(mesh.areas, dtype=np.float64)
+    vertex_areas = np.bincount(faces.reshape(-1), np.repeat(areas, 3), minlength=mesh.n_verts)
+    f = (lambda x: jnp.asarray(x, dtype))
+    i = (lambda x: jnp.asarray(x, jnp.int32))
     return FaceGeometry(
-        frames=frames,
-        grads=grads,
-        face_edges=np.asarray(mesh.face_edges),
-        face_signs=np.asarray(mesh.face_signs, dtype=np.float64),
-        areas=np.asarray(mesh.areas),
-        faces=np.asarray(mesh.faces),
-        n_verts=mesh.n_verts,
+        frames=f(frames), grads=f(grads), face_edges=i(mesh.face_edges),
+        face_signs=f(np.asarray(mesh.face_signs, dtype=np.float64)), areas=f(areas),
+        faces=i(faces), vertex_areas=f(vertex_areas),
     )
-
-
-jax.tree_util.register_pytree_node(FaceGeometry, _flatten, _unflatten)

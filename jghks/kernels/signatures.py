@@ -20,6 +20,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxtyping import Array, Float
+
 from .frames import FaceGeometry, face_geometry
 
 
@@ -61,23 +63,26 @@ def time_scales(evals, n: int = 100, rtol: float = 1e-8):
 
 
 # ---------------------------------------------------------------------- Whitney vectors
-def _whitney_at_barycenter(coef, grads):
-    """One 1-form on one face: coef (3,) local edge values a_{j, j+1}, grads (3, 2) -> (2,).
-
-    (I alpha)(barycenter) = 1/3 sum_j a_{j, j+1} (grad phi_{j+1} - grad phi_j).
-    """
-    return coef @ (jnp.roll(grads, -1, axis=0) - grads) / 3.0
+def whitney_coefficients(geometry: FaceGeometry, dtype=None) -> Float[Array, "f 3 2"]:
+    """(f, 3, 2) D[f, j] = s_j (grad phi_{j+1} - grad phi_j) / 3, s_j the sign of edge j of face f:
+    the Whitney interpolant of a 1-form a at the barycenter is sum_j a[edge j] D[f, j]
+    (METHOD.md section 5, (I alpha)(b) = 1/3 sum_j a_{j, j+1} (grad phi_{j+1} - grad phi_j))."""
+    g = geometry.grads if dtype is None else geometry.grads.astype(dtype)
+    s = geometry.face_signs.astype(g.dtype)
+    return (jnp.roll(g, -1, axis=1) - g) * (s[..., None] / 3.0)
 
 
 @jax.jit
-def whitney_vectors(evecs, geometry: FaceGeometry):
+def whitney_vectors(evecs: Float[Array, "e k"], geometry: FaceGeometry) -> Float[Array, "k f 2"]:
     """(k, f, 2) Whitney interpolants of the k 1-forms ``evecs`` (e, k) at the barycenters, in
-    each face's frame (units: the 1-form's units times L^-1)."""
-    dtype = evecs.dtype
-    coef = evecs[geometry.face_edges] * geometry.face_signs.astype(dtype)[..., None]  # (f, 3, k)
-    per_face = jax.vmap(_whitney_at_barycenter, in_axes=(0, 0))  # over faces
-    per_form = jax.vmap(per_face, in_axes=(2, None))  # over eigenforms
-    return per_form(coef, geometry.grads.astype(dtype))
+    each face's frame (units: the 1-form's units times L^-1).
+
+    A gather of each face's three edge values and a 3 x 2 product per face and form: the forms
+    run along the contiguous axis of ``evecs.T``, so each of the three gathers reads whole rows
+    and the products vectorize over faces."""
+    D = whitney_coefficients(geometry, evecs.dtype)  # (f, 3, 2)
+    values = jnp.take(evecs.T, geometry.face_edges, axis=1)  # (k, f, 3)
+    return jnp.einsum("kfj,fja->kfa", values, D)
 
 
 @jax.jit
@@ -87,20 +92,30 @@ def to_ambient(vectors, geometry: FaceGeometry):
 
 
 # ---------------------------------------------------------------------- kernels
+def _products(vectors):
+    """(k, 3, f) the distinct entries x^2, x y, y^2 of v v^T for face-frame vectors (k, f, 2)."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    return jnp.stack([x * x, x * y, y * y], axis=1)
+
+
 @jax.jit
-def ghks(evals, vectors, ts, weights=None):
+def ghks(evals: Float[Array, " k"], vectors: Float[Array, "k f d"], ts: Float[Array, " t"],
+         weights: Float[Array, " k"] | None = None) -> Float[Array, "t f d d"]:
     """(t, f, d, d) generalized heat kernel K1(t)_f = sum_i w_i exp(-lam_i t) v_i(f) v_i(f)^T.
 
     Args:
         evals: (k,) Delta1 eigenvalues.
         vectors: (k, f, d) eigenforms at the barycenters (:func:`whitney_vectors`).
         ts: (t,) time scales.
-        weights: optional (k,) per-eigenpair weights (differentiable).
+        weights: optional (k,) per-eigenpair weights (differentiable; 0 drops a pair).
     """
     k, f, d = vectors.shape
     W = heat_weights(evals, ts, weights).astype(vectors.dtype)
-    outer = (vectors[..., :, None] * vectors[..., None, :]).reshape(k, f * d * d)
-    return (W @ outer).reshape(len(ts), f, d, d)
+    iu, ju = jnp.triu_indices(d)  # the d (d + 1) / 2 distinct entries of a symmetric tensor
+    upper = (vectors[:, :, iu] * vectors[:, :, ju]).reshape(k, -1)
+    S = (W @ upper).reshape(len(ts), f, len(iu))
+    K = jnp.zeros((len(ts), f, d, d), S.dtype).at[:, :, iu, ju].set(S)
+    return K.at[:, :, ju, iu].set(S)
 
 
 def _safe_sqrt(x):
@@ -109,39 +124,64 @@ def _safe_sqrt(x):
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
 
 
-@jax.jit
-def invariants(K) -> Invariants:
-    """Smaller and larger eigenvalue, trace and determinant of symmetric 2x2 tensors (..., 2, 2).
-
-    Closed form: with m = tr/2 and r = hypot((a - c)/2, b), the eigenvalues are m -/+ r. r is
-    computed from the entries directly (not as sqrt(m^2 - det)), so it stays accurate when the
-    two eigenvalues are close, as on round surfaces.
-    """
-    a, c = K[..., 0, 0], K[..., 1, 1]
-    b = 0.5 * (K[..., 0, 1] + K[..., 1, 0])
+def _invariants3(a, b, c) -> Invariants:
+    """Invariants of [[a, b], [b, c]] (closed form: see :func:`invariants`)."""
     half = 0.5 * (a - c)
     r = _safe_sqrt(half * half + b * b)
     m = 0.5 * (a + c)
     return Invariants(smaller=m - r, larger=m + r, trace=a + c, det=a * c - b * b)
 
 
+@jax.jit
+def invariants(K: Float[Array, "... 2 2"]) -> Invariants:
+    """Smaller and larger eigenvalue, trace and determinant of symmetric 2x2 tensors (..., 2, 2).
+
+    Closed form: with m = tr/2 and r = hypot((a - c)/2, b), the eigenvalues are m -/+ r. r is
+    computed from the entries directly (not as sqrt(m^2 - det)), so it stays accurate when the
+    two eigenvalues are close, as on round surfaces.
+    """
+    return _invariants3(K[..., 0, 0], 0.5 * (K[..., 0, 1] + K[..., 1, 0]), K[..., 1, 1])
+
+
+#: Faces per block of :func:`ghks_invariants` when no ``chunk`` is given.
+DEFAULT_CHUNK = 2048
+
+
 @partial(jax.jit, static_argnames=("chunk",))
-def ghks_invariants(evals, vectors, ts, weights=None, chunk: int | None = None) -> Invariants:
-    """The invariants of K1(t) for every face, (t, f) each, without ever holding the whole
-    (t, f, 2, 2) tensor when ``chunk`` is given: faces are processed ``chunk`` at a time with
-    ``lax.map`` (one compiled loop, no Python loop over faces or time scales). Peak memory is
-    then about ``8 * (3 k + 4 t) * chunk`` bytes besides the inputs and outputs (float64)."""
+def ghks_invariants(evals: Float[Array, " k"], vectors: Float[Array, "k f 2"],
+                    ts: Float[Array, " t"], weights: Float[Array, " k"] | None = None,
+                    chunk: int | None = DEFAULT_CHUNK) -> Invariants:
+    """The invariants of K1(t) for every face, (t, f) each, never holding the (t, f, 2, 2)
+    tensor: faces are processed ``chunk`` at a time in one compiled loop, each block one matrix
+    product (t, k) @ (k, 3 chunk) over the three distinct entries of v v^T followed by the
+    closed-form invariants while the block is in cache, written in place into the (4, t, f)
+    result. Besides inputs and outputs, memory is about ``(3 k + 7 t) * chunk`` floats.
+    ``chunk=None`` does all faces in one product."""
     k, f, d = vectors.shape
     if d != 2:
         raise ValueError("ghks_invariants needs face-frame vectors (k, f, 2)")
+    W = heat_weights(evals, ts, weights).astype(vectors.dtype)
+    nt = W.shape[0]
+
+    def block(v):  # (k, c, 2) -> (4, t, c)
+        c = v.shape[1]
+        S = (W @ _products(v).reshape(k, 3 * c)).reshape(nt, 3, c)
+        return jnp.stack(_invariants3(S[:, 0], S[:, 1], S[:, 2]))
+
     if chunk is None or chunk >= f:
-        return invariants(ghks(evals, vectors, ts, weights))
-    n_chunks = -(-f // chunk)
-    padded = jnp.pad(vectors, ((0, 0), (0, n_chunks * chunk - f), (0, 0)))
-    blocks = padded.reshape(k, n_chunks, chunk, 2).transpose(1, 0, 2, 3)
-    out = jax.lax.map(lambda v: jnp.stack(invariants(ghks(evals, v, ts, weights))), blocks)
-    out = out.transpose(1, 2, 0, 3).reshape(4, len(ts), n_chunks * chunk)[:, :, :f]
-    return Invariants(*out)
+        return Invariants(*block(vectors))
+    n = -(-f // chunk)
+    padded = jnp.pad(vectors, ((0, 0), (0, n * chunk - f), (0, 0)))  # zero vectors: zero K1
+
+    def body(i, out):
+        v = jax.lax.dynamic_slice_in_dim(padded, i * chunk, chunk, axis=1)
+        return jax.lax.dynamic_update_slice_in_dim(out, block(v), i * chunk, axis=2)
+
+    # zeros_like of an input (not jnp.zeros): under shard_map the carry then varies over the
+    # same devices as the blocks written into it
+    init = jnp.zeros_like(padded, shape=(4, nt, n * chunk))
+    out = jax.lax.fori_loop(0, n, body, init)
+    return Invariants(*out[:, :, :f])
 
 
 @jax.jit
@@ -176,14 +216,17 @@ def normalize_by_trace(invariants_: Invariants, areas) -> Invariants:
 
 
 @partial(jax.jit, static_argnames=("n_verts",))
-def face_to_vertex(values, faces, areas, n_verts: int):
-    """(..., f) per-face values -> (..., v) area-weighted averages over each vertex's faces."""
+def face_to_vertex(values: Float[Array, "... f"], faces, areas: Float[Array, " f"],
+                   n_verts: int) -> Float[Array, "... v"]:
+    """(..., f) per-face values -> (..., v) area-weighted averages over each vertex's faces
+    (0 at a vertex with no face of positive area, such as a padded one)."""
     w = areas.astype(values.dtype)
     corner_vertex = faces.reshape(-1)
     weighted = jnp.repeat(values * w, 3, axis=-1)  # each face counted at its three corners
     num = jax.ops.segment_sum(jnp.moveaxis(weighted, -1, 0), corner_vertex, n_verts)
     den = jax.ops.segment_sum(jnp.repeat(w, 3), corner_vertex, n_verts)
-    return jnp.moveaxis(num, 0, -1) / den
+    safe = jnp.where(den > 0, den, 1.0)
+    return jnp.where(den > 0, jnp.moveaxis(num, 0, -1) / safe, 0.0)
 
 
 # ---------------------------------------------------------------------- from a mesh
@@ -196,7 +239,7 @@ def whitney_barycenter(mesh, spec1, ambient: bool = False, dtype=None):
     """
     if spec1.degree != 1:
         raise ValueError("whitney_barycenter needs a Delta1 spectrum (spectrum1)")
-    geometry = face_geometry(mesh)
     evecs = jnp.asarray(spec1.evecs, dtype=dtype)
+    geometry = face_geometry(mesh, evecs.dtype)
     vectors = whitney_vectors(evecs, geometry)
     return to_ambient(vectors, geometry) if ambient else vectors

@@ -1,6 +1,7 @@
 """The spectrum type: the hand-off between the host (numpy/scipy, float64) and the JAX kernels.
 
-A :class:`Spectrum` is a JAX pytree whose leaves are ``evals`` and ``evecs``.
+A :class:`Spectrum` is a JAX pytree of arrays only (``evals``, ``evecs``, ``mask``); the solve
+record (``info``) is host data beside it.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ import dataclasses
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -34,13 +36,27 @@ class Spectrum:
             that the boundary condition removes. Sign: the entry of largest magnitude of each
             column is positive (eigenvectors of repeated eigenvalues are any orthonormal basis).
         degree: 0 (functions on vertices) or 1 (1-forms on edges).
-        info: how it was computed (boundary condition, Hodge stars actually used, solver, checks).
+        mask: None (every pair is real), or (k,) 1 for a real pair and 0 for padding
+            (:func:`jghks.pad_spectrum`): padded pairs contribute exactly zero to every kernel.
+        info: the solve record: how it was computed (boundary condition, Hodge stars actually
+            used, solver, checks, the residual of every pair). Host data, not part of the
+            pytree.
+
+    As a JAX pytree a Spectrum is its arrays only: leaves ``evals``, ``evecs`` and ``mask``,
+    and the degree as static data (the same for every mesh). So spectra of different meshes
+    with the same shapes stack (``jax.tree_util.tree_map(jnp.stack, a, b)``), vmap, and share
+    one compiled program. A spectrum rebuilt by a JAX transformation has an empty ``info``:
+    the solve record stays with the host object the solver returned.
+
+    The solvers return float64 NumPy leaves (the host stage computes in float64; JAX's default
+    float32 would silently round them): convert with ``jnp.asarray`` or :meth:`astype`.
     """
 
     evals: Any
     evecs: Any
     degree: int = 0
     info: dict = dataclasses.field(default_factory=dict)
+    mask: Any = None
 
     @property
     def k(self) -> int:
@@ -48,28 +64,23 @@ class Spectrum:
 
     def n_zero(self, rtol: float = 1e-6) -> int:
         """Number of eigenvalues below ``rtol`` times the largest one: the computed kernel
-        dimension (beta0 for Delta0, beta1 for Delta1)."""
+        dimension (beta0 for Delta0, beta1 for Delta1). Padded pairs are not counted."""
         ev = np.asarray(self.evals)
-        return int(np.sum(ev <= rtol * ev.max()))
+        real = np.ones(len(ev), bool) if self.mask is None else np.asarray(self.mask) > 0
+        return int(np.sum((ev <= rtol * ev[real].max()) & real))
 
-
-class _StaticInfo:
-    """Hashable wrapper so that ``info`` can ride along as static pytree metadata."""
-
-    def __init__(self, info: dict):
-        self.info = info
-
-    def __eq__(self, other):
-        return isinstance(other, _StaticInfo) and repr(self.info) == repr(other.info)
-
-    def __hash__(self):
-        return hash(repr(self.info))
+    def astype(self, dtype=None) -> Spectrum:
+        """The same spectrum with JAX array leaves of ``dtype`` (default: JAX's default float
+        type, float32 unless x64 is on), on the default device; the record is kept."""
+        mask = None if self.mask is None else jnp.asarray(self.mask, dtype)
+        return Spectrum(jnp.asarray(self.evals, dtype), jnp.asarray(self.evecs, dtype),
+                        self.degree, self.info, mask)
 
 
 jax.tree_util.register_pytree_node(
     Spectrum,
-    lambda s: ((s.evals, s.evecs), (s.degree, _StaticInfo(s.info))),
-    lambda aux, leaves: Spectrum(leaves[0], leaves[1], aux[0], aux[1].info),
+    lambda s: ((s.evals, s.evecs, s.mask), (s.degree,)),
+    lambda aux, leaves: Spectrum(leaves[0], leaves[1], aux[0], {}, leaves[2]),
 )
 
 

@@ -1,0 +1,171 @@
+"""One compiled program for many meshes: padding to size buckets, and the per-mesh signature
+program that runs on padded inputs.
+
+JAX compiles a program for every distinct set of input shapes. Meshes of a data set all differ
+in size, so without padding every mesh pays a compile (1-4 s here, more than the eigensolve of
+a small mesh). Padding each size up to the next value of a geometric sequence
+(:class:`Buckets`) leaves a handful of distinct shapes for a whole data set, at a bounded cost
+in wasted work (at most ``ratio - 1`` of each array).
+
+Padding is exact: padded eigenpairs have weight 0 (:attr:`jghks.Spectrum.mask`), padded faces
+zero gradients, signs and area, padded vertices and edges zero rows. Every padded entry then
+contributes exactly zero to every sum, and :func:`unpad` cuts the results back; the real
+entries equal the unpadded computation to round-off (the same arithmetic on the same numbers,
+in blocks of another size).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from . import signatures as sig
+from .frames import FaceGeometry
+from .sharding import ghks_invariants_sharded, hks_sharded
+
+
+@dataclasses.dataclass(frozen=True)
+class Buckets:
+    """Sizes padded up to the sequence ``minimum * ratio**i``, each rounded up to a multiple of
+    ``multiple`` (so that the sizes are the same on every machine and run, and divide evenly
+    over devices and blocks).
+
+    Attributes:
+        ratio: growth between buckets (> 1): the padded size is below ``ratio`` times the real
+            one (for sizes above ``minimum``), so at most ``ratio - 1`` of the work is padding.
+        minimum: the smallest bucket.
+        multiple: every bucket is a multiple of this.
+    """
+
+    ratio: float = 1.5
+    minimum: int = 512
+    multiple: int = 128
+
+    def __post_init__(self):
+        if not (isinstance(self.ratio, (int, float)) and self.ratio > 1.0 and
+                math.isfinite(self.ratio)):
+            raise ValueError(f"Buckets.ratio must be a finite number > 1, got {self.ratio!r}")
+        for name in ("minimum", "multiple"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"Buckets.{name} must be an integer >= 1, got {value!r}")
+
+    def size(self, n: int) -> int:
+        """The bucket of a size n >= 0: the smallest sequence value >= n."""
+        size = -(-self.minimum // self.multiple) * self.multiple
+        while size < n:
+            size = -(-math.ceil(size * self.ratio) // self.multiple) * self.multiple
+        return size
+
+
+def pad_spectrum(spec, rows: int, k: int | None = None, dtype=None):
+    """A :class:`jghks.Spectrum` with ``rows`` rows and ``k`` pairs (default: its own k), JAX
+    leaves of ``dtype`` (default: JAX's default float type).
+
+    Padded rows are zero; padded pairs have zero eigenvectors, the largest real eigenvalue (so
+    the time-scale rule and the exponentials are unchanged) and mask 0."""
+    evals, evecs = np.asarray(spec.evals), np.asarray(spec.evecs)
+    n, k_real = evecs.shape
+    k = k_real if k is None else int(k)
+    if rows < n or k < k_real:
+        raise ValueError(f"cannot pad a spectrum of {n} rows and {k_real} pairs to {rows} rows "
+                         f"and {k} pairs (padding only adds)")
+    mask = np.zeros(k)
+    mask[:k_real] = 1.0 if spec.mask is None else np.asarray(spec.mask)
+    ev = np.full(k, evals.max() if k_real else 0.0)
+    ev[:k_real] = evals
+    X = np.zeros((rows, k))
+    X[:n, :k_real] = evecs
+    return type(spec)(jnp.asarray(ev, dtype), jnp.asarray(X, dtype), spec.degree, spec.info,
+                      jnp.asarray(mask, dtype))
+
+
+def pad_geometry(geometry: FaceGeometry, n_faces: int, n_verts: int) -> FaceGeometry:
+    """``geometry`` with ``n_faces`` faces and ``n_verts`` vertices: the padded faces have zero
+    frames, gradients, signs and area (they point at vertex and edge 0, with weight 0)."""
+    f, v = geometry.n_faces, geometry.n_verts
+    if n_faces < f or n_verts < v:
+        raise ValueError(f"cannot pad a geometry of {f} faces and {v} vertices to {n_faces} "
+                         f"and {n_verts}")
+
+    def pad(x, n):
+        return jnp.pad(x, [(0, n - x.shape[0])] + [(0, 0)] * (x.ndim - 1))
+
+    return FaceGeometry(
+        frames=pad(geometry.frames, n_faces), grads=pad(geometry.grads, n_faces),
+        face_edges=pad(geometry.face_edges, n_faces), face_signs=pad(geometry.face_signs, n_faces),
+        areas=pad(geometry.areas, n_faces), faces=pad(geometry.faces, n_faces),
+        vertex_areas=pad(geometry.vertex_areas, n_verts),
+    )
+
+
+class Signatures(NamedTuple):
+    """Every signature of one mesh (a pytree of arrays). Shapes: t time scales, v vertices,
+    f faces (padded sizes for a padded program, real ones after :func:`unpad`)."""
+
+    ts: Float[Array, " t"]
+    hks: Float[Array, "t v"]
+    hks_scaled: Float[Array, "t v"]
+    ghks: sig.Invariants  # (t, f) each
+    ghks_normalized: sig.Invariants  # (t, f) each, divided by int tr K1(t)
+    ghks_vertex: sig.Invariants  # (t, v) each: normalized, averaged to vertices
+    ghks_integrated_trace: Float[Array, " t"]
+
+
+@partial(jax.jit, static_argnames=("n_times", "chunk"))
+def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] | None = None,
+               *, n_times: int | None = None, chunk: int | None = sig.DEFAULT_CHUNK
+               ) -> Signatures:
+    """HKS and GHKS of one mesh from its (padded or not) spectra and face geometry.
+
+    Args:
+        spec0: Delta0 spectrum, evecs (v, k0); spec1: Delta1 spectrum, evecs (e, k1); masks
+            (padding) respected.
+        geometry: :func:`jghks.face_geometry` (or :func:`pad_geometry` of it).
+        ts: (t,) time scales; or None and ``n_times``: that many by the Sun et al. rule on the
+            Delta1 spectrum (:func:`jghks.time_scales`, zero modes skipped).
+        chunk: faces per block of the GHKS (:func:`jghks.ghks_invariants`).
+
+    Pure and shape-polymorphic only through padding: vmap it over stacked padded inputs
+    (``jax.vmap(all_signatures, in_axes=(0, 0, 0, None))``) to run a batch as one program.
+    """
+    if (ts is None) == (n_times is None):
+        raise ValueError("give either ts (an array) or n_times (a count)")
+    if ts is None:
+        ts = sig.time_scales(spec1.evals, n_times)
+    dtype = spec1.evecs.dtype
+    ts = jnp.asarray(ts, dtype)
+    w0, w1 = _weights(spec0), _weights(spec1)
+    vectors = sig.whitney_vectors(spec1.evecs, geometry)
+    inv = ghks_invariants_sharded(spec1.evals, vectors, ts, w1, chunk=chunk)
+    areas = geometry.areas.astype(dtype)
+    total = sig.integrated_trace(inv.trace, areas)
+    safe = jnp.where(total > 0, total, 1.0)[:, None]  # 0 only when every pair is padding
+    norm = sig.Invariants(*(x / safe for x in inv))
+    per_vertex = sig.face_to_vertex(jnp.stack(norm), geometry.faces, areas, geometry.n_verts)
+    h = hks_sharded(spec0.evals, spec0.evecs, ts, w0)
+    return Signatures(ts=ts, hks=h, hks_scaled=h / sig.heat_trace(spec0.evals, ts, w0)[:, None],
+                      ghks=inv, ghks_normalized=norm, ghks_vertex=sig.Invariants(*per_vertex),
+                      ghks_integrated_trace=total)
+
+
+def _weights(spec):
+    return None if spec.mask is None else spec.mask.astype(spec.evecs.dtype)
+
+
+def unpad(out: Signatures, n_verts: int, n_faces: int) -> Signatures:
+    """The real vertices and faces of a padded :class:`Signatures`."""
+    def cut(inv, n):
+        return sig.Invariants(*(x[..., :n] for x in inv))
+
+    return Signatures(ts=out.ts, hks=out.hks[..., :n_verts], hks_scaled=out.hks_scaled[..., :n_verts],
+                      ghks=cut(out.ghks, n_faces), ghks_normalized=cut(out.ghks_normalized, n_faces),
+                      ghks_vertex=cut(out.ghks_vertex, n_verts),
+                      ghks_integrated_trace=out.ghks_integrated_trace)

@@ -1,0 +1,174 @@
+"""The JAX pipeline as a pipeline: pytrees of arrays that stack, size buckets with exact
+padding, one compiled program per bucket (issue 15's defects, each a regression test)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import x64
+
+import jghks
+from jghks.kernels import padded
+from jghks.mesh import shapes
+
+
+def _stack(*trees):
+    return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *trees)
+
+
+@pytest.fixture(scope="module")
+def pose_pair():
+    """Two meshes of identical connectivity and different geometry (a pose pair), and a third
+    of another size in the same bucket."""
+    a, b = shapes.square(12, jitter=0.2, seed=1), shapes.square(12, jitter=0.2, seed=2)
+    c = shapes.square(13, jitter=0.2, seed=3)
+    return [(m, *jghks.app.pipeline.spectra(m, 16)) for m in (a, b, c)]
+
+
+def test_spectra_of_a_pose_pair_share_one_trace(pose_pair):
+    """0.2 kept the solve record as static pytree data: two meshes of identical shape traced
+    twice, and their spectra could not be stacked."""
+    (_, s0a, s1a), (_, s0b, s1b) = pose_pair[:2]
+    assert s1a.info["residuals"] != s1b.info["residuals"]  # the records differ
+    traces = []
+
+    @jax.jit
+    def total(spec):
+        traces.append(1)
+        return jnp.sum(spec.evals) + jnp.sum(spec.evecs)
+
+    total(s1a.astype())
+    total(s1b.astype())
+    assert len(traces) == 1
+    assert jax.tree_util.tree_structure(s1a) == jax.tree_util.tree_structure(s1b)
+    stacked = _stack(s1a.astype(), s1b.astype())
+    assert stacked.evecs.shape == (2,) + s1a.evecs.shape and stacked.degree == 1
+    assert s1a.info["residual_max"] < 1e-8  # the host object keeps its record
+
+
+def test_leaves_are_arrays_and_geometry_has_no_static_data(pose_pair):
+    (ma, *_), (mb, *_) = pose_pair[:2]
+    ga, gb = jghks.face_geometry(ma), jghks.face_geometry(mb)
+    leaves, treedef = jax.tree_util.tree_flatten(ga)
+    assert all(isinstance(x, jax.Array) for x in leaves)  # uploaded once, not per call
+    assert treedef == jax.tree_util.tree_structure(gb)
+    assert ga.n_verts == ma.n_verts and ga.n_faces == ma.n_faces
+    assert ga.face_edges.dtype == jnp.int32
+
+
+def test_spectra_of_two_meshes_padded_to_one_bucket_stack_and_vmap(pose_pair):
+    """Acceptance: tree_map(jnp.stack) over spectra of two different meshes padded to one
+    bucket, and a vmapped program over them equals the per-mesh results."""
+    (ma, s0a, s1a), _, (mc, s0c, s1c) = pose_pair
+    buckets = jghks.Buckets()
+    assert buckets.size(ma.n_edges) == buckets.size(mc.n_edges) and ma.n_edges != mc.n_edges
+    with x64():
+        pa = jghks.pad_inputs(ma, s0a, s1a, k=16, dtype=jnp.float64)
+        pc = jghks.pad_inputs(mc, s0c, s1c, k=16, dtype=jnp.float64)
+        stacked = _stack((pa.spec0, pa.spec1, pa.geometry), (pc.spec0, pc.spec1, pc.geometry))
+        ts = jnp.geomspace(1e-3, 1.0, 7)
+        batch = jax.vmap(jghks.all_signatures, in_axes=(0, 0, 0, None))(*stacked, ts)
+        for i, (m, s0, s1) in enumerate([(ma, s0a, s1a), (mc, s0c, s1c)]):
+            one = jghks.kernels.padded.unpad(jax.tree_util.tree_map(lambda x: x[i], batch),
+                                             m.n_verts, m.n_faces)
+            ref = jghks.compute_signatures(m, k=16, ts=np.asarray(ts))
+            np.testing.assert_allclose(one.hks, ref["hks"], rtol=1e-12, atol=1e-300)
+            np.testing.assert_allclose(one.ghks.trace, ref["ghks_trace"], rtol=1e-10)
+            np.testing.assert_allclose(one.ghks_vertex.det, ref["ghks_det_vertex"], rtol=1e-9,
+                                       atol=1e-14 * np.abs(ref["ghks_det_vertex"]).max())
+
+
+def _unpadded(mesh, s0, s1, ts, dtype):
+    """The kernels on the mesh's own sizes, from the public per-array functions."""
+    ev0, X0 = jnp.asarray(s0.evals, dtype), jnp.asarray(s0.evecs, dtype)
+    ev1, X1 = jnp.asarray(s1.evals, dtype), jnp.asarray(s1.evecs, dtype)
+    g = jghks.face_geometry(mesh, dtype)
+    inv = jghks.ghks_invariants(ev1, jghks.whitney_vectors(X1, g), ts)
+    norm = jghks.normalize_by_trace(inv, g.areas)
+    return {"hks": jghks.hks(ev0, X0, ts), "hks_scaled": jghks.hks_scaled(ev0, X0, ts),
+            "trace": inv.trace, "smaller": inv.smaller, "det": inv.det,
+            "vertex": jghks.face_to_vertex(norm.larger, g.faces, g.areas, mesh.n_verts)}
+
+
+@pytest.mark.parametrize("dtype, rtol", [(jnp.float64, 1e-11), (jnp.float32, 2e-5)])
+def test_padded_results_equal_unpadded_and_padding_is_exactly_zero(pose_pair, dtype, rtol):
+    mesh, s0, s1 = pose_pair[2]
+    k = 24  # more than the spectra have: padded pairs too
+    with x64(dtype == jnp.float64):
+        ts = jnp.geomspace(1e-3, 1.0, 9).astype(dtype)
+        inputs = jghks.pad_inputs(mesh, s0, s1, k=k, buckets=jghks.Buckets(minimum=256),
+                                  dtype=dtype)
+        assert inputs.spec1.evecs.shape[0] > mesh.n_edges and inputs.geometry.n_faces > \
+            mesh.n_faces and inputs.spec0.k == k
+        full = jghks.all_signatures(inputs.spec0, inputs.spec1, inputs.geometry, ts)
+        ref = _unpadded(mesh, s0, s1, ts, dtype)
+    f, v = mesh.n_faces, mesh.n_verts
+    for x in (*full.ghks, *full.ghks_normalized):
+        assert x.dtype == dtype and not np.any(np.asarray(x[:, f:]))  # exactly zero
+    for x in (full.hks, full.hks_scaled, *full.ghks_vertex):
+        assert not np.any(np.asarray(x[:, v:]))
+    got = padded.unpad(full, v, f)
+    pairs = [(got.hks, ref["hks"]), (got.hks_scaled, ref["hks_scaled"]),
+             (got.ghks.trace, ref["trace"]), (got.ghks.smaller, ref["smaller"]),
+             (got.ghks.det, ref["det"]), (got.ghks_vertex.larger, ref["vertex"])]
+    for a, b in pairs:
+        a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+        np.testing.assert_allclose(a, b, rtol=rtol, atol=rtol * np.abs(b).max())
+
+
+def test_float32_signatures_against_float64():
+    """What float32 can do: the kernels in float32 agree with float64 to about 1e-5 of each
+    time scale's largest value (single precision, sums of k = 30 terms of both signs for the
+    off-diagonal entry), and the eigenvalue invariants keep their order."""
+    mesh = shapes.torus(16, 8)
+    s0, s1 = jghks.app.pipeline.spectra(mesh, 30)
+    out = {}
+    for dtype in (jnp.float32, jnp.float64):
+        with x64(dtype == jnp.float64):
+            ts = jghks.time_scales(jnp.asarray(s1.evals, dtype), 12)
+            out[dtype] = (np.asarray(ts, np.float64),
+                          _unpadded(mesh, s0, s1, ts.astype(dtype), dtype))
+    ts32, r32 = out[jnp.float32]
+    ts64, r64 = out[jnp.float64]
+    np.testing.assert_allclose(ts32, ts64, rtol=1e-6)
+    for key in ("hks", "hks_scaled", "trace", "smaller", "vertex"):
+        a, b = np.asarray(r32[key], np.float64), np.asarray(r64[key], np.float64)
+        scale = np.abs(b).max(axis=-1, keepdims=True)
+        assert np.max(np.abs(a - b) / scale) < 5e-5, key
+    assert np.all(np.asarray(r32["smaller"]) <= np.asarray(r32["trace"]) + 1e-6)
+
+
+def test_buckets_are_geometric_deterministic_and_refuse_nonsense():
+    b = jghks.Buckets(ratio=1.5, minimum=512, multiple=128)
+    sizes = sorted({b.size(n) for n in range(0, 100_000, 7)})
+    assert sizes[0] == 512 and all(s % 128 == 0 for s in sizes)
+    assert all(1.0 < s2 / s1 <= 1.5 + 128 / s1 for s1, s2 in zip(sizes, sizes[1:]))
+    for n in (1, 511, 512, 513, 4097, 99_999):
+        assert n <= b.size(n) <= max(512, 1.5 * n + 128)
+    assert len(sizes) <= np.ceil(np.log(100_000 / 512) / np.log(1.5)) + 1  # 14 from 512 to 100k
+    for bad in (dict(ratio=1.0), dict(ratio=float("nan")), dict(minimum=0), dict(multiple=2.5)):
+        with pytest.raises(ValueError, match="Buckets"):
+            jghks.Buckets(**bad)
+
+
+def test_signatures_batch_compiles_once_per_bucket():
+    """0.2 compiled every kernel for every mesh size; now one program per bucket."""
+    meshes = [shapes.square(n, jitter=0.1, seed=n) for n in (9, 10, 11, 12, 13)]
+    buckets = jghks.Buckets(ratio=2.0, minimum=256)
+    keys = {tuple(buckets.size(x) for x in (m.n_verts, m.n_edges, m.n_faces)) for m in meshes}
+    before = jghks.all_signatures._cache_size()
+    ts = np.geomspace(1e-3, 1.0, 5)
+    with x64():
+        out = jghks.signatures_batch(meshes, ts, k=12, buckets=buckets, dtype=jnp.float64)
+        compiled = jghks.all_signatures._cache_size() - before
+        again = jghks.signatures_batch(meshes, ts, k=12, buckets=buckets, dtype=jnp.float64)
+    assert compiled == len(keys) < len(meshes)
+    assert jghks.all_signatures._cache_size() - before == compiled  # nothing new the 2nd time
+    for m, o, o2 in zip(meshes, out, again):
+        assert o.hks.shape == (5, m.n_verts) and o.ghks.det.shape == (5, m.n_faces)
+        np.testing.assert_array_equal(np.asarray(o.ghks.trace), np.asarray(o2.ghks.trace))
+    with pytest.raises(ValueError, match="not of this mesh"):
+        s0, s1 = jghks.app.pipeline.spectra(meshes[0], 5)
+        jghks.signatures_batch([(meshes[1], s0, s1)], ts, k=5)

@@ -8,7 +8,21 @@ baseline's median, the largest residual ||A x - lam B x|| / (||A||_1 ||x||_2), t
 eigenvalue difference to the baseline relative to the largest eigenvalue, and the peak resident
 memory of the process (which includes about 0.3 GB of Python, numpy, scipy and JAX).
 
+Delta0 also has two peer libraries, each optional (a row whose package is missing is skipped with
+a note in the table): LaPy (``lapy.Solver(TriaMesh(v, f), lump=True, use_cholmod=...).eigs(k)``;
+LaPy >= 1.7 takes CHOLMOD from cholespy, older ones from scikit-sparse) and pyFM (``pip install
+pyfmaps``: ``pyFM.mesh.TriMesh(v, f).process(k, intrinsic=False)``). Timed for them: the
+Solver construction (which assembles) plus ``eigs``, and ``process`` (which assembles); building
+their mesh objects from the arrays is excluded, like jghks's mesh loading. They run under the
+same BLAS limit of 1 thread. Both use the cotangent stiffness and the barycentric lumped mass
+(area / 3), i.e. jghks ``hodge0="barycentric"``, not jghks's default ``"mixed"``: their
+eigenvalues are compared with the row "jghks ..., hodge0=barycentric" (the column "compared
+with" says which reference each row has), and their residuals are taken with jghks's
+barycentric matrices (the same to 1e-15). The column "time / jghks default" is the row's median
+over that of jghks's default row.
+
     python experiments/bench_eigensolvers.py --data ../shared/meshes --out experiments/out
+    python experiments/bench_eigensolvers.py --problems delta0   # Delta0 only (with the peers)
     python experiments/bench_eigensolvers.py --scaling     # time and memory vs vertices and k
 
 Writes OUT/bench_eigensolvers/{bench_eigensolvers.md, bench_eigensolvers.json}.
@@ -17,6 +31,7 @@ Writes OUT/bench_eigensolvers/{bench_eigensolvers.md, bench_eigensolvers.json}.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -40,6 +55,15 @@ METHODS = {
             dict(solver="shift-invert", driver="arpack"),
         "jghks shift-invert, CHOLMOD, no margin, no count check":
             dict(solver="shift-invert", margin=0, check_count=False),
+        # the peers' mass matrix (barycentric lumping): the reference for their eigenvalues
+        "jghks shift-invert, hodge0=barycentric (the peers' mass)":
+            dict(solver="shift-invert", hodge0="barycentric"),
+        "LaPy Solver(lump=True, use_cholmod=True).eigs (CHOLMOD), barycentric mass":
+            dict(peer="lapy", use_cholmod=True, hodge0="barycentric"),
+        "LaPy Solver(lump=True, use_cholmod=False).eigs (SuperLU), barycentric mass":
+            dict(peer="lapy", use_cholmod=False, hodge0="barycentric"),
+        "pyFM TriMesh.process(k, intrinsic=False), barycentric mass":
+            dict(peer="pyfm", hodge0="barycentric"),
     },
     "delta1": {
         "scipy eigsh shift-invert (baseline)": dict(solver="scipy", method="direct"),
@@ -55,6 +79,56 @@ METHODS = {
             dict(method="exact-sequence", driver="arpack", threads=1),
     },
 }
+
+
+#: The reference row of the eigenvalue comparison for rows with hodge0="barycentric" (other
+#: rows, that one included, are compared with the first row, the baseline).
+BARYCENTRIC_REF = "jghks shift-invert, hodge0=barycentric (the peers' mass)"
+
+
+def peer_missing(opts: dict) -> str | None:
+    """Why a peer row cannot run here (a missing package), or None."""
+    peer = opts.get("peer")
+    if peer is None:
+        return None
+    need = {"lapy": ["lapy"], "pyfm": ["pyFM"]}[peer]
+    if peer == "lapy" and opts.get("use_cholmod"):
+        if importlib.util.find_spec("lapy") is not None:
+            import lapy  # LaPy >= 1.7 takes CHOLMOD from cholespy, older ones from scikit-sparse
+
+            major_minor = tuple(int(x) for x in lapy.__version__.split(".")[:2])
+            need.append("cholespy" if major_minor >= (1, 7) else "sksparse")
+    missing = [m for m in need if importlib.util.find_spec(m) is None]
+    if missing:
+        pip = {"lapy": "lapy", "pyFM": "pyfmaps", "cholespy": "cholespy",
+               "sksparse": "scikit-sparse"}
+        return "not installed: " + ", ".join(f"{m} (pip install {pip[m]})" for m in missing)
+    return None
+
+
+def solve_peer(mesh, k: int, opts: dict):
+    """A peer library's Delta0 eigenpairs: (seconds, evals, evecs), evals ascending."""
+    from threadpoolctl import threadpool_limits
+
+    verts, faces = np.asarray(mesh.verts, dtype=float), np.asarray(mesh.faces)
+    with threadpool_limits(limits=1, user_api="blas"):  # as jghks and the baseline
+        if opts["peer"] == "lapy":
+            import lapy
+
+            tria = lapy.TriaMesh(verts, faces)  # the mesh object, not timed (as loading)
+            t = time.perf_counter()
+            evals, X = lapy.Solver(tria, lump=True, use_cholmod=opts["use_cholmod"]).eigs(k=k)
+            seconds = time.perf_counter() - t
+        else:
+            import pyFM.mesh
+
+            tri = pyFM.mesh.TriMesh(verts, faces)
+            t = time.perf_counter()
+            tri.process(k=k, intrinsic=False, verbose=False)
+            seconds = time.perf_counter() - t
+            evals, X = tri.eigenvalues, tri.eigenvectors
+    order = np.argsort(evals)
+    return seconds, np.asarray(evals)[order], np.asarray(X)[:, order]
 
 
 def load(name: str, data: Path):
@@ -74,12 +148,14 @@ def worker(args) -> None:
     mesh = load(args.mesh, Path(args.data))
     warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
     lap = jghks.operators.laplacians
-    kind = lap.resolve_hodge0(mesh, lap.DEFAULT_HODGE0)
+    kind = lap.resolve_hodge0(mesh, opts.pop("hodge0", lap.DEFAULT_HODGE0))
     joint = opts.pop("joint", False)
     laplacian = jghks.laplacian0 if args.problem == "delta0" else jghks.laplacian1
     # timed: what a user calls; the baseline assembles its matrices, jghks's calls do so inside
     t = time.perf_counter()
-    if opts.get("solver") == "scipy":
+    if "peer" in opts:  # times itself (its mesh object's construction excluded)
+        seconds, evals, X = solve_peer(mesh, args.k, opts)
+    elif opts.get("solver") == "scipy":
         opts.pop("method", None)
         K, M = laplacian(mesh, hodge0=kind)
         evals, X = jghks.eigenpairs(K, M, args.k, **opts)
@@ -92,7 +168,8 @@ def worker(args) -> None:
     else:
         spec = jghks.spectrum1(mesh, args.k, hodge0=kind, **opts)
         evals, X = spec.evals, spec.evecs
-    seconds = time.perf_counter() - t
+    if "peer" not in opts:
+        seconds = time.perf_counter() - t
     from scipy.sparse.linalg import norm as spnorm
 
     K, M = laplacian(mesh, hodge0=kind)
@@ -157,8 +234,14 @@ def comparison(args, tmp):
     records = []
     for problem in args.problems.split(","):
         for mesh in meshes:
-            rows, base_time, base_evals = [], None, None
+            rows, base_time, base_evals, refs, skipped = [], None, None, {}, []
+            default_time = None
             for label, opts in METHODS[problem].items():
+                why = peer_missing(opts)
+                if why:
+                    print(f"  {problem} {mesh} {label}: skipped, {why}", flush=True)
+                    skipped.append((label, why))
+                    continue
                 runs = []
                 for _ in range(args.repeats):
                     runs.append(run_one(problem, mesh, args.k, dict(opts), args.data, tmp,
@@ -168,31 +251,52 @@ def comparison(args, tmp):
                 evals = runs[0]["evals"]
                 if base_time is None:
                     base_time, base_evals = med, evals
-                diff = float(np.max(np.abs(evals - base_evals)) / base_evals.max())
-                nonzero = base_evals > 1e-8 * base_evals.max()  # relative error of zero modes
-                rel = float(np.max(np.abs(evals - base_evals)[nonzero] / base_evals[nonzero]))
+                    refs["baseline"] = evals
+                if "(default)" in label:
+                    default_time = med
+                if label == BARYCENTRIC_REF:
+                    refs["jghks barycentric"] = evals
+                ref_name = "baseline"
+                if opts.get("hodge0") == "barycentric" and label != BARYCENTRIC_REF:
+                    ref_name = "jghks barycentric"
+                ref = refs.get(ref_name)
+                if ref is None:  # only if the barycentric row was taken out of METHODS
+                    ref_name, ref = "baseline", base_evals
+                diff = float(np.max(np.abs(evals - ref)) / ref.max())
+                nonzero = ref > 1e-8 * ref.max()  # relative error of zero modes
+                rel = float(np.max(np.abs(evals - ref)[nonzero] / ref[nonzero]))
                 rec = {"problem": problem, "mesh": mesh, "method": label, "median_s": med,
                        "all_s": [r["seconds"] for r in runs], "speedup": base_time / med,
                        "max_residual": max(r["residual"] for r in runs),
+                       "compared_with": ref_name,
                        "max_eval_diff_rel": diff, "max_eval_rel_diff": rel,
                        "peak_gib": max(r["peak_gib"] for r in runs),
                        "n_verts": runs[0]["n_verts"], "n_edges": runs[0]["n_edges"]}
                 rows.append(rec)
                 records.append(rec)
+            for r in rows:  # the default row comes after the baseline: its time is known now
+                r["over_default"] = r["median_s"] / default_time if default_time else None
             head = rows[0]
             lines += [f"### {problem}, {mesh} ({head['n_verts']} vertices, {head['n_edges']} "
                       "edges)", "",
-                      "| method | median s | runs s | speed-up vs baseline | max residual | "
-                      "max eval diff / lam_max | max relative eval diff | peak RSS GiB |",
-                      "|---|---|---|---|---|---|---|---|"]
+                      "| method | median s | runs s | speed-up vs baseline | time / jghks default "
+                      "| max residual | eigenvalues compared with | max eval diff / lam_max | "
+                      "max relative eval diff | peak RSS GiB |",
+                      "|---|---|---|---|---|---|---|---|---|---|"]
             for r in rows:
+                over = f"{r['over_default']:.2f}" if r["over_default"] is not None else ""
                 lines.append(
                     f"| {r['method']} | {r['median_s']:.2f} | "
                     f"{', '.join(f'{s:.2f}' for s in r['all_s'])} | {r['speedup']:.1f}x | "
-                    f"{r['max_residual']:.1e} | {r['max_eval_diff_rel']:.1e} | "
+                    f"{over} | {r['max_residual']:.1e} | {r['compared_with']} | "
+                    f"{r['max_eval_diff_rel']:.1e} | "
                     f"{r['max_eval_rel_diff']:.1e} | {r['peak_gib']:.2f} |")
+            for label, why in skipped:
+                lines.append(f"| {label} | skipped: {why} | | | | | | | | |")
+                records.append({"problem": problem, "mesh": mesh, "method": label,
+                                 "skipped": why})
             lines.append("")
-            print("\n".join(lines[-(len(rows) + 4):]), flush=True)
+            print("\n".join(lines[-(len(rows) + len(skipped) + 4):]), flush=True)
     return lines, records
 
 
@@ -228,7 +332,8 @@ def plot(out: Path, png: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(16, 6.2), gridspec_kw={"bottom": 0.36})
     goals = {"delta1": 10.0, "delta0": 3.0}  # the issue's
     for ax, problem in zip(axes[:2], ("delta1", "delta0")):
-        mine = [r for r in rows if r["problem"] == problem and "baseline" not in r["method"]]
+        mine = [r for r in rows if r["problem"] == problem and "baseline" not in r["method"]
+                and "skipped" not in r]
         meshes = list(dict.fromkeys(r["mesh"] for r in mine))
         methods = list(dict.fromkeys(r["method"] for r in mine))
         width = 0.8 / len(methods)

@@ -27,7 +27,7 @@ from . import resources
 
 def _x64():
     """A context in which JAX computes in float64, leaving the global configuration alone."""
-    if hasattr(jax, "enable_x64"):  # jax >= 0.7
+    if hasattr(jax, "enable_x64"):  # jax >= 0.8
         return jax.enable_x64(True)
     from jax.experimental import enable_x64  # older releases
 

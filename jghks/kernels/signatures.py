@@ -3,7 +3,8 @@
 Every function here takes and returns JAX arrays, is free of side effects and works under
 ``jax.jit``, ``jax.vmap`` and ``jax.grad``. The dtype follows the inputs: float32 in, float32
 out; float64 needs JAX's x64 mode, which this library never switches on for you
-(``jax.config.update("jax_enable_x64", True)``, or locally ``with jax.enable_x64(True):``).
+(``jax.config.update("jax_enable_x64", True)``, or locally ``with jax.enable_x64(True):``;
+before jax 0.8 ``jax.experimental.enable_x64()``).
 
 Shapes: k eigenpairs, t time scales, f faces, v vertices, d = 2 (face frame) or 3 (ambient).
 

@@ -44,7 +44,7 @@ from scipy.spatial.distance import cdist
 
 import jghks
 import jghks.app.figures
-from jghks.app.pipeline import _x64
+from jghks._jax import x64 as _x64
 
 INVARIANTS = ("smaller", "larger", "trace", "det")
 

@@ -12,8 +12,9 @@ Importing jghks changes no global JAX configuration and loads no plotting, Dask 
 
 from ._version import __version__ as __version__
 from .app.batch import run_batch as run_batch
-from .app.multi import pad_inputs as pad_inputs, signatures_batch as signatures_batch
+from .app.multi import pad_inputs as pad_inputs
 from .app.pipeline import compute_signatures as compute_signatures
+from .app.pipeline import signatures_batch as signatures_batch
 from .app.store import list_signatures as list_signatures, load_signatures as load_signatures
 from .geodesics import (
     HeatGeodesics as HeatGeodesics,

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import x64
 
 import jghks
 from jghks import matching as M
@@ -11,6 +12,10 @@ from jghks.kernels import descriptors as desc, signatures as sig
 from jghks.mesh import shapes
 from jghks.geodesics import HeatGeodesics
 from jghks.app.cli import packaged_mesh
+
+# float64 references: every test here runs JAX in float64 (tests/conftest.py); the float32
+# path is checked against them in test_conformance_signatures and tests/test_padded.py
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 def synthetic(seed=0, N=3000, m=16, sig_=(0.5, 1.0, 2.0), tau=3.0):
@@ -76,7 +81,7 @@ def test_gradient_matches_finite_differences():
 def test_gathered_loss_equals_the_direct_formula():
     """The expansion |a|^2 + |y|^2 - 2 a.y with gathered rows, whole or in padded blocks, gives
     the direct (a - y)^2 loss and gradient, on shared target rows with exact true matches."""
-    with jax.enable_x64(True):
+    with x64():
         rng = np.random.default_rng(5)
         DX, DY = rng.normal(2.0, 1.5, size=(90, 12)), rng.normal(2.0, 1.5, size=(70, 12))
         DY[:60] = DX[:60]  # exact true matches: d_w = 0, where the expansion cancels
@@ -94,7 +99,7 @@ def test_gathered_loss_equals_the_direct_formula():
 def test_loss_gradient_never_holds_the_candidate_block():
     """Regression: the loss used to take (N, m, c) candidate descriptors and form their
     differences; now its compiled gradient needs well under a quarter of that block."""
-    with jax.enable_x64(True):
+    with x64():
         N, m, c, R = 2048, 64, 256, 20000
         f64 = jnp.float64
         data = M.TrainingSet(jax.ShapeDtypeStruct((N, c), f64),

@@ -63,7 +63,8 @@ def test_spectra_of_two_meshes_padded_to_one_bucket_stack_and_vmap(pose_pair):
     bucket, and a vmapped program over them equals the per-mesh results."""
     (ma, s0a, s1a), _, (mc, s0c, s1c) = pose_pair
     buckets = jghks.Buckets()
-    assert buckets.size(ma.n_edges) == buckets.size(mc.n_edges) and ma.n_edges != mc.n_edges
+    assert buckets.shape(ma.n_verts, ma.n_edges, ma.n_faces) == buckets.shape(
+        mc.n_verts, mc.n_edges, mc.n_faces) and ma.n_edges != mc.n_edges
     with x64():
         pa = jghks.pad_inputs(ma, s0a, s1a, k=16, dtype=jnp.float64)
         pc = jghks.pad_inputs(mc, s0c, s1c, k=16, dtype=jnp.float64)
@@ -157,7 +158,7 @@ def test_signatures_batch_compiles_once_per_bucket():
     """0.2 compiled every kernel for every mesh size; now one program per bucket."""
     meshes = [shapes.square(n, jitter=0.1, seed=n) for n in (9, 10, 11, 12, 13)]
     buckets = jghks.Buckets(ratio=2.0, minimum=256)
-    keys = {tuple(buckets.size(x) for x in (m.n_verts, m.n_edges, m.n_faces)) for m in meshes}
+    keys = {buckets.shape(m.n_verts, m.n_edges, m.n_faces) for m in meshes}
     before = jghks.all_signatures._cache_size()
     ts = np.geomspace(1e-3, 1.0, 5)
     with x64():

@@ -10,7 +10,11 @@ import pytest
 
 import jghks
 import jghks.mesh.shapes as shapes
-from helpers import rigid_motion, shared_dir
+from helpers import rigid_motion, shared_dir, x64
+
+# float64 references: every test here runs JAX in float64 (tests/conftest.py); the float32
+# path is checked against them in test_conformance_signatures and tests/test_padded.py
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 def ghks_of(mesh, k, ts, **opts):
@@ -97,29 +101,49 @@ def test_bob_integrated_trace_tends_to_beta1():
 CONF = ["spot_low_resolution", "hand_lowres", "bob_tri", "square17_perturbed"]
 
 
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
 @pytest.mark.parametrize("name", CONF)
-def test_conformance_signatures(name):
+def test_conformance_signatures(name, dtype):
+    """float64 to 1e-6 of each value. float32 (JAX's default, what users get) to 5e-6 of each
+    time scale's largest value (measured: up to 8e-7): single precision (6e-8) times sums of k
+    terms; for the smaller / larger eigenvalue and the determinant of K1 the scale is the
+    largest trace (its square for det), as m -/+ r cancels where K1 is nearly isotropic and
+    the smaller eigenvalue underflows to nothing at large t (there float32 gives 1e-12 for
+    1e-17: right to 1e-7 of the trace, wrong relative to itself)."""
     ref = np.load(shared_dir() / "conformance" / f"{name}.npz")
     mesh = jghks.Mesh.from_arrays(ref["verts"], ref["faces"], name=name)
-    k, ts = int(ref["k"]), jnp.asarray(ref["ts"])
+    k = int(ref["k"])
     s0 = jghks.spectrum0(mesh, k, hodge0="dec")
     s1 = jghks.spectrum1(mesh, k, hodge0="dec")
-    inv = jghks.invariants(jghks.ghks(jnp.asarray(s1.evals),
-                                      jghks.whitney_barycenter(mesh, s1, dtype=jnp.float64), ts))
-    ev0, phi = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
-    ours = {
-        "ghks_trace": inv.trace, "ghks_min": inv.smaller, "ghks_max": inv.larger,
-        "ghks_det": inv.det,
-        "ghks_trace_normalized": jghks.normalize_by_trace(inv, jnp.asarray(mesh.areas)).trace,
-        "hks": jghks.hks(ev0, phi, ts), "hks_scaled": jghks.hks_scaled(ev0, phi, ts),
-    }
+    with x64(dtype == jnp.float64):
+        ours = _conformance_kernels(mesh, s0, s1, jnp.asarray(ref["ts"], dtype), dtype)
     keys = [key for key in ref.files if key.startswith(("hks", "ghks"))]
     assert set(keys) <= set(ours) and keys
     for key in keys:
-        want, got = ref[key], np.asarray(ours[key])
+        want, got = ref[key], np.asarray(ours[key], np.float64)
+        assert ours[key].dtype == dtype
+        if dtype == jnp.float32:
+            trace = np.abs(ref["ghks_trace"]).max(axis=-1, keepdims=True)
+            scale = {"ghks_min": trace, "ghks_max": trace, "ghks_det": trace**2}.get(
+                key, np.abs(want).max(axis=-1, keepdims=True))
+            assert np.max(np.abs(got - want) / scale) < 5e-6, key
+            continue
         big = np.abs(want) > 1e-6 * np.abs(want).max()
         np.testing.assert_allclose(got[big], want[big], rtol=1e-6, err_msg=key)
     np.testing.assert_allclose(mesh.total_area, float(ref["area"]), rtol=1e-12)
+
+
+def _conformance_kernels(mesh, s0, s1, ts, dtype):
+    inv = jghks.invariants(jghks.ghks(jnp.asarray(s1.evals, dtype),
+                                      jghks.whitney_barycenter(mesh, s1, dtype=dtype), ts))
+    ev0, phi = jnp.asarray(s0.evals, dtype), jnp.asarray(s0.evecs, dtype)
+    return {
+        "ghks_trace": inv.trace, "ghks_min": inv.smaller, "ghks_max": inv.larger,
+        "ghks_det": inv.det,
+        "ghks_trace_normalized": jghks.normalize_by_trace(
+            inv, jnp.asarray(mesh.areas, dtype)).trace,
+        "hks": jghks.hks(ev0, phi, ts), "hks_scaled": jghks.hks_scaled(ev0, phi, ts),
+    }
 
 
 # ---------------------------------------------------------------------- invariance, scaling

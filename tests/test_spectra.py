@@ -314,6 +314,6 @@ def test_spectrum_is_a_pytree():
 
     spec = jghks.spectrum0(shapes.icosphere(1), 4)
     leaves, treedef = jax.tree_util.tree_flatten(spec)
-    assert len(leaves) == 2
+    assert len(leaves) == 2  # evals, evecs (mask None): arrays only, the record stays outside
     back = jax.tree_util.tree_unflatten(treedef, leaves)
-    assert back.degree == 0 and back.info == spec.info
+    assert back.degree == 0 and back.info == {} and spec.info["residual_max"] < 1e-8

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import jax
 import jax.numpy as jnp
@@ -13,8 +13,9 @@ import numpy as np
 import scipy
 
 from .._deprecation import renamed_keywords
+from .._jax import x64
 from .._version import __version__
-from ..kernels.padded import Buckets
+from ..kernels.padded import Buckets, Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, GHKS_INVARIANTS
 from ..mesh import Mesh
 from ..operators.laplacians import DEFAULT_HODGE0
@@ -22,15 +23,6 @@ from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
 from .multi import pad_inputs, signatures_padded
-
-
-def _x64():
-    """A context in which JAX computes in float64, leaving the global configuration alone."""
-    if hasattr(jax, "enable_x64"):  # jax >= 0.8
-        return jax.enable_x64(True)
-    from jax.experimental import enable_x64  # older releases
-
-    return enable_x64()
 
 
 def mesh_hash(mesh: Mesh) -> str:
@@ -125,7 +117,7 @@ def compute_signatures(
     t = time.perf_counter()
     if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
         raise ValueError(_all_zero_message(mesh, k1))
-    with _x64():
+    with x64():
         # padded to the size bucket: meshes of similar size share one compiled program
         inputs = pad_inputs(mesh, s0, s1, k=k, buckets=buckets, dtype=jnp.float64)
         res = signatures_padded(inputs, None if np.ndim(ts) == 0 else jnp.asarray(ts),
@@ -173,6 +165,36 @@ def compute_signatures(
         | {"signatures": t2},
     }
     out["metadata"] = np.array(json.dumps(meta, default=str))
+    return out
+
+
+def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets = Buckets(),
+                     chunk: int | None = DEFAULT_CHUNK, dtype=None, **spectra_options
+                     ) -> list[Signatures]:
+    """HKS and GHKS of many meshes, one :class:`jghks.Signatures` each (NumPy arrays of the
+    real sizes), with one compiled program per size bucket instead of one per mesh.
+
+    Args:
+        items: :class:`jghks.Mesh` objects (their spectra are solved here, k pairs each, with
+            ``spectra_options`` as in :func:`jghks.app.pipeline.spectra`), or
+            ``(mesh, spectrum0, spectrum1)`` triples.
+        ts: a count (each mesh gets that many time scales by the Sun et al. rule on its own
+            Delta1 spectrum) or one (t,) array shared by every mesh (what matching needs).
+        k: eigenpairs per spectrum; spectra with fewer (tiny meshes) are padded to k.
+        buckets: the size buckets (:class:`jghks.Buckets`).
+        dtype: float type of the computation (default: JAX's default, float32 unless x64).
+    """
+    n_times = None
+    if np.ndim(ts) == 0:
+        n_times, ts = int(ts), None
+    out = []
+    for item in items:
+        if isinstance(item, Mesh):
+            mesh, (s0, s1) = item, spectra(item, k, **spectra_options)
+        else:
+            mesh, s0, s1 = item
+        inputs = pad_inputs(mesh, s0, s1, k=max(k, s0.k, s1.k), buckets=buckets, dtype=dtype)
+        out.append(signatures_padded(inputs, ts, n_times=n_times, chunk=chunk))
     return out
 
 

@@ -50,7 +50,7 @@ def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: in
     """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak: the solves,
     then the kernels on inputs padded to ``buckets`` and their results cut to the real sizes."""
     spectra = _solve_bytes(n_verts, k) + _solve_bytes(n_edges, k) + _factor_bytes(n_verts)
-    v, e, f = (buckets.size(n) for n in (n_verts, n_edges, n_faces))
+    v, e, f = buckets.shape(n_verts, n_edges, n_faces)
     inputs = (v + e) * k * 8.0 + f * 40 * 8.0  # padded spectra and face geometry
     per_face_outputs = 8 * n_times * (f + n_faces) * 8.0  # 4 invariants, raw and normalized
     per_vertex_outputs = 6 * n_times * (v + n_verts) * 8.0  # hks, hks_scaled, 4 averages
@@ -101,7 +101,8 @@ def gib(x: float) -> str:
 
 
 def check_fits(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int, *,
-               chunk: int | None = DEFAULT_CHUNK, limit: float | None = None, name: str = "mesh") -> float:
+               chunk: int | None = DEFAULT_CHUNK, limit: float | None = None,
+               name: str = "mesh") -> float:
     """Refuse (ValueError, with the estimate and the memory available) when the computation
     would not fit; return the estimate otherwise. ``limit`` (bytes) overrides the machine's
     available memory; ``limit=float('inf')`` disables the check."""

@@ -79,7 +79,8 @@ def standardize(D, stats: ChannelStats):
 
 def mesh_descriptors(mesh, spec0=None, spec1=None, ts=None, *,
                      invariants: tuple[str, ...] = GHKS_INVARIANTS, scaled_hks: bool = False,
-                     log: bool = True, chunk: int | None = sig.DEFAULT_CHUNK) -> dict[str, jax.Array]:
+                     log: bool = True, chunk: int | None = sig.DEFAULT_CHUNK
+                     ) -> dict[str, jax.Array]:
     """Host-side convenience: ``{"hks": (v, t), "ghks": (v, n_inv * t)}`` for the spectra given
     (either may be None), log-transformed when ``log``. ``ts`` is required."""
     if ts is None:

@@ -70,6 +70,12 @@ jax.tree_util.register_pytree_node(
 )
 
 
+def host_dtype(dtype=None) -> np.dtype:
+    """The NumPy float type that JAX would give ``dtype`` (default: JAX's default float type:
+    float32 unless x64 is on)."""
+    return np.dtype(jax.dtypes.canonicalize_dtype(float if dtype is None else dtype))
+
+
 def face_frames(mesh: Mesh) -> np.ndarray:
     """(f, 2, 3) orthonormal frame (e1, e2) of every face, e1 along the edge corner 0 -> 1."""
     p = mesh.verts[mesh.faces]
@@ -81,10 +87,14 @@ def face_frames(mesh: Mesh) -> np.ndarray:
     return np.stack([e1, e2], axis=1)
 
 
-def face_geometry(mesh: Mesh, dtype=None) -> FaceGeometry:
+def face_geometry(mesh: Mesh, dtype=None, n_faces: int | None = None,
+                  n_verts: int | None = None) -> FaceGeometry:
     """Frames, local gradients and incidence of every face of ``mesh``, computed in float64 on
     the host and handed over once as JAX arrays on the default device: floats in ``dtype``
-    (default: JAX's default float type, float32 unless x64 is on), indices int32."""
+    (default: JAX's default float type, float32 unless x64 is on), indices int32.
+
+    ``n_faces`` / ``n_verts``: padded sizes (:func:`jghks.pad_geometry`), padded here on the
+    host so that no device computation, and no compile, depends on the mesh's own sizes."""
     p = mesh.verts[mesh.faces]
     frames = face_frames(mesh)
     xj = np.linalg.norm(p[:, 1] - p[:, 0], axis=1)
@@ -102,10 +112,24 @@ def face_geometry(mesh: Mesh, dtype=None) -> FaceGeometry:
     faces = np.asarray(mesh.faces)
     areas = np.asarray(mesh.areas, dtype=np.float64)
     vertex_areas = np.bincount(faces.reshape(-1), np.repeat(areas, 3), minlength=mesh.n_verts)
-    f = (lambda x: jnp.asarray(x, dtype))
-    i = (lambda x: jnp.asarray(x, jnp.int32))
+    nf = mesh.n_faces if n_faces is None else n_faces
+    nv = mesh.n_verts if n_verts is None else n_verts
+    if nf < mesh.n_faces or nv < mesh.n_verts:
+        raise ValueError(f"cannot pad a geometry of {mesh.n_faces} faces and {mesh.n_verts} "
+                         f"vertices to {nf} and {nv}")
+
+    float_type = host_dtype(dtype)
+
+    def put(x, n, kind):  # zero rows appended and the type converted on the host, then one
+        # transfer (a conversion on the device would compile a program per shape)
+        out = np.zeros((n,) + x.shape[1:], np.int32 if kind == "i" else float_type)
+        out[: len(x)] = x
+        return jax.device_put(out)
+
     return FaceGeometry(
-        frames=f(frames), grads=f(grads), face_edges=i(mesh.face_edges),
-        face_signs=f(np.asarray(mesh.face_signs, dtype=np.float64)), areas=f(areas),
-        faces=i(faces), vertex_areas=f(vertex_areas),
+        frames=put(frames, nf, "f"), grads=put(grads, nf, "f"),
+        face_edges=put(np.asarray(mesh.face_edges), nf, "i"),
+        face_signs=put(np.asarray(mesh.face_signs, dtype=np.float64), nf, "f"),
+        areas=put(areas, nf, "f"), faces=put(faces, nf, "i"),
+        vertex_areas=put(vertex_areas, nv, "f"),
     )

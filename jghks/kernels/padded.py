@@ -27,7 +27,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import signatures as sig
-from .frames import FaceGeometry
+from .frames import FaceGeometry, host_dtype
 from .sharding import ghks_invariants_sharded, hks_sharded
 
 
@@ -59,9 +59,28 @@ class Buckets:
 
     def size(self, n: int) -> int:
         """The bucket of a size n >= 0: the smallest sequence value >= n."""
-        size = -(-self.minimum // self.multiple) * self.multiple
-        while size < n:
-            size = -(-math.ceil(size * self.ratio) // self.multiple) * self.multiple
+        return self._sizes(lambda s: s >= n)
+
+    def shape(self, n_verts: int, n_edges: int, n_faces: int) -> tuple[int, int, int]:
+        """Padded (vertices, edges, faces) of a mesh, all three from one bucket S of faces:
+        (S / 2, 3 S / 2, S) plus one ``multiple`` of slack, the proportions of a closed
+        surface, so that a data set's meshes fall into one program per face bucket; a mesh
+        with relatively more vertices or edges (boundaries, many components) moves up to the
+        bucket that holds all three."""
+        def fits(s):
+            v, e = self._round(s // 2) + self.multiple, self._round(3 * s // 2) + self.multiple
+            return n_verts <= v and n_edges <= e and n_faces <= s
+
+        s = self._sizes(fits)
+        return self._round(s // 2) + self.multiple, self._round(3 * s // 2) + self.multiple, s
+
+    def _round(self, n: int) -> int:
+        return -(-n // self.multiple) * self.multiple
+
+    def _sizes(self, accept) -> int:
+        size = self._round(self.minimum)
+        while not accept(size):
+            size = self._round(math.ceil(size * self.ratio))
         return size
 
 
@@ -77,14 +96,14 @@ def pad_spectrum(spec, rows: int, k: int | None = None, dtype=None):
     if rows < n or k < k_real:
         raise ValueError(f"cannot pad a spectrum of {n} rows and {k_real} pairs to {rows} rows "
                          f"and {k} pairs (padding only adds)")
-    mask = np.zeros(k)
+    dt = host_dtype(dtype)  # padded and converted on the host: no per-shape device program
+    mask = np.zeros(k, dt)
     mask[:k_real] = 1.0 if spec.mask is None else np.asarray(spec.mask)
-    ev = np.full(k, evals.max() if k_real else 0.0)
+    ev = np.full(k, evals.max() if k_real else 0.0, dt)
     ev[:k_real] = evals
-    X = np.zeros((rows, k))
+    X = np.zeros((rows, k), dt)
     X[:n, :k_real] = evecs
-    return type(spec)(jnp.asarray(ev, dtype), jnp.asarray(X, dtype), spec.degree, spec.info,
-                      jnp.asarray(mask, dtype))
+    return type(spec)(*jax.device_put((ev, X)), spec.degree, spec.info, jax.device_put(mask))
 
 
 def pad_geometry(geometry: FaceGeometry, n_faces: int, n_verts: int) -> FaceGeometry:
@@ -161,11 +180,13 @@ def _weights(spec):
 
 
 def unpad(out: Signatures, n_verts: int, n_faces: int) -> Signatures:
-    """The real vertices and faces of a padded :class:`Signatures`."""
+    """The real vertices and faces of a padded :class:`Signatures` (slices of whatever arrays
+    it holds: cut host copies, ``jax.device_get(out)``, to compile nothing per mesh)."""
     def cut(inv, n):
         return sig.Invariants(*(x[..., :n] for x in inv))
 
-    return Signatures(ts=out.ts, hks=out.hks[..., :n_verts], hks_scaled=out.hks_scaled[..., :n_verts],
-                      ghks=cut(out.ghks, n_faces), ghks_normalized=cut(out.ghks_normalized, n_faces),
+    return Signatures(ts=out.ts, hks=out.hks[..., :n_verts],
+                      hks_scaled=out.hks_scaled[..., :n_verts], ghks=cut(out.ghks, n_faces),
+                      ghks_normalized=cut(out.ghks_normalized, n_faces),
                       ghks_vertex=cut(out.ghks_vertex, n_verts),
                       ghks_integrated_trace=out.ghks_integrated_trace)

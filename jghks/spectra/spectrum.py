@@ -10,7 +10,6 @@ import dataclasses
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 
@@ -72,9 +71,11 @@ class Spectrum:
     def astype(self, dtype=None) -> Spectrum:
         """The same spectrum with JAX array leaves of ``dtype`` (default: JAX's default float
         type, float32 unless x64 is on), on the default device; the record is kept."""
-        mask = None if self.mask is None else jnp.asarray(self.mask, dtype)
-        return Spectrum(jnp.asarray(self.evals, dtype), jnp.asarray(self.evecs, dtype),
-                        self.degree, self.info, mask)
+        dt = np.dtype(jax.dtypes.canonicalize_dtype(float if dtype is None else dtype))
+        # converted on the host and transferred (jnp.asarray would compile per shape)
+        evals, evecs, mask = jax.device_put(tuple(
+            None if x is None else np.asarray(x, dt) for x in (self.evals, self.evecs, self.mask)))
+        return Spectrum(evals, evecs, self.degree, self.info, mask)
 
 
 jax.tree_util.register_pytree_node(

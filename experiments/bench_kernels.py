@@ -6,9 +6,13 @@ combination of t in {16, 100} time scales, f in {20000, 100000} faces, k in {100
 median / min of ``--repeats`` warm calls; achieved GFLOP/s and bytes moved, as fractions of this
 machine's measured matmul peak and copy bandwidth; the ratio einsum / JAX.
 
+First, the bound: each kernel over the equivalent GEMM (t, k) @ (k, 3f) measured in the same
+run, float32, f = 80000, k = 300, t = 100 (OUT/bench_kernels_bound.md; alone with --bound-only).
+
 Prints a markdown table and writes it to OUT/bench_kernels.md.
 
     python experiments/bench_kernels.py [--out experiments/out/bench_kernels] [--repeats 5] [--quick]
+    python experiments/bench_kernels.py --bound-only
 """
 
 from __future__ import annotations
@@ -143,15 +147,74 @@ def time_einsum(fn, evals, arr, ts, axis: int, n_full: int, repeats: int):
     return statistics.median(times) * scale, min(times) * scale, n_calls, note
 
 
+# ---------------------------------------------------------------------- the GEMM bound
+def gemm_bound(t: int, f: int, k: int, repeats: int, dtype=jnp.float32) -> list[str]:
+    """Each kernel's median time over the equivalent GEMM (t, k) @ (k, 3 f) in the same run
+    (the bound: the heat-kernel sum over the three distinct entries of v v^T), float32 by
+    default; the GEMM is timed before and after the kernels and the smaller median kept.
+    Inputs are random (the cost does not depend on the mesh) but the face -> edge incidence has
+    a mesh's locality (edges numbered along the faces)."""
+    rng = np.random.default_rng(0)
+    e = 3 * f // 2
+    put = lambda x: jax.device_put(np.asarray(x, dtype))  # noqa: E731
+    A, B = put(rng.standard_normal((t, k))), put(rng.standard_normal((k, 3 * f)))
+    evals = put(np.sort(rng.uniform(0.1, 100.0, k)))
+    ts = put(np.geomspace(1e-2, 10.0, t))
+    vec = put(rng.standard_normal((k, f, 2)))
+    by_face = put(rng.standard_normal((f, 2, k)))
+    evecs = put(rng.standard_normal((e, k)))
+    i = np.arange(f)
+    edges = np.stack([3 * i // 2 % e, (3 * i // 2 + 1) % e, (3 * i // 2 + 2 + i % 7) % e], 1)
+    geometry = jghks.FaceGeometry(
+        frames=put(rng.standard_normal((f, 2, 3))), grads=put(rng.standard_normal((f, 3, 2))),
+        face_edges=jax.device_put(edges.astype(np.int32)),
+        face_signs=put(rng.choice([-1.0, 1.0], (f, 3))), areas=put(np.ones(f)),
+        faces=jax.device_put(np.zeros((f, 3), np.int32)), vertex_areas=put(np.ones(f // 2)))
+    gemm = jax.jit(jnp.matmul)
+    kernels = {
+        "ghks_invariants (k, f, 2)": lambda: jghks.ghks_invariants(evals, vec, ts),
+        "ghks_invariants_by_face (f, 2, k)":
+            lambda: jghks.ghks_invariants_by_face(evals, by_face, ts),
+        "whitney_vectors -> (k, f, 2)": lambda: jghks.whitney_vectors(evecs, geometry),
+        "whitney_by_face -> (f, 2, k)": lambda: jghks.whitney_by_face(evecs, geometry),
+        "whitney_by_face + ghks_invariants_by_face": lambda: jghks.ghks_invariants_by_face(
+            evals, jghks.whitney_by_face(evecs, geometry), ts),
+    }
+
+    def median(fn):
+        jax.block_until_ready(fn())  # compile
+        return statistics.median(_time_calls(fn, repeats))
+
+    g0 = median(lambda: gemm(A, B))
+    rows = [(name, median(fn)) for name, fn in kernels.items()]
+    g = min(g0, median(lambda: gemm(A, B)))
+    out = [f"GEMM bound: t = {t}, f = {f}, k = {k}, {np.dtype(dtype).name}; equivalent GEMM "
+           f"(t, k) @ (k, 3f) {g:.4f} s ({2 * t * k * 3 * f / g / 1e9:.0f} GFLOP/s), median of "
+           f"{repeats}; ratio = kernel / GEMM.", "",
+           "| kernel | median s | ratio to the GEMM |", "|---|---|---|"]
+    out += [f"| {name} | {sec:.4f} | {sec / g:.2f} |" for name, sec in rows]
+    print("\n".join(out), flush=True)
+    return out + [""]
+
+
 # ---------------------------------------------------------------------- main
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="experiments/out/bench_kernels", type=Path)
     ap.add_argument("--repeats", type=int, default=5, help="warm calls per kernel (default 5)")
     ap.add_argument("--quick", action="store_true", help="only t=16, f=20000, k=100 (smoke test)")
+    ap.add_argument("--bound-only", action="store_true",
+                    help="only the GEMM-bound table (f=80000, k=300, t=100, float32)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     repeats = max(1, args.repeats)
+    bound = gemm_bound(*((16, 20000, 100) if args.quick else (100, 80000, 300)), repeats)
+    (args.out / "bench_kernels_bound.md").write_text(
+        f"Machine: {cpu_model()}, os.cpu_count()={os.cpu_count()}, JAX {jax.__version__}, "
+        f"jghks {jghks.__version__}\n\n" + "\n".join(bound) + "\n")
+    if args.bound_only:
+        print(f"wrote {args.out / 'bench_kernels_bound.md'}")
+        return
 
     configs = [(16, 20000, 100)] if args.quick else list(
         itertools.product((16, 100), (20000, 100000), (100, 300))

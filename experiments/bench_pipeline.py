@@ -86,10 +86,12 @@ def main() -> None:
     ap.add_argument("--k", type=int, default=100)
     ap.add_argument("--times", type=int, default=100)
     ap.add_argument("--meshes", type=int, default=20)
+    ap.add_argument("--ratio", type=float, default=None,
+                    help="Buckets.ratio (default: the library's default)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     compiles = Compiles()
-    buckets = jghks.Buckets()
+    buckets = jghks.Buckets() if args.ratio is None else jghks.Buckets(ratio=args.ratio)
     rows, totals = [], {"spectra": 0.0, "old": 0.0, "new": 0.0}
     counts = {"old": [0, 0.0], "new": [0, 0.0]}
     programs = set()

@@ -34,6 +34,7 @@ from .kernels import (
     face_to_vertex as face_to_vertex,
     ghks as ghks,
     ghks_invariants as ghks_invariants,
+    ghks_invariants_by_face as ghks_invariants_by_face,
     heat_trace as heat_trace,
     heat_weights as heat_weights,
     hks as hks,
@@ -46,6 +47,7 @@ from .kernels import (
     time_scales as time_scales,
     to_ambient as to_ambient,
     whitney_barycenter as whitney_barycenter,
+    whitney_by_face as whitney_by_face,
     whitney_vectors as whitney_vectors,
 )
 from .mesh import (

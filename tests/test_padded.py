@@ -173,3 +173,24 @@ def test_signatures_batch_compiles_once_per_bucket():
     with pytest.raises(ValueError, match="not of this mesh"):
         s0, s1 = jghks.app.pipeline.spectra(meshes[0], 5)
         jghks.signatures_batch([(meshes[1], s0, s1)], ts, k=5)
+
+
+def test_face_major_kernels_equal_the_k_major_ones():
+    """whitney_by_face / ghks_invariants_by_face (the signature program's layout) against the
+    (k, f, 2) functions, chunked (with a partial last block) and whole."""
+    mesh = shapes.torus(14, 7)
+    s1 = jghks.spectrum1(mesh, 12)
+    with x64():
+        g = jghks.face_geometry(mesh, jnp.float64)
+        X = jnp.asarray(s1.evecs)
+        by_face, vec = jghks.whitney_by_face(X, g), jghks.whitney_vectors(X, g)
+        np.testing.assert_array_equal(np.asarray(by_face), np.transpose(np.asarray(vec), (1, 2, 0)))
+        ts, w = jnp.geomspace(1e-2, 1.0, 5), jnp.linspace(0.5, 1.0, 12)
+        whole = jghks.ghks_invariants(jnp.asarray(s1.evals), vec, ts, w, chunk=None)
+        for chunk in (None, 50, mesh.n_faces):
+            got = jghks.ghks_invariants_by_face(jnp.asarray(s1.evals), by_face, ts, w, chunk=chunk)
+            for a, b in zip(got, whole):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * float(jnp.abs(b).max()))
+        full = jghks.invariants(jghks.ghks(jnp.asarray(s1.evals), vec, ts, w))
+        for a, b in zip(whole, full):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * float(jnp.abs(b).max()))

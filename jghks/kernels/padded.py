@@ -162,8 +162,8 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] 
     dtype = spec1.evecs.dtype
     ts = jnp.asarray(ts, dtype)
     w0, w1 = _weights(spec0), _weights(spec1)
-    vectors = sig.whitney_vectors(spec1.evecs, geometry)
-    inv = ghks_invariants_sharded(spec1.evals, vectors, ts, w1, chunk=chunk)
+    vectors = sig.whitney_by_face(spec1.evecs, geometry)  # (f, 2, k): the fastest layout
+    inv = ghks_invariants_sharded(spec1.evals, vectors, ts, w1, chunk=chunk, by_face=True)
     areas = geometry.areas.astype(dtype)
     total = sig.integrated_trace(inv.trace, areas)
     safe = jnp.where(total > 0, total, 1.0)[:, None]  # 0 only when every pair is padding

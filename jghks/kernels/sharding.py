@@ -28,18 +28,21 @@ def _devices(devices) -> tuple:
 # Padding, cutting and unstacking happen inside the jitted function, so the results stay split
 # over the devices (eager indexing would gather them onto one).
 @lru_cache(maxsize=None)
-def _ghks_fn(devices: tuple, chunk: int | None):
+def _ghks_fn(devices: tuple, chunk: int | None, face_axis: int):
     mesh = Mesh(np.array(devices), ("faces",))
+    kernel = sig.ghks_invariants if face_axis == 1 else sig.ghks_invariants_by_face
+    spec = P(None, "faces", None) if face_axis == 1 else P("faces", None, None)
 
     def block(evals, vectors, ts, weights):  # one device's faces
-        return jnp.stack(sig.ghks_invariants(evals, vectors, ts, weights, chunk=chunk))
+        return jnp.stack(kernel(evals, vectors, ts, weights, chunk=chunk))
 
-    split = jax.shard_map(block, mesh=mesh, in_specs=(P(), P(None, "faces", None), P(), P()),
+    split = jax.shard_map(block, mesh=mesh, in_specs=(P(), spec, P(), P()),
                           out_specs=P(None, None, "faces"))
 
     def run(evals, vectors, ts, weights):
-        f = vectors.shape[1]
-        return sig.Invariants(*split(evals, _pad(vectors, 1, len(devices)), ts, weights)[:, :, :f])
+        f = vectors.shape[face_axis]
+        padded = _pad(vectors, face_axis, len(devices))
+        return sig.Invariants(*split(evals, padded, ts, weights)[:, :, :f])
 
     return jax.jit(run)
 
@@ -64,15 +67,17 @@ def _pad(x, axis: int, n: int):
 
 
 def ghks_invariants_sharded(evals, vectors, ts, weights=None, *, chunk: int | None = None,
-                            devices=None) -> sig.Invariants:
-    """:func:`jghks.ghks_invariants` with the faces split evenly over ``devices`` (default: all
-    local devices of the default backend); ``chunk`` bounds the memory on each device. Equal to
-    the unsharded kernel (the same arithmetic per face)."""
+                            devices=None, by_face: bool = False) -> sig.Invariants:
+    """:func:`jghks.ghks_invariants` (or, with ``by_face``, :func:`ghks_invariants_by_face` of
+    (f, 2, k) vectors) with the faces split evenly over ``devices`` (default: all local devices
+    of the default backend); ``chunk`` bounds the memory on each device. Equal to the
+    unsharded kernel (the same arithmetic per face)."""
     devices = _devices(devices)
     if len(devices) == 1:
-        return sig.ghks_invariants(evals, vectors, ts, weights, chunk=chunk)
+        kernel = sig.ghks_invariants_by_face if by_face else sig.ghks_invariants
+        return kernel(evals, vectors, ts, weights, chunk=chunk)
     w = jnp.ones_like(evals) if weights is None else weights  # x * 1 is exact
-    return _ghks_fn(devices, chunk)(evals, vectors, ts, w)
+    return _ghks_fn(devices, chunk, 0 if by_face else 1)(evals, vectors, ts, w)
 
 
 def hks_sharded(evals, evecs, ts, weights=None, *, devices=None):

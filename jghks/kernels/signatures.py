@@ -74,16 +74,22 @@ def whitney_coefficients(geometry: FaceGeometry, dtype=None) -> Float[Array, "f 
 
 
 @jax.jit
+def whitney_by_face(evecs: Float[Array, "e k"], geometry: FaceGeometry) -> Float[Array, "f 2 k"]:
+    """(f, 2, k) Whitney interpolants of the k 1-forms ``evecs`` (e, k) at the barycenters, in
+    each face's frame, face-major: the layout the signature program uses, as it is the
+    fastest to build and to read here (a gather of each face's three edge rows of ``evecs``,
+    k contiguous values each, and a 3 x 2 product per face; no transpose anywhere)."""
+    D = whitney_coefficients(geometry, evecs.dtype)  # (f, 3, 2)
+    rows = evecs[geometry.face_edges]  # (f, 3, k)
+    return sum(rows[:, j, None, :] * D[:, j, :, None] for j in range(3))
+
+
+@jax.jit
 def whitney_vectors(evecs: Float[Array, "e k"], geometry: FaceGeometry) -> Float[Array, "k f 2"]:
     """(k, f, 2) Whitney interpolants of the k 1-forms ``evecs`` (e, k) at the barycenters, in
-    each face's frame (units: the 1-form's units times L^-1).
-
-    A gather of each face's three edge values and a 3 x 2 product per face and form: the forms
-    run along the contiguous axis of ``evecs.T``, so each of the three gathers reads whole rows
-    and the products vectorize over faces."""
-    D = whitney_coefficients(geometry, evecs.dtype)  # (f, 3, 2)
-    values = jnp.take(evecs.T, geometry.face_edges, axis=1)  # (k, f, 3)
-    return jnp.einsum("kfj,fja->kfa", values, D)
+    each face's frame (units: the 1-form's units times L^-1): :func:`whitney_by_face`
+    transposed to one vector per (form, face)."""
+    return jnp.transpose(whitney_by_face(evecs, geometry), (2, 0, 1))
 
 
 @jax.jit
@@ -93,12 +99,6 @@ def to_ambient(vectors, geometry: FaceGeometry):
 
 
 # ---------------------------------------------------------------------- kernels
-def _products(vectors):
-    """(k, 3, f) the distinct entries x^2, x y, y^2 of v v^T for face-frame vectors (k, f, 2)."""
-    x, y = vectors[..., 0], vectors[..., 1]
-    return jnp.stack([x * x, x * y, y * y], axis=1)
-
-
 @jax.jit
 def ghks(evals: Float[Array, " k"], vectors: Float[Array, "k f d"], ts: Float[Array, " t"],
          weights: Float[Array, " k"] | None = None) -> Float[Array, "t f d d"]:
@@ -145,44 +145,69 @@ def invariants(K: Float[Array, "... 2 2"]) -> Invariants:
 
 
 #: Faces per block of :func:`ghks_invariants` when no ``chunk`` is given.
-DEFAULT_CHUNK = 2048
+DEFAULT_CHUNK = 16384
 
 
 @partial(jax.jit, static_argnames=("chunk",))
 def ghks_invariants(evals: Float[Array, " k"], vectors: Float[Array, "k f 2"],
                     ts: Float[Array, " t"], weights: Float[Array, " k"] | None = None,
                     chunk: int | None = DEFAULT_CHUNK) -> Invariants:
-    """The invariants of K1(t) for every face, (t, f) each, never holding the (t, f, 2, 2)
-    tensor: faces are processed ``chunk`` at a time in one compiled loop, each block one matrix
-    product (t, k) @ (k, 3 chunk) over the three distinct entries of v v^T followed by the
-    closed-form invariants while the block is in cache, written in place into the (4, t, f)
-    result. Besides inputs and outputs, memory is about ``(3 k + 7 t) * chunk`` floats.
-    ``chunk=None`` does all faces in one product."""
-    k, f, d = vectors.shape
-    if d != 2:
+    """The invariants of K1(t) for every face, (t, f) each, from (k, f, 2) vectors
+    (:func:`whitney_vectors`); :func:`ghks_invariants_by_face` takes the face-major layout.
+
+    Never holds the (t, f, 2, 2) tensor: faces are processed ``chunk`` at a time in one
+    compiled loop, each block one matrix product (t, k) @ (k, 3 chunk) over the three distinct
+    entries of v v^T followed by the closed-form invariants while the block is in cache,
+    written in place into the (4, t, f) result. Besides inputs and outputs, memory is about
+    ``(3 k + 7 t) * chunk`` floats. ``chunk=None`` does all faces in one product."""
+    if vectors.shape[-1] != 2:
         raise ValueError("ghks_invariants needs face-frame vectors (k, f, 2)")
+    return _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis=1)
+
+
+@partial(jax.jit, static_argnames=("chunk",))
+def ghks_invariants_by_face(evals: Float[Array, " k"], vectors: Float[Array, "f 2 k"],
+                            ts: Float[Array, " t"], weights: Float[Array, " k"] | None = None,
+                            chunk: int | None = DEFAULT_CHUNK) -> Invariants:
+    """:func:`ghks_invariants` of face-major vectors (f, 2, k) (:func:`whitney_by_face`)."""
+    if vectors.shape[1] != 2:
+        raise ValueError("ghks_invariants_by_face needs face-major vectors (f, 2, k)")
+    return _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis=0)
+
+
+def _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis: int) -> Invariants:
+    """The loop of :func:`ghks_invariants`, for vectors (k, f, 2) (``face_axis=1``) or
+    (f, 2, k) (``face_axis=0``)."""
+    f = vectors.shape[face_axis]
     W = heat_weights(evals, ts, weights).astype(vectors.dtype)
     nt = W.shape[0]
 
-    def block(v):  # (k, c, 2) -> (4, t, c)
-        c = v.shape[1]
-        S = (W @ _products(v).reshape(k, 3 * c)).reshape(nt, 3, c)
-        return jnp.stack(_invariants3(S[:, 0], S[:, 1], S[:, 2]))
+    def block(v):  # a block of c faces -> (4, t, c)
+        if face_axis == 1:  # (k, c, 2): (t, k) @ (k, 3c)
+            x, y = v[..., 0], v[..., 1]
+            S = W @ jnp.concatenate([x * x, x * y, y * y], axis=1)
+        else:  # (c, 2, k): (t, k) @ (3c, k)^T
+            x, y = v[:, 0], v[:, 1]
+            P = jnp.concatenate([x * x, x * y, y * y], axis=0)
+            S = jax.lax.dot_general(W, P, (((1,), (1,)), ((), ())))
+        c = x.shape[face_axis]
+        return jnp.stack(_invariants3(S[:, :c], S[:, c:2 * c], S[:, 2 * c:]))
 
     if chunk is None or chunk >= f:
         return Invariants(*block(vectors))
-    n = -(-f // chunk)
-    padded = jnp.pad(vectors, ((0, 0), (0, n * chunk - f), (0, 0)))  # zero vectors: zero K1
+    n, rest = divmod(f, chunk)  # n whole blocks in the loop, then the rest (no padded copy)
 
     def body(i, out):
-        v = jax.lax.dynamic_slice_in_dim(padded, i * chunk, chunk, axis=1)
+        v = jax.lax.dynamic_slice_in_dim(vectors, i * chunk, chunk, axis=face_axis)
         return jax.lax.dynamic_update_slice_in_dim(out, block(v), i * chunk, axis=2)
 
     # zeros_like of an input (not jnp.zeros): under shard_map the carry then varies over the
     # same devices as the blocks written into it
-    init = jnp.zeros_like(padded, shape=(4, nt, n * chunk))
-    out = jax.lax.fori_loop(0, n, body, init)
-    return Invariants(*out[:, :, :f])
+    out = jax.lax.fori_loop(0, n, body, jnp.zeros_like(vectors, shape=(4, nt, f)))
+    if rest:
+        tail = jax.lax.slice_in_dim(vectors, n * chunk, f, axis=face_axis)
+        out = jax.lax.dynamic_update_slice_in_dim(out, block(tail), n * chunk, axis=2)
+    return Invariants(*out)
 
 
 @jax.jit

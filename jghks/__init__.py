@@ -80,6 +80,7 @@ from .spectra import (
     Lanczos as Lanczos,
     PlainEigsh as PlainEigsh,
     ShiftInvert as ShiftInvert,
+    SolveRecord as SolveRecord,
     SolverError as SolverError,
     Spectrum as Spectrum,
     count_below as count_below,

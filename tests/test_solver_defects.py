@@ -453,3 +453,37 @@ def dataclasses_frozen_error():
     import dataclasses
 
     return dataclasses.FrozenInstanceError
+
+
+def test_one_typed_solve_record_on_every_path():
+    """0.2 built the record as dicts in several places; now every path fills one SolveRecord:
+    typed fields for what every path shares, a mapping for reading, JSON via to_dict."""
+    import json
+
+    sq, two = shapes.square(12, jitter=0.1), shapes.square(5)
+    two = jghks.Mesh.from_arrays(np.concatenate([two.verts, two.verts + [3.0, 0, 0]]),
+                                 np.concatenate([two.faces, two.faces + two.n_verts]))
+    K, M = jghks.laplacian0(sq)
+    records = {
+        "spectrum0": jghks.spectrum0(sq, 8).info,
+        "spectrum1": jghks.spectrum1(sq, 8).info,
+        "spectra01": jghks.spectra01(sq, 8, 8)[1].info,
+        "components": jghks.spectrum1(two, 6).info,
+        "dense": jghks.spectrum0(sq, 8, solver=jghks.Dense()).info,
+    }
+    info: dict = {}
+    jghks.eigenpairs(K, M, 6, info=info)  # a caller's own dict still receives the record
+    assert info["residual_max"] < 1e-8
+    for path, rec in records.items():
+        assert isinstance(rec, jghks.SolveRecord), path
+        assert rec.operator in ("Delta0", "Delta1") and rec.bc and rec.hodge0 == "mixed", path
+        assert isinstance(rec.residual_max, float) and rec.residual_max < 1e-8, path
+        assert rec["residual_max"] == rec.residual_max and "residual_max" in rec
+        assert rec.get("no such entry", 0) == 0 and "retries" not in rec or rec.retries >= 1
+        assert json.loads(json.dumps(rec.to_dict()))["operator"] == rec.operator
+    assert records["spectrum1"].method == "exact-sequence" and records["dense"].solver == "dense"
+    assert records["components"]["components"]["n"] == 2  # path details: nested in extra
+    rec = jghks.SolveRecord(driver="lanczos")
+    rec["driver"], rec["split"] = "arpack", {"tau": 1.0}
+    assert rec.driver == "arpack" and rec.extra == {"split": {"tau": 1.0}}
+    assert dict(rec) == {"driver": "arpack", "split": {"tau": 1.0}} and rec.copy() == rec

@@ -277,18 +277,17 @@ def test_face_operator_is_the_shift_inverted_2_form_pencil():
 
 @pytest.mark.parametrize("name", list(MESHES))
 @pytest.mark.parametrize("bc", ["absolute", "relative"])
-def test_coexact_on_faces_equals_coexact_on_edges(name, bc, monkeypatch):
+def test_coexact_on_faces_equals_coexact_on_edges(name, bc):
     """The face formulation (the default) and the projected edge problem give the same Delta1
-    spectrum, harmonic forms included (the torus has two)."""
-    from jghks.spectra import exact_sequence
-
+    spectrum, harmonic forms included (the torus has two); the choice is an option of the
+    solver object (0.2 had a module flag that tests patched)."""
     mesh = MESHES[name]
     if bc == "relative" and mesh.is_closed:
         pytest.skip("relative = absolute on a closed mesh")
     faces = jghks.spectrum1(mesh, 40, bc=bc, threads=1)
     assert faces.info["coexact"]["driver"] == "lanczos on faces"
-    monkeypatch.setattr(exact_sequence, "FACES", False)
-    edges = jghks.spectrum1(mesh, 40, bc=bc, threads=1)
+    edges = jghks.spectrum1(mesh, 40, bc=bc, threads=1,
+                            solver=jghks.ShiftInvert(coexact_on_faces=False))
     assert edges.info["coexact"]["driver"] == "lanczos"
     np.testing.assert_allclose(faces.evals, edges.evals, rtol=1e-9, atol=1e-10)
     assert _residual(mesh, faces, bc) < 1e-8

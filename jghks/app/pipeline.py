@@ -159,8 +159,8 @@ def compute_signatures(
                        # the 0.1 name of hodge1_stiffness, kept for readers until 0.3
                        "stiffness_star1": hodge1_stiffness,
                        "n_times": int(len(out["ts"]))},
-        "spectrum0": s0.info,
-        "spectrum1": s1.info,
+        "spectrum0": s0.info.to_dict(),
+        "spectrum1": s1.info.to_dict(),
         "seconds": ({"spectra": t1} if t0 is None else {"spectrum0": t0, "spectrum1": t1})
         | {"signatures": t2},
     }

@@ -18,7 +18,6 @@ import dataclasses
 from typing import TYPE_CHECKING, Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 if TYPE_CHECKING:  # a Mesh is only read here; the kernels import nothing from the host stages

@@ -40,20 +40,23 @@ GHKS_INVARIANTS: tuple[str, ...] = Invariants._fields
 
 
 # ---------------------------------------------------------------------- heat weights
-def heat_weights(evals, ts, weights=None):
+def heat_weights(evals: Float[Array, " k"], ts: Float[Array, " t"],
+                 weights: Float[Array, " k"] | None = None) -> Float[Array, "t k"]:
     """(t, k) exp(-lam_i t), times optional per-eigenpair weights w_i (k,)."""
     W = jnp.exp(-jnp.outer(ts, evals))
     return W if weights is None else W * weights
 
 
 @jax.jit
-def heat_trace(evals, ts, weights=None):
+def heat_trace(evals: Float[Array, " k"], ts: Float[Array, " t"],
+               weights: Float[Array, " k"] | None = None) -> Float[Array, " t"]:
     """(t,) sum_i w_i exp(-lam_i t): the heat trace of the truncated spectrum."""
     return heat_weights(evals, ts, weights).sum(axis=-1)
 
 
 @partial(jax.jit, static_argnames=("n",))
-def time_scales(evals, n: int = 100, rtol: float = 1e-8):
+def time_scales(evals: Float[Array, " k"], n: int = 100, rtol: float = 1e-8
+                ) -> Float[Array, " n"]:
     """(n,) time scales log-spaced between 4 ln 10 / lam_max and 4 ln 10 / lam_min (Sun et al.
     2009), lam_min the smallest eigenvalue above ``rtol * lam_max`` (zero modes are skipped),
     lam_max the largest given. Units L^2."""
@@ -93,7 +96,7 @@ def whitney_vectors(evecs: Float[Array, "e k"], geometry: FaceGeometry) -> Float
 
 
 @jax.jit
-def to_ambient(vectors, geometry: FaceGeometry):
+def to_ambient(vectors: Float[Array, "k f 2"], geometry: FaceGeometry) -> Float[Array, "k f 3"]:
     """(k, f, 2) face-frame vectors -> (k, f, 3) ambient vectors (tangent to each face)."""
     return jnp.einsum("kfa,fad->kfd", vectors, geometry.frames.astype(vectors.dtype))
 
@@ -211,7 +214,8 @@ def _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis: int) -> Inv
 
 
 @jax.jit
-def hks(evals, evecs, ts, weights=None):
+def hks(evals: Float[Array, " k"], evecs: Float[Array, "v k"], ts: Float[Array, " t"],
+        weights: Float[Array, " k"] | None = None) -> Float[Array, "t v"]:
     """(t, v) heat kernel signature k0(t, x) = sum_i w_i exp(-lam_i t) phi_i(x)^2.
 
     Args:
@@ -223,19 +227,20 @@ def hks(evals, evecs, ts, weights=None):
 
 # ---------------------------------------------------------------------- normalizations
 @jax.jit
-def hks_scaled(evals, evecs, ts, weights=None):
+def hks_scaled(evals: Float[Array, " k"], evecs: Float[Array, "v k"], ts: Float[Array, " t"],
+               weights: Float[Array, " k"] | None = None) -> Float[Array, "t v"]:
     """(t, v) HKS divided by the heat trace (Sun, Ovsjanikov & Guibas 2009)."""
     return hks(evals, evecs, ts, weights) / heat_trace(evals, ts, weights)[:, None]
 
 
 @jax.jit
-def integrated_trace(trace, areas):
+def integrated_trace(trace: Float[Array, "t f"], areas: Float[Array, " f"]) -> Float[Array, " t"]:
     """(t,) int_M tr K1(t) ~ sum_f area_f tr K1(t)_f (barycenter quadrature)."""
     return trace @ areas.astype(trace.dtype)
 
 
 @jax.jit
-def normalize_by_trace(invariants_: Invariants, areas) -> Invariants:
+def normalize_by_trace(invariants_: Invariants, areas: Float[Array, " f"]) -> Invariants:
     """Every invariant divided by int_M tr K1(t), as the paper plots them (METHOD.md section 6)."""
     total = integrated_trace(invariants_.trace, areas)[:, None]
     return Invariants(*(x / total for x in invariants_))

@@ -1,6 +1,7 @@
 """Stage 3, spectra (host numpy/scipy, float64): the smallest eigenpairs of the Laplacians.
 
-- :mod:`~jghks.spectra.spectrum`: :class:`Spectrum`, the hand-off to the JAX kernels;
+- :mod:`~jghks.spectra.spectrum`: :class:`Spectrum`, the hand-off to the JAX kernels, and its
+  typed solve record (:mod:`~jghks.spectra.record`, :class:`SolveRecord`);
 - :mod:`~jghks.spectra.solvers`: the solvers as frozen objects (:class:`Auto`,
   :class:`ShiftInvert` with :class:`Lanczos` or :class:`Arpack`, :class:`Dense`,
   :class:`PlainEigsh`), passed as ``solver=``;
@@ -26,4 +27,5 @@ from .solvers import (
     PlainEigsh as PlainEigsh,
     ShiftInvert as ShiftInvert,
 )
+from .record import SolveRecord as SolveRecord
 from .spectrum import SolverError as SolverError, Spectrum as Spectrum

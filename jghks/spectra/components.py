@@ -18,6 +18,7 @@ from ..operators import laplacians
 from .certify import certify
 from .pencil import clean, dense
 from .solvers import DENSE_MAX
+from .record import SolveRecord
 from .spectrum import Spectrum, check_k
 
 
@@ -86,7 +87,7 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
                 KM = pencil()
             idx = np.searchsorted(keep, rows[free])
             Kc, Mc = KM[0][idx][:, idx], KM[1][idx][:, idx]
-            sub_info = {"driver": "dense"}
+            sub_info = SolveRecord(solver="dense", driver="dense")
             ev, Y = clean(*dense(Kc, Mc, kc), Mc, sub_info, Kc)
             certify(sub_info, Kc, Mc, ev, Y)
             X = np.zeros((len(rows), kc))

@@ -7,6 +7,7 @@ from ..operators import laplacians
 from ..operators.laplacians import DEFAULT_HODGE0
 from .components import by_component
 from .pencil import eigenpairs
+from .record import SolveRecord
 from .solvers import pop_solver
 from .spectrum import Spectrum, embed
 
@@ -24,8 +25,8 @@ def spectrum0(
     A mesh of several components is solved one component at a time
     (:mod:`jghks.spectra.components`)."""
     kind = laplacians.resolve_hodge0(mesh, hodge0)
-    info = {"operator": "Delta0", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
-            "mesh_sha256": mesh.sha256}
+    info = SolveRecord(operator="Delta0", bc=bc, hodge0=kind, hodge0_requested=hodge0,
+                       mesh_sha256=mesh.sha256)
     solver = pop_solver(solver_options)  # what is left: blas_threads
     if mesh.n_components > 1:  # block diagonal: each component apart, then merged
         return by_component(mesh, k, 0, bc, lambda sub, kc: spectrum0(

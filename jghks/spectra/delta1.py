@@ -16,6 +16,7 @@ from .pencil import eigenpairs
 from .solvers import (
     DENSE_MAX, Auto, Dense, PlainEigsh, iteration_tol, pop_solver, sparse_part,
 )
+from .record import SolveRecord
 from .spectrum import Spectrum, check_k, embed
 
 
@@ -50,10 +51,7 @@ def spectrum1(
     solver = pop_solver(solver_options)  # what is left: threads, blas_threads
     check_hint(spectrum0_hint, mesh, bc, kind)
     keep = laplacians.free_dofs(mesh, 1, bc)
-    info = {
-        "operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
-        "hodge1_stiffness": hodge1_stiffness, "hodge1_mass": "whitney",
-    }
+    info = delta1_record(bc, kind, hodge0, hodge1_stiffness)
     if method not in ("auto", "exact-sequence", "direct"):
         raise ValueError(f"method must be 'auto', 'exact-sequence' or 'direct', got {method!r}")
     plain = isinstance(solver, (Dense, PlainEigsh))
@@ -160,19 +158,25 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
         s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, blas_threads=blas_threads, solver=solver)
         return s0, spectrum1(mesh, k1, bc=bc, hodge0=kind, spectrum0_hint=s0,
                              blas_threads=blas_threads, threads=threads, solver=solver)
-    info = {"operator": "Delta1", "bc": bc, "hodge0": kind, "hodge0_requested": hodge0,
-            "hodge1_stiffness": "whitney", "hodge1_mass": "whitney", "method": "exact-sequence"}
+    info = delta1_record(bc, kind, hodge0, "whitney", method="exact-sequence")
     with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
         evals, evecs, s0 = exact_sequence(mesh, k1, bc, kind, None, info,
                                           solver=sparse_part(solver, "spectra01"),
                                           threads=threads, delta0_k=k0)
         certify_delta1(mesh, bc, kind, evals, evecs, info, iteration_tol(solver))
-    s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, dict(s0.info))
+    s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, s0.info.copy())
     if "residual_max" not in s0.info or len(s0.info["residuals"]) != k0:
         K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
         keep0 = laplacians.free_dofs(mesh, 0, bc0)
         certify(s0.info, K0, M0, s0.evals, np.asarray(s0.evecs)[keep0], iteration_tol(solver))
     return s0, Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
+
+
+def delta1_record(bc: str, kind: str, requested: str, stiffness: str,
+                  method: str | None = None) -> SolveRecord:
+    """The start of every Delta1 solve record (spectrum1 and spectra01)."""
+    return SolveRecord(operator="Delta1", bc=bc, hodge0=kind, hodge0_requested=requested,
+                       hodge1_stiffness=stiffness, hodge1_mass="whitney", method=method)
 
 
 def _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=None, **options):

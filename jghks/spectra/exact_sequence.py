@@ -17,10 +17,6 @@ from .delta0 import spectrum0
 from .solvers import Lanczos, ShiftInvert, sparse_part
 from .spectrum import SolverError, Spectrum, check_k, embed
 
-# The co-exact part on faces (coexact.FaceProblem); False: on edges with the projector (tests).
-FACES = True
-
-
 def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftInvert(),
                    threads=None, delta0_k=None):
     """Delta1's k smallest eigenpairs as the union of two smaller problems, split at a point tau.
@@ -229,7 +225,7 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, solver: Shi
     if n_other == 0:
         return np.zeros(0), np.zeros((prob.M.shape[0], 0))
     if (n_other + m_extra >= dim_other - 1 or not isinstance(iteration, Lanczos) or n_co == 0
-            or not FACES):
+            or not solver.coexact_on_faces):
         return on_edges()
     # sigma of the order of the first eigenvalue, not 1e-2 of it: the face operator's
     # difference then loses about two digits at tau instead of four (see FaceProblem)

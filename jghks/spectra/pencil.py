@@ -30,6 +30,7 @@ from .inertia import cluster_start, count_below, real_gap
 from .solvers import (
     Arpack, Auto, Dense, Lanczos, PlainEigsh, ShiftInvert, Solver, as_solver, iteration_tol,
 )
+from .record import SolveRecord
 from .spectrum import SolverError, check_k
 
 # Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
@@ -129,7 +130,7 @@ def eigenpairs(
         ``(evals, evecs)``: (k,) ascending, clipped at 0 within round-off, and (n, k)
         mass-orthonormal with a deterministic sign.
     """
-    info = {} if info is None else info
+    info = SolveRecord() if info is None else info
     solver = as_solver(solver, driver=driver, factorization=factorization, margin=margin,
                        check_count=check_count, tol=tol, maxiter=maxiter)
     if blas_threads is None:
@@ -220,7 +221,7 @@ def shift_invert(
     the default) or :class:`Arpack` (scipy's eigsh with the same factorization). ``nconv``: how
     many of the ``k + margin`` pairs must converge fully (default all; the rest loosely).
     """
-    info = {} if info is None else info
+    info = SolveRecord() if info is None else info
     n = K.shape[0]
     nev = k + margin
     if nev >= n - 1:

@@ -85,12 +85,16 @@ class ShiftInvert:
             ``"cholmod"`` or ``"superlu"``.
         margin: extra pairs computed and dropped (None: max(8, k // 10)).
         check_count: certify completeness by an inertia count in a real gap.
+        coexact_on_faces: in Delta1's exact-sequence solve, find the co-exact pairs as a
+            problem on faces (:class:`jghks.spectra.coexact.FaceProblem`, the fast default);
+            False: on edges with the projector onto the co-exact forms (the cross-check).
     """
 
     iteration: Lanczos | Arpack = Lanczos()
     factorization: str = "auto"
     margin: int | None = None
     check_count: bool = True
+    coexact_on_faces: bool = True
 
     def __post_init__(self):
         if not isinstance(self.iteration, (Lanczos, Arpack)):

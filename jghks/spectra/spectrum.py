@@ -12,6 +12,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from .record import SolveRecord, as_record
+
 
 def check_k(k, n: int, name: str = "k") -> None:
     """The one check of a number of eigenpairs: an integer in [1, n], n the degrees of freedom."""
@@ -37,9 +39,9 @@ class Spectrum:
         degree: 0 (functions on vertices) or 1 (1-forms on edges).
         mask: None (every pair is real), or (k,) 1 for a real pair and 0 for padding
             (:func:`jghks.pad_spectrum`): padded pairs contribute exactly zero to every kernel.
-        info: the solve record: how it was computed (boundary condition, Hodge stars actually
-            used, solver, checks, the residual of every pair). Host data, not part of the
-            pytree.
+        info: the :class:`jghks.SolveRecord`: how it was computed (boundary condition, Hodge
+            stars actually used, solver, checks, the residual of every pair). Host data, not
+            part of the pytree.
 
     As a JAX pytree a Spectrum is its arrays only: leaves ``evals``, ``evecs`` and ``mask``,
     and the degree as static data (the same for every mesh). So spectra of different meshes
@@ -54,8 +56,12 @@ class Spectrum:
     evals: Any
     evecs: Any
     degree: int = 0
-    info: dict = dataclasses.field(default_factory=dict)
+    info: SolveRecord = dataclasses.field(default_factory=SolveRecord)
     mask: Any = None
+
+    def __post_init__(self):
+        if not isinstance(self.info, SolveRecord):  # a dict from the caller: typed once here
+            object.__setattr__(self, "info", as_record(self.info))
 
     @property
     def k(self) -> int:
@@ -81,7 +87,7 @@ class Spectrum:
 jax.tree_util.register_pytree_node(
     Spectrum,
     lambda s: ((s.evals, s.evecs, s.mask), (s.degree,)),
-    lambda aux, leaves: Spectrum(leaves[0], leaves[1], aux[0], {}, leaves[2]),
+    lambda aux, leaves: Spectrum(leaves[0], leaves[1], aux[0], SolveRecord(), leaves[2]),
 )
 
 

@@ -460,7 +460,7 @@ def test_one_typed_solve_record_on_every_path():
     typed fields for what every path shares, a mapping for reading, JSON via to_dict."""
     import json
 
-    sq, two = shapes.square(12, jitter=0.1), shapes.square(5)
+    sq, two = shapes.square(16, jitter=0.1), shapes.square(5)  # 705 edges: the sparse path
     two = jghks.Mesh.from_arrays(np.concatenate([two.verts, two.verts + [3.0, 0, 0]]),
                                  np.concatenate([two.faces, two.faces + two.n_verts]))
     K, M = jghks.laplacian0(sq)

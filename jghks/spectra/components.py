@@ -59,6 +59,9 @@ def merge(pieces: list[tuple[Spectrum, np.ndarray]], k: int, n: int, degree: int
     for out, j in enumerate(order):
         s, rows = pieces[owner[j]]
         X[rows, out] = np.asarray(s.evecs)[:, column[j]]
+    # every merged pair keeps the certified residual its component's solve recorded
+    res = [float(pieces[owner[j]][0].info["residuals"][column[j]]) for j in order]
+    info["residuals"], info["residual_max"] = res, max(res, default=0.0)
     drivers = Counter(str(s.info.get("driver") or s.info.get("method") or s.info.get("solver"))
                       for s, _ in pieces)
     info["components"] = {"n": len(pieces), "solved apart": True, "drivers": dict(drivers),

@@ -8,7 +8,7 @@
 #
 # Makes a throw-away venv, installs jax==X and jaxlib==X with a constraints file (so resolving the
 # other dependencies cannot upgrade them), then the package with its test extra, and runs the
-# kernel, matching and layout tests plus the one test that calls jax.shard_map (two CPU devices
+# kernel, padding, matching and layout tests plus the one test that calls jax.shard_map (two CPU devices
 # in a subprocess). Prints one line: PASS or FAIL, the jax version and the resolved dependencies.
 # Needs the package index (about 300 MB of wheels); takes 1-2 minutes on two cores.
 set -u
@@ -35,7 +35,7 @@ EOF
 )
 # -p no:cacheprovider: leave no .pytest_cache behind
 if "$TMP/venv/bin/python" -m pytest -q -x -p no:cacheprovider \
-        tests/test_signatures.py tests/test_matching.py tests/test_layout.py \
+        tests/test_signatures.py tests/test_matching.py tests/test_layout.py tests/test_padded.py \
         "tests/test_batch.py::test_sharded_kernels_equal_unsharded" >"$LOG" 2>&1; then
     echo "PASS: jax $V ($(tail -1 "$LOG" | tr -d '=' | xargs); $("$PY" -V); $VERSIONS)"
 else

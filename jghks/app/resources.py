@@ -31,6 +31,10 @@ from ..kernels.signatures import DEFAULT_CHUNK
 from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
 
 SAFETY = 1.25
+#: What the first signature computation of a process allocates whatever the mesh: the JAX CPU
+#: runtime and the compiled programs (measured: 0.10 GiB of peak-RSS growth for a 42-vertex
+#: icosphere and for 1000 disjoint triangles alike; jax 0.10, this 2-core machine).
+RUNTIME_BYTES = 0.125 * 2**30
 
 
 def _factor_bytes(n: int) -> float:
@@ -48,7 +52,8 @@ def _solve_bytes(n: int, k: int) -> float:
 def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int,
                    chunk: int | None = DEFAULT_CHUNK, buckets: Buckets = Buckets()) -> float:
     """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak: the solves,
-    then the kernels on inputs padded to ``buckets`` and their results cut to the real sizes."""
+    then the kernels on inputs padded to ``buckets`` and their results cut to the real sizes,
+    and the JAX runtime (:data:`RUNTIME_BYTES`)."""
     spectra = _solve_bytes(n_verts, k) + _solve_bytes(n_edges, k) + _factor_bytes(n_verts)
     v, e, f = buckets.shape(n_verts, n_edges, n_faces)
     inputs = (v + e) * k * 8.0 + f * 40 * 8.0  # padded spectra and face geometry
@@ -57,7 +62,7 @@ def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: in
     vectors = k * f * 2 * 8.0 * 2  # the Whitney vectors and their gather
     block = (3 * k + 7 * n_times) * min(chunk or f, f) * 8.0
     kernels = inputs + per_face_outputs + per_vertex_outputs + vectors + block
-    return SAFETY * (spectra + kernels + n_edges * k * 8.0)
+    return SAFETY * (spectra + kernels + n_edges * k * 8.0) + RUNTIME_BYTES
 
 
 def available_bytes() -> int | None:

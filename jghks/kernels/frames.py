@@ -61,10 +61,10 @@ class FaceGeometry:
         return int(np.shape(self.vertex_areas)[-1])
 
 
-_FIELDS = tuple(f.name for f in dataclasses.fields(FaceGeometry))
+_GEOMETRY_FIELDS = tuple(f.name for f in dataclasses.fields(FaceGeometry))
 jax.tree_util.register_pytree_node(
     FaceGeometry,
-    lambda g: (tuple(getattr(g, name) for name in _FIELDS), None),
+    lambda g: (tuple(getattr(g, name) for name in _GEOMETRY_FIELDS), None),
     lambda _, leaves: FaceGeometry(*leaves),
 )
 

@@ -59,7 +59,7 @@ class SolveRecord(MutableMapping):
 
     # ------------------------------------------------------------------ mapping protocol
     def __getitem__(self, key: str):
-        if key in _FIELDS:
+        if key in _RECORD_FIELDS:
             value = getattr(self, key)
             if value is None:
                 raise KeyError(key)
@@ -67,13 +67,13 @@ class SolveRecord(MutableMapping):
         return self.extra[key]
 
     def __setitem__(self, key: str, value) -> None:
-        if key in _FIELDS:
+        if key in _RECORD_FIELDS:
             setattr(self, key, value)
         else:
             self.extra[key] = value
 
     def __delitem__(self, key: str) -> None:
-        if key in _FIELDS:
+        if key in _RECORD_FIELDS:
             if getattr(self, key) is None:
                 raise KeyError(key)
             setattr(self, key, None)
@@ -81,7 +81,7 @@ class SolveRecord(MutableMapping):
             del self.extra[key]
 
     def __iter__(self) -> Iterator[str]:
-        yield from (name for name in _FIELDS if getattr(self, name) is not None)
+        yield from (name for name in _RECORD_FIELDS if getattr(self, name) is not None)
         yield from self.extra
 
     def __len__(self) -> int:
@@ -91,7 +91,7 @@ class SolveRecord(MutableMapping):
         return f"SolveRecord({dict(self)!r})"
 
     def copy(self) -> SolveRecord:
-        return SolveRecord(**{name: getattr(self, name) for name in _FIELDS},
+        return SolveRecord(**{name: getattr(self, name) for name in _RECORD_FIELDS},
                            extra=dict(self.extra))
 
     def to_dict(self) -> dict:
@@ -99,7 +99,7 @@ class SolveRecord(MutableMapping):
         return {key: _plain(value) for key, value in self.items()}
 
 
-_FIELDS = frozenset(f.name for f in dataclasses.fields(SolveRecord) if f.name != "extra")
+_RECORD_FIELDS = frozenset(f.name for f in dataclasses.fields(SolveRecord) if f.name != "extra")
 
 
 def _plain(value):

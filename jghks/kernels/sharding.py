@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 
+from .._jax import shard_map
 from . import signatures as sig
 
 
@@ -36,8 +37,8 @@ def _ghks_fn(devices: tuple, chunk: int | None, face_axis: int):
     def block(evals, vectors, ts, weights):  # one device's faces
         return jnp.stack(kernel(evals, vectors, ts, weights, chunk=chunk))
 
-    split = jax.shard_map(block, mesh=mesh, in_specs=(P(), spec, P(), P()),
-                          out_specs=P(None, None, "faces"))
+    split = shard_map(block, mesh=mesh, in_specs=(P(), spec, P(), P()),
+                      out_specs=P(None, None, "faces"))
 
     def run(evals, vectors, ts, weights):
         f = vectors.shape[face_axis]
@@ -50,8 +51,8 @@ def _ghks_fn(devices: tuple, chunk: int | None, face_axis: int):
 @lru_cache(maxsize=None)
 def _hks_fn(devices: tuple):
     mesh = Mesh(np.array(devices), ("verts",))
-    split = jax.shard_map(sig.hks, mesh=mesh, in_specs=(P(), P("verts", None), P(), P()),
-                          out_specs=P(None, "verts"))
+    split = shard_map(sig.hks, mesh=mesh, in_specs=(P(), P("verts", None), P(), P()),
+                      out_specs=P(None, "verts"))
 
     def run(evals, evecs, ts, weights):
         return split(evals, _pad(evecs, 0, len(devices)), ts, weights)[:, :evecs.shape[0]]

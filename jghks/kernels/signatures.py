@@ -204,9 +204,7 @@ def _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis: int) -> Inv
         v = jax.lax.dynamic_slice_in_dim(vectors, i * chunk, chunk, axis=face_axis)
         return jax.lax.dynamic_update_slice_in_dim(out, block(v), i * chunk, axis=2)
 
-    # zeros_like of an input (not jnp.zeros): under shard_map the carry then varies over the
-    # same devices as the blocks written into it
-    out = jax.lax.fori_loop(0, n, body, jnp.zeros_like(vectors, shape=(4, nt, f)))
+    out = jax.lax.fori_loop(0, n, body, jnp.zeros((4, nt, f), vectors.dtype))
     if rest:
         tail = jax.lax.slice_in_dim(vectors, n * chunk, f, axis=face_axis)
         out = jax.lax.dynamic_update_slice_in_dim(out, block(tail), n * chunk, axis=2)

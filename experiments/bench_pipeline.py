@@ -12,7 +12,10 @@ two ways, both in float32 (JAX's default) and timed with their compiles:
   (jghks.Buckets) and one program per bucket (jghks.all_signatures).
 
 Compilations are counted from JAX's own monitoring events (backend compiles, of any program,
-eager ones included). Prints a table and writes OUT/bench_pipeline.md.
+eager ones included). Then, in a fresh process (``--end-to-end``): ``signatures_batch(meshes)``
+from the meshes, where each bucket's program compiles on the second core while the host solves
+spectra, against the same spectra solved alone in that process: the wall time the JAX stage
+adds. Prints a table and writes OUT/bench_pipeline.md.
 
     python experiments/bench_pipeline.py [--out experiments/out/bench_pipeline] [--k 100]
 """
@@ -21,6 +24,8 @@ from __future__ import annotations
 
 import argparse
 import platform
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -80,6 +85,23 @@ def old_kernels(mesh, s0, s1, n_times: int):
     return jax.device_get(out)
 
 
+def end_to_end(args) -> str:
+    """One line: wall of signatures_batch from meshes (first, compiles included), then of the
+    spectra alone, in this (fresh) process."""
+    data = meshes(args.meshes)
+    buckets = jghks.Buckets() if args.ratio is None else jghks.Buckets(ratio=args.ratio)
+    t = time.perf_counter()
+    jghks.signatures_batch(data, args.times, k=args.k, buckets=buckets)
+    both = time.perf_counter() - t
+    t = time.perf_counter()
+    for mesh in data:
+        spectra(mesh, args.k)
+    alone = time.perf_counter() - t
+    return (f"| end to end, fresh process: signatures_batch(meshes) | {alone:.2f} (spectra "
+            f"alone) | | {both:.2f} (JAX stage adds {both - alone:.2f}, "
+            f"{(both - alone) / alone:.2f}x the spectra) |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="experiments/out/bench_pipeline", type=Path)
@@ -88,7 +110,12 @@ def main() -> None:
     ap.add_argument("--meshes", type=int, default=20)
     ap.add_argument("--ratio", type=float, default=None,
                     help="Buckets.ratio (default: the library's default)")
+    ap.add_argument("--end-to-end", action="store_true",
+                    help="only the end-to-end line (run by the default mode in a fresh process)")
     args = ap.parse_args()
+    if args.end_to_end:
+        print(end_to_end(args))
+        return
     args.out.mkdir(parents=True, exist_ok=True)
     compiles = Compiles()
     buckets = jghks.Buckets() if args.ratio is None else jghks.Buckets(ratio=args.ratio)
@@ -139,8 +166,15 @@ def main() -> None:
         f"{len(programs)}) |",
         f"| compile seconds | | {counts['old'][1]:.2f} | {counts['new'][1]:.2f} |",
     ]
+    cmd = [sys.executable, __file__, "--end-to-end", "--k", str(args.k), "--times",
+           str(args.times), "--meshes", str(args.meshes)]
+    if args.ratio is not None:
+        cmd += ["--ratio", str(args.ratio)]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    lines.append(run.stdout.strip().splitlines()[-1] if run.returncode == 0 else
+                 f"| end to end: failed ({run.stderr.strip().splitlines()[-1:]}) | | | |")
     text = "\n".join(lines)
-    print("\n" + "\n".join(lines[-6:]))
+    print("\n" + "\n".join(lines[-7:]))
     (args.out / "bench_pipeline.md").write_text(text + "\n")
     print(f"wrote {args.out / 'bench_pipeline.md'}")
 

@@ -7,9 +7,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 from ..kernels import padded
-from ..kernels.frames import FaceGeometry, face_geometry
+from ..kernels.frames import FaceGeometry, face_geometry, host_dtype
 from ..kernels.padded import Buckets, Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, time_scales
 from ..mesh import Mesh
@@ -46,6 +48,55 @@ def pad_inputs(mesh: Mesh, spec0: Spectrum, spec1: Spectrum, *, k: int | None = 
         geometry=face_geometry(mesh, dtype, n_faces=f, n_verts=v),
         n_verts=mesh.n_verts, n_faces=mesh.n_faces,
     )
+
+
+class Warmer:
+    """Compiles the programs of the coming buckets in a background thread while the host
+    solves the spectra (the eigensolve runs its BLAS on one thread, so the second core is
+    free): a mesh's program is then ready, or nearly, when its spectra are. The bucket of a
+    mesh is known from its sizes before anything is solved. Each program is compiled by
+    running it once on zeros of its shapes (which fills JAX's own cache, so the real call is a
+    hit); :meth:`wait` blocks until a mesh's program is compiled. A ``with`` block: leaving it
+    waits for the thread (no compile outlives the call)."""
+
+    def __init__(self, meshes, *, k: int, n_times: int, buckets: Buckets, dtype=None,
+                 chunk: int | None = DEFAULT_CHUNK, x64: bool = False):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jghks-compile")
+        self._futures = {}
+        self._shape = lambda m: buckets.shape(m.n_verts, m.n_edges, m.n_faces)
+        for mesh in meshes:
+            shape = self._shape(mesh)
+            if shape not in self._futures:
+                self._futures[shape] = self._pool.submit(_warm, shape, k, n_times, dtype, chunk,
+                                                         x64)
+
+    def wait(self, mesh) -> None:
+        future = self._futures.get(self._shape(mesh))
+        if future is not None:
+            future.result()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _warm(shape, k: int, n_times: int, dtype, chunk, use_x64: bool) -> None:
+    from .._jax import x64
+
+    with x64(use_x64):
+        dt = host_dtype(dtype)
+        v, e, f = shape
+        zeros = lambda *s_, kind=dt: jax.device_put(np.zeros(s_, kind))  # noqa: E731
+        spec = lambda n, degree: Spectrum(zeros(k), zeros(n, k), degree, mask=zeros(k))  # noqa: E731
+        geometry = FaceGeometry(zeros(f, 2, 3), zeros(f, 3, 2), zeros(f, 3, kind=np.int32),
+                                zeros(f, 3), zeros(f), zeros(f, 3, kind=np.int32), zeros(v))
+        ts = time_scales(zeros(k), n_times)  # the rule's program too (shape k)
+        jax.block_until_ready(padded.all_signatures(spec(v, 0), spec(e, 1), geometry,
+                                                    jnp.ones_like(ts), chunk=chunk))
 
 
 def signatures_padded(item: Padded, ts=None, *, n_times: int | None = None,

@@ -15,6 +15,7 @@ import scipy
 from .._deprecation import renamed_keywords
 from .._jax import x64
 from .._version import __version__
+from ..kernels.frames import host_dtype
 from ..kernels.padded import Buckets, Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, GHKS_INVARIANTS
 from ..mesh import Mesh
@@ -22,7 +23,7 @@ from ..operators.laplacians import DEFAULT_HODGE0
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
-from .multi import pad_inputs, signatures_padded
+from .multi import Warmer, pad_inputs, signatures_padded
 
 
 def mesh_hash(mesh: Mesh) -> str:
@@ -111,16 +112,20 @@ def compute_signatures(
         raise ValueError(_all_zero_message(mesh, k))  # known from the topology: do not solve
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
-    s0, s1, (t0, t1) = spectra(mesh, k, bc0=bc0, bc1=bc1, hodge0=hodge0,
-                               hodge1_stiffness=hodge1_stiffness, progress=say, timings=True)
-    say(f"signatures: kernels on {mesh.n_faces} faces")
-    t = time.perf_counter()
+    # the kernels' program compiles on the other core while the host solves the spectra
+    with Warmer([mesh], k=k, n_times=n_times, buckets=buckets, dtype=jnp.float64, chunk=chunk,
+                x64=True) as warmer:
+        s0, s1, (t0, t1) = spectra(mesh, k, bc0=bc0, bc1=bc1, hodge0=hodge0,
+                                   hodge1_stiffness=hodge1_stiffness, progress=say, timings=True)
+        say(f"signatures: kernels on {mesh.n_faces} faces")
+        t = time.perf_counter()
+        warmer.wait(mesh)
     if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
         raise ValueError(_all_zero_message(mesh, k1))
     with x64():
         # padded to the size bucket: meshes of similar size share one compiled program
         inputs = pad_inputs(mesh, s0, s1, k=k, buckets=buckets, dtype=jnp.float64)
-        res = signatures_padded(inputs, None if np.ndim(ts) == 0 else jnp.asarray(ts),
+        res = signatures_padded(inputs, None if np.ndim(ts) == 0 else jax.device_put(ts),
                                 n_times=int(ts) if np.ndim(ts) == 0 else None, chunk=chunk)
         if np.any(np.asarray(res.ts) <= 0):
             raise ValueError("time scales must be positive")
@@ -187,15 +192,32 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
     n_times = None
     if np.ndim(ts) == 0:
         n_times, ts = int(ts), None
+    else:
+        ts = jax.device_put(np.asarray(ts, host_dtype(dtype)))
+    items = list(items)
+    meshes = [item if isinstance(item, Mesh) else item[0] for item in items]
     out = []
-    for item in items:
-        if isinstance(item, Mesh):
-            mesh, (s0, s1) = item, spectra(item, k, **spectra_options)
-        else:
-            mesh, s0, s1 = item
-        inputs = pad_inputs(mesh, s0, s1, k=max(k, s0.k, s1.k), buckets=buckets, dtype=dtype)
-        out.append(signatures_padded(inputs, ts, n_times=n_times, chunk=chunk))
+    # each bucket's program compiles in the background while the host solves spectra
+    # (only when there are spectra to solve: given spectra leave nothing to overlap with)
+    solving = any(isinstance(item, Mesh) for item in items)
+    with Warmer([m for m, item in zip(meshes, items) if solving and _k_of(item, k) == k], k=k,
+                n_times=n_times or len(ts), buckets=buckets, dtype=dtype, chunk=chunk,
+                x64=host_dtype(dtype) == np.float64) as warmer:
+        for mesh, item in zip(meshes, items):
+            if isinstance(item, Mesh):
+                s0, s1 = spectra(item, k, **spectra_options)
+            else:
+                _, s0, s1 = item
+            inputs = pad_inputs(mesh, s0, s1, k=max(k, s0.k, s1.k), buckets=buckets,
+                                dtype=dtype)
+            warmer.wait(mesh)
+            out.append(signatures_padded(inputs, ts, n_times=n_times, chunk=chunk))
     return out
+
+
+def _k_of(item, k: int) -> int:
+    """The padded k of an item (more than k only for given spectra with more pairs)."""
+    return k if isinstance(item, Mesh) else max(k, item[1].k, item[2].k)
 
 
 def _all_zero_message(mesh: Mesh, k: int) -> str:

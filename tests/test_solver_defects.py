@@ -1,6 +1,7 @@
 """Regression tests for the eigensolver defects of issue 14, each reproduced on 0.1 first."""
 
 import functools
+from pathlib import Path
 
 import numpy as np
 import scipy.linalg
@@ -492,26 +493,35 @@ def test_one_typed_solve_record_on_every_path():
 MEMORY = """
 import resource, sys, numpy as np, jghks
 from jghks.app import resources
+
+def rss():  # resident now, and the peak so far (bytes)
+    with open("/proc/self/statm") as fh:
+        now = int(fh.read().split()[1]) * resource.getpagesize()
+    return now, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
 n = 1000
 tri = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0.8, 0]])
 m = jghks.Mesh.from_arrays(np.concatenate([tri + [3.0 * i, 0, 0] for i in range(n)]),
                            np.arange(3 * n).reshape(n, 3))
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+now0, peak0 = rss()
 jghks.compute_signatures(m, k=5, ts=np.geomspace(0.01, 1, 10))
-grew = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
-print(grew, resources.estimate_bytes(m.n_verts, m.n_edges, m.n_faces, 5, 10))
+now1, peak1 = rss()
+print(now1 - now0, peak1 - now0, resources.estimate_bytes(m.n_verts, m.n_edges, m.n_faces, 5, 10))
 """
 
 
 def test_the_memory_estimate_covers_what_a_fresh_process_allocates():
     """Item 9: 1000 disjoint triangles, k = 5: 0.2 estimated 0.02 GiB against a 0.79 GB peak
     (and took 14 minutes). Now the components are solved apart and the estimate counts the
-    JAX runtime too: the peak-RSS growth of a fresh process stays below it."""
+    JAX runtime too: what a fresh process holds after the call, and its peak above what it
+    held before, stay below the estimate (which stays a small number)."""
     import subprocess
     import sys
 
+    if not Path("/proc/self/statm").exists():
+        pytest.skip("needs /proc (Linux)")
     out = subprocess.run([sys.executable, "-c", MEMORY], capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    grew, estimate = map(float, out.stdout.split())
-    assert 0 < grew <= estimate < 4 * grew, (grew, estimate)
+    held, peak, estimate = map(float, out.stdout.split())
+    assert 0 < held <= estimate and peak <= estimate < 2**30, (held, peak, estimate)

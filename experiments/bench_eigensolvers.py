@@ -177,9 +177,22 @@ def worker(args) -> None:
     R = K @ X - (M @ X) * evals
     residual = float(np.max(np.linalg.norm(R, axis=0) / (spnorm(K, 1) * np.linalg.norm(X, axis=0))))
     np.save(args.evals_out, evals)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB -> GiB
+    peak = _peak_kib() / 2**20  # KiB -> GiB
     print(json.dumps({"seconds": seconds, "residual": residual, "peak_gib": peak,
                       "n_verts": mesh.n_verts, "n_edges": mesh.n_edges}))
+
+
+def _peak_kib() -> float:
+    """This process's own peak resident memory: VmHWM where /proc has it (ru_maxrss on Linux
+    also counts the forking parent's resident memory at the fork), else ru_maxrss."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1])
+    except OSError:
+        pass
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
 
 def prefault(gib: float) -> None:

@@ -491,13 +491,15 @@ def test_one_typed_solve_record_on_every_path():
 
 
 MEMORY = """
-import resource, sys, numpy as np, jghks
+import sys, numpy as np, jghks
 from jghks.app import resources
 
-def rss():  # resident now, and the peak so far (bytes)
-    with open("/proc/self/statm") as fh:
-        now = int(fh.read().split()[1]) * resource.getpagesize()
-    return now, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+def rss():  # resident now and its high-water mark (bytes), of this process's own memory:
+    # VmHWM, not ru_maxrss, which Linux carries over from the forking parent (pytest, GBs)
+    with open("/proc/self/status") as fh:
+        kb = {line.split(":")[0]: int(line.split()[1]) for line in fh
+              if line.startswith(("VmRSS", "VmHWM"))}
+    return kb["VmRSS"] * 1024, kb["VmHWM"] * 1024
 
 n = 1000
 tri = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0.8, 0]])
@@ -518,7 +520,7 @@ def test_the_memory_estimate_covers_what_a_fresh_process_allocates():
     import subprocess
     import sys
 
-    if not Path("/proc/self/statm").exists():
+    if not Path("/proc/self/status").exists():
         pytest.skip("needs /proc (Linux)")
     out = subprocess.run([sys.executable, "-c", MEMORY], capture_output=True, text=True,
                          timeout=300)

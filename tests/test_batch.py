@@ -383,6 +383,9 @@ def test_workers_share_compiled_programs_through_the_store(tmp_path, capsys):
     rc, err = run_cli(["batch", str(d), "-o", str(store), "--workers", "1", *ARGS], capsys)
     assert rc == 0 and "2 done" in err
     assert cached() == first
-    rc, _ = run_cli(["batch", str(d), "-o", str(tmp_path / "s2"), "--workers", "1",
-                     "--no-compile-cache", *ARGS], capsys)
-    assert rc == 0 and not (tmp_path / "s2" / workers.COMPILE_CACHE).exists()
+    # opted out, or in this process (whose JAX configuration is the user's): no cache
+    for extra in (["--no-compile-cache"], ["--workers", "0"]):
+        out = tmp_path / f"s{len(extra)}"
+        rc, _ = run_cli(["batch", str(d), "-o", str(out), "--workers", "0", *extra, *ARGS],
+                        capsys)
+        assert rc == 0 and not (out / workers.COMPILE_CACHE).exists()

@@ -162,17 +162,34 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] 
     dtype = spec1.evecs.dtype
     ts = jnp.asarray(ts, dtype)
     w0, w1 = _weights(spec0), _weights(spec1)
+    # Every sum runs on exp(-(lam - lam_min) t), the weights relative to the smallest real
+    # eigenvalue, and the raw values are scaled back by exp(-lam_min t) at the end: the ratios
+    # (normalized GHKS, scaled HKS) then never divide an underflowed 0 by 0 at large t, where
+    # they tend to the first eigenpair's own ratio (0.2 returned NaN there).
+    s1, s0 = _smallest(spec1), _smallest(spec0)
     vectors = sig.whitney_by_face(spec1.evecs, geometry)  # (f, 2, k): the fastest layout
-    inv = ghks_invariants_sharded(spec1.evals, vectors, ts, w1, chunk=chunk, by_face=True)
+    rel = ghks_invariants_sharded(spec1.evals - s1, vectors, ts, w1, chunk=chunk, by_face=True)
     areas = geometry.areas.astype(dtype)
-    total = sig.integrated_trace(inv.trace, areas)
-    safe = jnp.where(total > 0, total, 1.0)[:, None]  # 0 only when every pair is padding
-    norm = sig.Invariants(*(x / safe for x in inv))
+    total_rel = sig.integrated_trace(rel.trace, areas)
+    safe = jnp.where(total_rel > 0, total_rel, 1.0)[:, None]  # 0 only if every pair is padding
+    e1 = jnp.exp(-s1 * ts)  # (t,)
+    norm = sig.Invariants(smaller=rel.smaller / safe, larger=rel.larger / safe,
+                          trace=rel.trace / safe, det=rel.det / safe * e1[:, None])
+    inv = sig.Invariants(*(x * e1[:, None] for x in rel[:3]), det=rel.det * (e1 * e1)[:, None])
     per_vertex = sig.face_to_vertex(jnp.stack(norm), geometry.faces, areas, geometry.n_verts)
-    h = hks_sharded(spec0.evals, spec0.evecs, ts, w0)
-    return Signatures(ts=ts, hks=h, hks_scaled=h / sig.heat_trace(spec0.evals, ts, w0)[:, None],
+    h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, ts, w0)
+    trace0 = sig.heat_trace(spec0.evals - s0, ts, w0)
+    scaled = h_rel / jnp.where(trace0 > 0, trace0, 1.0)[:, None]
+    return Signatures(ts=ts, hks=h_rel * jnp.exp(-s0 * ts)[:, None], hks_scaled=scaled,
                       ghks=inv, ghks_normalized=norm, ghks_vertex=sig.Invariants(*per_vertex),
-                      ghks_integrated_trace=total)
+                      ghks_integrated_trace=total_rel * e1)
+
+
+def _smallest(spec):
+    """The smallest real eigenvalue (padded pairs, mask 0, do not count)."""
+    if spec.mask is None:
+        return jnp.min(spec.evals)
+    return jnp.min(jnp.where(spec.mask > 0, spec.evals, jnp.inf))
 
 
 def _weights(spec):

@@ -227,8 +227,12 @@ def hks(evals: Float[Array, " k"], evecs: Float[Array, "v k"], ts: Float[Array, 
 @jax.jit
 def hks_scaled(evals: Float[Array, " k"], evecs: Float[Array, "v k"], ts: Float[Array, " t"],
                weights: Float[Array, " k"] | None = None) -> Float[Array, "t v"]:
-    """(t, v) HKS divided by the heat trace (Sun, Ovsjanikov & Guibas 2009)."""
-    return hks(evals, evecs, ts, weights) / heat_trace(evals, ts, weights)[:, None]
+    """(t, v) HKS divided by the heat trace (Sun, Ovsjanikov & Guibas 2009).
+
+    Both sums run on exp(-(lam - lam_min) t) (the ratio is unchanged), so at large t, where
+    each underflows, the ratio tends to the first eigenfunctions' own instead of 0 / 0."""
+    rel = evals - jnp.min(evals)
+    return hks(rel, evecs, ts, weights) / heat_trace(rel, ts, weights)[:, None]
 
 
 @jax.jit
@@ -239,7 +243,11 @@ def integrated_trace(trace: Float[Array, "t f"], areas: Float[Array, " f"]) -> F
 
 @jax.jit
 def normalize_by_trace(invariants_: Invariants, areas: Float[Array, " f"]) -> Invariants:
-    """Every invariant divided by int_M tr K1(t), as the paper plots them (METHOD.md section 6)."""
+    """Every invariant divided by int_M tr K1(t), as the paper plots them (METHOD.md section 6).
+
+    At time scales where K1 underflows (exp(-lam_1 t) below the float range) the ratio is 0 / 0
+    here; :func:`jghks.all_signatures` (and ``compute_signatures``) compute it relative to the
+    smallest eigenvalue and stay finite there."""
     total = integrated_trace(invariants_.trace, areas)[:, None]
     return Invariants(*(x / total for x in invariants_))
 

@@ -1,0 +1,40 @@
+"""Issue 16 (reliability): each defect reproduced on 0.2, as a regression test."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from helpers import DATA, run_cli, x64
+
+import jghks
+
+SPHERE = str(DATA / "sphere.obj")
+
+
+def test_large_time_scales_give_the_limit_not_nan(tmp_path):
+    """Item 8: `compute sphere.obj -k 20 --times 100,400` wrote NaN in every _normalized key
+    (0/0 once int tr K1 underflows) and exited 0. The sums now run relative to the smallest
+    eigenvalue: the normalized GHKS tends to the first eigenspace's own ratio, which is what
+    it must be at large t.
+    """
+    out = tmp_path / "s.npz"
+    res = run_cli("compute", SPHERE, "-k", "20", "--times", "100,400", "-o", out)
+    assert res.returncode == 0, res.stderr
+    with np.load(out) as r:
+        got = {key: r[key] for key in r.files if key != "metadata"}
+    for key, val in got.items():
+        assert np.all(np.isfinite(val)), key
+    assert got["ghks_integrated_trace"][-1] == 0.0  # it does underflow (exp(-2 * 400))
+    # the same ratio evaluated directly in NumPy, every weight relative to the first one:
+    # sum_i e^-(lam_i - lam_1) t |v_i|^2 / sum_i e^-(lam_i - lam_1) t int |v_i|^2
+    mesh = jghks.load_mesh(SPHERE)
+    s1 = jghks.spectrum1(mesh, 20)
+    with x64():
+        g = jghks.face_geometry(mesh, jnp.float64)
+        v = np.asarray(jghks.whitney_vectors(jnp.asarray(s1.evecs), g))  # (k, f, 2)
+    w = np.exp(-(s1.evals - s1.evals.min()) * 400.0)
+    density = np.einsum("k,kfa->f", w, v * v)
+    np.testing.assert_allclose(got["ghks_trace_normalized"][-1],
+                               density / (density @ mesh.areas), rtol=1e-9)
+    scaled = got["hks_scaled"][-1]  # Neumann: the constant mode, 1 / area
+    np.testing.assert_allclose(scaled, 1.0 / mesh.total_area, rtol=1e-6)

@@ -38,3 +38,28 @@ def test_large_time_scales_give_the_limit_not_nan(tmp_path):
                                density / (density @ mesh.areas), rtol=1e-9)
     scaled = got["hks_scaled"][-1]  # Neumann: the constant mode, 1 / area
     np.testing.assert_allclose(scaled, 1.0 / mesh.total_area, rtol=1e-6)
+
+
+def test_outputs_get_the_mode_of_the_umask(tmp_path):
+    """Item 7: compute, render and demo wrote 0600 files under umask 022 (and replacing a
+    0644 file left it 0600); store entries were forced to 0644 under umask 077."""
+    import os
+    import stat
+
+    from jghks.app import store as st
+
+    old = os.umask(0o022)
+    try:
+        for mask, want in ((0o022, 0o644), (0o077, 0o600), (0o002, 0o664)):
+            os.umask(mask)
+            out = tmp_path / f"s{mask:o}.npz"
+            out.write_bytes(b"")
+            os.chmod(out, 0o644)  # replacing an existing file gives the new file the umask mode
+            res = run_cli("compute", SPHERE, "-k", "6", "--times", "3", "-o", out,
+                          "--png", tmp_path / f"f{mask:o}.png")
+            assert res.returncode == 0, res.stderr
+            entry = st.write_entry(tmp_path / f"store{mask:o}", "m", {"x": np.zeros(2)})
+            for path in (out, tmp_path / f"f{mask:o}.png", entry):
+                assert stat.S_IMODE(path.stat().st_mode) == want, (path, oct(mask))
+    finally:
+        os.umask(old)

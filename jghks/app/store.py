@@ -80,7 +80,6 @@ def write_entry(store: str | os.PathLike, name: str, result: dict) -> Path:
             np.savez(f, **result)
             f.flush()
             os.fsync(f.fileno())  # the data is on disk before the name points at it
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; others (cluster users) read the store
         commit()
     finally:
         discard()
@@ -119,7 +118,6 @@ def write_index(store: str | os.PathLike, index: dict) -> None:
             json.dump(index, f, indent=1, sort_keys=True)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
         commit()
     finally:
         discard()

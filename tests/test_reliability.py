@@ -63,3 +63,46 @@ def test_outputs_get_the_mode_of_the_umask(tmp_path):
                 assert stat.S_IMODE(path.stat().st_mode) == want, (path, oct(mask))
     finally:
         os.umask(old)
+
+
+def test_outputs_that_would_destroy_or_fail_are_refused_before_solving(tmp_path, monkeypatch):
+    """Items 2 and 9: `compute in.obj -o o.npz --png in.obj` replaced the mesh by a PNG,
+    `--png a.npz -o a.npz` the result, `render a.npz -o a.npz` its own input, `render -o
+    fig.txt` wrote a PNG under any name; an unwritable -o was found after the whole solve."""
+    import shutil
+
+    from jghks.app import cli
+
+    mesh = tmp_path / "in.obj"
+    shutil.copy(SPHERE, mesh)
+    before = mesh.read_bytes()
+    monkeypatch.setattr(cli, "compute_signatures",
+                        lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    cases = [
+        (["compute", mesh, "-o", tmp_path / "o.npz", "--png", mesh], "must end in .png"),
+        (["compute", mesh, "-o", tmp_path / "o.npz", "--ply", tmp_path / "in.obj"], ".ply"),
+        (["compute", mesh, "-o", tmp_path / "a.npz", "--png", tmp_path / "a.npz"], ".png"),
+        (["compute", mesh, "-o", tmp_path / "d.npz", "--png", tmp_path / "d.png",
+          "--ply", tmp_path / "d.png"], ".ply"),
+        (["compute", mesh, "-o", tmp_path], "must end in .npz"),
+        (["compute", mesh, "-o", ro / "o.npz"], "not writable"),
+        (["render", tmp_path / "a.npz", "-o", tmp_path / "fig.txt"], "must end in .png"),
+    ]
+    import os
+
+    for argv, message in cases:
+        if "not writable" in message and os.geteuid() == 0:
+            continue  # root writes anywhere: nothing to refuse
+        res = run_cli(*argv)
+        assert res.returncode == 2 and message in res.stderr, (argv, res.stderr)
+        assert len(res.stderr.strip().splitlines()) == 1
+    (tmp_path / "x.npz").mkdir()
+    res = run_cli("compute", mesh, "-o", tmp_path / "x.npz")
+    assert res.returncode == 2 and "is a folder" in res.stderr
+    res = run_cli("compute", mesh, "-o", tmp_path / "o.npz", "--png", tmp_path / "o.png",
+                  "--ply", tmp_path / "o.ply")
+    assert "solved" in res.stderr  # a valid set of outputs goes on to the solve
+    assert mesh.read_bytes() == before

@@ -26,7 +26,7 @@ from ..operators.laplacians import DEFAULT_HODGE0, HodgeFallbackWarning, resolve
 from ..spectra import SolverError, spectrum0, spectrum1
 from . import figures
 from .exits import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_NEEDS_REPAIR, EXIT_OK
-from .files import atomic_path
+from .files import atomic_path, check_outputs
 from .pipeline import OUTPUT_KEYS, compute_signatures
 from .resources import check_fits
 
@@ -186,12 +186,8 @@ def _compute(mesh: Mesh, args) -> dict:
 
 
 def _cmd_compute(args) -> int:
-    if not args.output.endswith(".npz"):
-        raise ValueError(f"-o/--output must end in .npz, got {args.output!r}")
-    for path in (args.output, args.ply, args.png):  # fail before the long computation
-        if path and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
-            raise ValueError(f"{path}: the folder {os.path.dirname(os.path.abspath(path))} "
-                             "does not exist")
+    check_outputs({"-o/--output": (args.output, ".npz"), "--ply": (args.ply, ".ply"),
+                   "--png": (args.png, ".png")}, (args.mesh,))  # before the long computation
     mesh = _load(args)
     _progress(mesh.summary())
     t = time.perf_counter()
@@ -208,6 +204,7 @@ def _cmd_compute(args) -> int:
 
 
 def _cmd_render(args) -> int:
+    check_outputs({"-o/--output": (args.output, ".png")}, (args.npz,))
     try:
         with np.load(args.npz) as data:
             result = {key: data[key] for key in data.files}

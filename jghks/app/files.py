@@ -45,3 +45,38 @@ def atomic_path(path: str | os.PathLike, suffix: str = ""):
             os.remove(tmp)
 
     return tmp, commit, discard
+
+
+def check_outputs(outputs: dict[str, tuple[str | None, str]], inputs: tuple = ()) -> None:
+    """Refuse, before any work, outputs that could not be written or would destroy something:
+    ``outputs`` maps an option name to (path or None, required suffix). Each path must end in
+    its suffix, lie in an existing folder this process may write, not be a folder, and be none
+    of the ``inputs`` and no other output (0.2 silently replaced a mesh by a PNG given
+    ``--png in.obj``, and a result by its own figure)."""
+    seen: dict[str, str] = {}
+    for name in inputs:
+        if name:
+            seen[_identity(name)] = "the input"
+    for option, (path, suffix) in outputs.items():
+        if not path:
+            continue
+        if not str(path).lower().endswith(suffix):
+            raise ValueError(f"{option} must end in {suffix}, got {path!r}")
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise ValueError(f"{path}: the folder {folder} does not exist")
+        if os.path.isdir(path):
+            raise ValueError(f"{option} {path}: is a folder; give a file name")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise ValueError(f"{option} {path}: the folder {folder} is not writable")
+        if os.path.exists(path) and not os.access(path, os.W_OK):
+            raise ValueError(f"{option} {path}: the file exists and is not writable")
+        key = _identity(path)
+        if key in seen:
+            raise ValueError(f"{option} {path}: is also {seen[key]}; it would be overwritten")
+        seen[key] = f"the {option} output"
+
+
+def _identity(path) -> str:
+    """Two names of one file compare equal (symlinks and relative paths resolved)."""
+    return os.path.realpath(os.fspath(path))

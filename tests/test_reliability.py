@@ -106,3 +106,25 @@ def test_outputs_that_would_destroy_or_fail_are_refused_before_solving(tmp_path,
                   "--ply", tmp_path / "o.ply")
     assert "solved" in res.stderr  # a valid set of outputs goes on to the solve
     assert mesh.read_bytes() == before
+
+
+def test_api_types_are_checked_with_value_errors(tmp_path):
+    """Item 14: complex vertices lost their imaginary part with a warning only; faces as text
+    or complex raised TypeError; a bytes path said "unsupported format b'.obj'";
+    load_mesh(p, repair="no") was treated as true."""
+    import os
+
+    import pytest
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=float)
+    f = np.array([[0, 1, 2]])
+    for verts, faces, message in ((v + 1j, f, "verts is complex"),
+                                  (v, f.astype(complex), "faces is complex"),
+                                  (v, np.array([["0", "1", "2"]]), "faces must be numbers"),
+                                  (v.astype(str), f, "verts must be numbers")):
+        with pytest.raises(ValueError, match=message):
+            jghks.Mesh.from_arrays(verts, faces)
+    assert jghks.load_mesh(os.fsencode(SPHERE)).n_verts == jghks.load_mesh(SPHERE).n_verts
+    for bad in ("no", "yes", 1, None):
+        with pytest.raises(ValueError, match="repair must be True or False"):
+            jghks.load_mesh(SPHERE, repair=bad)

@@ -63,8 +63,8 @@ class Mesh:
         ``vertex_map`` / ``face_map`` / ``repairs`` record provenance (see the attributes); they
         are stored, not checked beyond their lengths.
         """
+        verts, faces_in = _as_numbers(verts, "verts", name), _as_numbers(faces, "faces", name)
         verts = np.array(verts, dtype=np.float64)  # a copy: the caller's array stays theirs
-        faces_in = np.asarray(faces)
         if verts.ndim != 2 or verts.shape[1] != 3:
             raise ValueError(f"{name}: verts must have shape (v, 3), got {verts.shape}.")
         if faces_in.ndim != 2 or faces_in.shape[1] != 3:
@@ -328,3 +328,18 @@ class Mesh:
 
     def __repr__(self) -> str:
         return f"Mesh({self.summary()})"
+
+
+def _as_numbers(x, what: str, name: str) -> np.ndarray:
+    """``x`` as a real numeric array, or a ValueError saying what it is (0.2 dropped the
+    imaginary part of complex vertices with a warning and raised TypeError for text faces)."""
+    try:
+        arr = np.asarray(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: {what} is not an array of numbers ({exc}).") from None
+    if arr.dtype.kind == "c":
+        raise ValueError(f"{name}: {what} is complex; give real coordinates and indices.")
+    if arr.dtype.kind not in "biuf":
+        raise ValueError(f"{name}: {what} must be numbers, got an array of {arr.dtype} "
+                         f"(dtype kind {arr.dtype.kind!r}).")
+    return arr

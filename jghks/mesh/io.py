@@ -71,6 +71,8 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
     import trimesh
 
     path = os.fspath(path)
+    if isinstance(path, bytes):  # a bytes path: the file system's own encoding
+        path = os.fsdecode(path)
     ext = os.path.splitext(path)[1].lower()
     name = os.path.basename(path)
     if ext not in _FORMATS:
@@ -109,6 +111,8 @@ def load_mesh(path: str | os.PathLike, repair: bool = False,
     ``report`` (a callable taking one line; default: a :class:`jghks.RepairWarning`) and
     kept in ``mesh.repairs``, and ``mesh.vertex_map`` maps the result back to the file.
     """
+    if not isinstance(repair, (bool, np.bool_)):
+        raise ValueError(f"repair must be True or False, got {repair!r}")
     raw = read_raw(path)
     if len(raw.faces) == 0:
         raise ValueError(f"{raw.name}: the file contains no triangles"

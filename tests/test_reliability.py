@@ -128,3 +128,51 @@ def test_api_types_are_checked_with_value_errors(tmp_path):
     for bad in ("no", "yes", 1, None):
         with pytest.raises(ValueError, match="repair must be True or False"):
             jghks.load_mesh(SPHERE, repair=bad)
+
+
+def _tiny_folder(tmp_path):
+    from jghks.mesh import shapes
+
+    d = tmp_path / "meshes"
+    d.mkdir()
+    m = shapes.icosphere(1)
+    lines = [f"v {x} {y} {z}" for x, y, z in m.verts] + [f"f {a + 1} {b + 1} {c + 1}"
+                                                          for a, b, c in m.faces]
+    (d / "ico.obj").write_text("\n".join(lines) + "\n")
+    return d
+
+
+BATCH = ["-k", "6", "--times", "4", "--no-progress", "--workers", "0"]
+
+
+def test_a_link_in_place_of_the_lock_is_never_followed(tmp_path):
+    """Item 5: STORE/.lock was opened with mode "w", following symlinks: a link there made
+    the next batch truncate its target."""
+    d = _tiny_folder(tmp_path)
+    store = tmp_path / "store"
+    store.mkdir()
+    victim = tmp_path / "precious.txt"
+    victim.write_text("do not truncate")
+    (store / ".lock").symlink_to(victim)
+    res = run_cli("batch", d, "-o", store, *BATCH)
+    assert res.returncode == 2 and "lock file" in res.stderr, res.stderr
+    assert victim.read_text() == "do not truncate"
+
+
+def test_a_hand_edited_index_of_the_wrong_shape_is_a_store_error(tmp_path):
+    """Item 13: an index.json of the wrong structure ([], null, a record as a string) gave
+    exit 3 (an internal error) instead of a clear store error."""
+    d = _tiny_folder(tmp_path)
+    store = tmp_path / "store"
+    assert run_cli("batch", d, "-o", store, *BATCH).returncode == 0
+    import json
+
+    index = store / "index.json"
+    fmt = json.loads(index.read_text())["format"]
+    for text in ("[]", "null", json.dumps({"format": fmt, "entries": {"ico": "done"}}),
+                 json.dumps({"format": fmt, "entries": []})):
+        index.write_text(text)
+        res = run_cli("batch", d, "-o", store, *BATCH)
+        assert res.returncode == 2 and "index" in res.stderr and "delete" in res.stderr, (
+            text, res.returncode, res.stderr)
+        assert len(res.stderr.strip().splitlines()) == 1

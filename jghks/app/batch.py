@@ -13,6 +13,7 @@ workers share, as on the usual HPC clusters.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -104,7 +105,14 @@ def find_meshes(inputs) -> list[tuple[str, Path]]:
 def _lock(store: Path):
     """An exclusive lock on the store for this run (released by the OS even on SIGKILL).
     POSIX only: where there is no ``fcntl`` (Windows) the store is not locked."""
-    f = open(store / ".lock", "w")
+    path = store / ".lock"
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)  # never through a link:
+    try:  # 0.2 opened it with "w", which truncated whatever a link there pointed at
+        fd = os.open(path, flags, 0o644)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot open the store's lock file ({exc.strerror}); a "
+                         "symbolic link or another file is in its place: remove it") from None
+    f = os.fdopen(fd, "r+")
     try:
         import fcntl
     except ImportError:

@@ -105,8 +105,15 @@ def read_index(store: str | os.PathLike) -> dict:
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: unreadable store index ({exc}); delete it to rebuild it from "
                          "the entries on the next batch run") from exc
-    if index.get("format") != STORE_FORMAT:
-        raise ValueError(f"{path}: not a {STORE_FORMAT} index (format {index.get('format')!r})")
+    if not isinstance(index, dict) or index.get("format") != STORE_FORMAT:
+        what = (f"format {index.get('format')!r}" if isinstance(index, dict)
+                else f"a JSON {type(index).__name__}")
+        raise ValueError(f"{path}: not a {STORE_FORMAT} index ({what}); delete it to rebuild it "
+                         "from the entries on the next batch run")
+    entries = index.get("entries")
+    if not isinstance(entries, dict) or not all(isinstance(r, dict) for r in entries.values()):
+        raise ValueError(f"{path}: its 'entries' must map each name to a record object; delete "
+                         "the index to rebuild it from the entries on the next batch run")
     return index
 
 

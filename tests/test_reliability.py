@@ -176,3 +176,35 @@ def test_a_hand_edited_index_of_the_wrong_shape_is_a_store_error(tmp_path):
         assert res.returncode == 2 and "index" in res.stderr and "delete" in res.stderr, (
             text, res.returncode, res.stderr)
         assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_damaged_entry_is_recomputed_and_never_fatal(tmp_path):
+    """Item 1: one truncated store entry made every later batch run exit 3 (BadZipFile from
+    entry_key); a bit-flipped entry was skipped as done forever and load_signatures raised
+    BadZipFile; `render` on a truncated or empty .npz exited 3. Entries now carry their
+    SHA-256 in the index, checked on skip and on load."""
+    d = _tiny_folder(tmp_path)
+    store = tmp_path / "store"
+    assert run_cli("batch", d, "-o", store, *BATCH).returncode == 0
+    entry = store / "entries" / "ico.npz"
+    good = entry.read_bytes()
+    assert jghks.list_signatures(store)["ico"]["entry_sha256"]
+    flipped = bytearray(good)
+    flipped[len(good) // 2] ^= 0x01  # inside an array: the zip still opens
+    for damaged, what in ((good[: len(good) // 3], "truncated"), (bytes(flipped), "bit flip"),
+                          (b"", "empty")):
+        entry.write_bytes(damaged)
+        try:
+            jghks.load_signatures(store, "ico")
+        except ValueError as exc:
+            assert "re-run `jghks batch`" in str(exc), what
+        else:
+            raise AssertionError(f"{what}: a damaged entry loaded")
+        res = run_cli("render", entry, "-o", tmp_path / "f.png")
+        assert res.returncode == 2, (what, res.stderr)
+        res = run_cli("batch", d, "-o", store, *BATCH)
+        assert res.returncode == 0 and "1 done, 0 skipped" in res.stderr, (what, res.stderr)
+        np.testing.assert_array_equal(jghks.load_signatures(store, "ico")["hks"],
+                                      np.load(__import__("io").BytesIO(good))["hks"])
+    res = run_cli("batch", d, "-o", store, *BATCH)
+    assert "0 done, 1 skipped" in res.stderr  # an intact entry is still skipped

@@ -208,7 +208,7 @@ def _cmd_render(args) -> int:
     try:
         with np.load(args.npz) as data:
             result = {key: data[key] for key in data.files}
-    except (OSError, ValueError) as exc:
+    except Exception as exc:  # noqa: BLE001 - OSError, BadZipFile, EOFError, pickled data
         raise ValueError(f"{args.npz}: not a readable .npz file ({exc})") from exc
     missing = {"verts", "faces", "ts"} - set(result)
     if missing:

@@ -71,7 +71,8 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 
 def write_entry(store: str | os.PathLike, name: str, result: dict) -> Path:
-    """Write one mesh's result atomically: a temporary file beside it, then ``os.replace``."""
+    """Write one mesh's result atomically: a temporary file beside it, then ``os.replace``
+    (its SHA-256, :func:`file_sha256`, goes into the index: :func:`entry_intact`)."""
     path = entry_path(store, name)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp, commit, discard = atomic_path(path, suffix=".npz")
@@ -87,12 +88,23 @@ def write_entry(store: str | os.PathLike, name: str, result: dict) -> Path:
 
 
 def entry_key(path: str | os.PathLike) -> str | None:
-    """The cache key recorded in an entry, or None when the file is missing or unreadable."""
+    """The cache key recorded in an entry, or None when the file is missing or unreadable
+    (truncated, not a zip, damaged: then it is recomputed, never fatal)."""
     try:
         with np.load(path) as data:  # reads only the metadata member
             return json.loads(str(data["metadata"]))["batch"]["key"]
-    except (OSError, ValueError, KeyError, TypeError, EOFError):
+    except Exception:  # noqa: BLE001 - zipfile.BadZipFile, EOFError, zlib, KeyError, ...
         return None
+
+
+def entry_intact(path: str | os.PathLike, record: dict) -> bool:
+    """Whether the entry file still has the bytes the index recorded (``entry_sha256``);
+    a record without a hash (0.2 stores) counts as intact when its key reads back."""
+    want = record.get("entry_sha256")
+    try:
+        return file_sha256(path) == want if want else entry_key(path) == record.get("key")
+    except OSError:
+        return False
 
 
 def read_index(store: str | os.PathLike) -> dict:
@@ -151,6 +163,20 @@ def load_signatures(store: str | os.PathLike, name: str, keys=None) -> dict:
         names = sorted(n for n, r in list_signatures(store).items() if r["status"] == "done")
         shown = ", ".join(names[:10]) + (" ..." if len(names) > 10 else "")
         raise ValueError(f"{store}: no entry {name!r} (computed: {shown or 'none'})")
+    record = read_index(store)["entries"].get(name, {})
+    if record.get("entry_sha256") and file_sha256(path) != record["entry_sha256"]:
+        raise ValueError(f"{path}: the entry's bytes differ from what the batch wrote (damaged "
+                         "or replaced); re-run `jghks batch` on this store to recompute it")
+    try:
+        return _read_entry(path, keys)
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a damaged zip: one clear message
+        raise ValueError(f"{path}: unreadable entry ({type(exc).__name__}: {exc}); re-run "
+                         "`jghks batch` on this store to recompute it") from None
+
+
+def _read_entry(path: Path, keys) -> dict:
     with np.load(path) as data:
         wanted = data.files if keys is None else list(keys) + ["metadata"]
         missing = [k for k in wanted if k not in data.files]

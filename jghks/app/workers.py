@@ -110,13 +110,15 @@ def run_job(job: Job) -> dict:
             path = st.entry_path(job.store, job.name)
             use_compile_cache(job.compile_cache)
             if st.entry_key(path) == key:  # same content under a new file, or index lost
-                return {**record, "status": "skipped", "seconds": 0.0}
+                return {**record, "status": "skipped", "seconds": 0.0,
+                        "entry_sha256": st.file_sha256(path)}
             result = compute_signatures(mesh, **job.options)
             meta = json.loads(str(result["metadata"]))
             meta["batch"] = {"key": key, "name": job.name, "source": job.source,
                              "file_sha256": job.file_sha256}
             result["metadata"] = np.array(json.dumps(meta, default=str))
-            st.write_entry(job.store, job.name, result)
+            written = st.write_entry(job.store, job.name, result)
+            record["entry_sha256"] = st.file_sha256(written)  # verified on skip and on load
         record["warnings"] = sorted({str(w.message) for w in caught})
         return {**record, "status": "done", "seconds": time.perf_counter() - t}
     except Exception as exc:  # noqa: BLE001 - one bad mesh must not stop the batch

@@ -208,3 +208,23 @@ def test_a_damaged_entry_is_recomputed_and_never_fatal(tmp_path):
                                       np.load(__import__("io").BytesIO(good))["hks"])
     res = run_cli("batch", d, "-o", store, *BATCH)
     assert "0 done, 1 skipped" in res.stderr  # an intact entry is still skipped
+
+
+def test_temporaries_of_a_killed_compute_are_removed_by_the_next_one(tmp_path):
+    """Item 10: SIGKILL during `compute` left a hidden .jghks-*.npz forever. Temporaries carry
+    their writer's pid; the next compute into that folder removes those of dead processes
+    (and leaves a live writer's alone)."""
+    import os
+    import subprocess
+    import sys
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    stale = tmp_path / f".jghks-{dead}-abc123.npz"
+    stale.write_bytes(b"half a file")
+    live = tmp_path / f".jghks-{os.getpid()}-def456.npz"
+    live.write_bytes(b"being written")
+    res = run_cli("compute", SPHERE, "-k", "6", "--times", "3", "-o", tmp_path / "o.npz")
+    assert res.returncode == 0, res.stderr
+    assert not stale.exists() and live.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [live.name, "o.npz"]

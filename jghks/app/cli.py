@@ -169,7 +169,7 @@ def _parse_times(text: str):
 
 
 def _save_npz(result: dict, path: str) -> None:
-    tmp, commit, discard = atomic_path(path, suffix=".npz")
+    tmp, commit, discard = atomic_path(path, suffix=".npz", clean_stale=True)
     try:
         np.savez_compressed(tmp, **result)
         commit()

@@ -166,7 +166,7 @@ def render(
         fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_size_inches()[1]))
     else:
         fig.tight_layout()
-    tmp, commit, discard = atomic_path(path, suffix=".png")
+    tmp, commit, discard = atomic_path(path, suffix=".png", clean_stale=True)
     try:
         fig.savefig(tmp, dpi=dpi, format="png")
         commit()
@@ -209,7 +209,7 @@ def write_ply(result: dict, path: str | os.PathLike, n_times: int = 8) -> None:
     frec["idx"] = faces
     for n, a in fprops:
         frec[n] = a
-    tmp, commit, discard = atomic_path(path, suffix=".ply")
+    tmp, commit, discard = atomic_path(path, suffix=".ply", clean_stale=True)
     try:
         with open(tmp, "wb") as fh:
             fh.write(("\n".join(header) + "\n").encode("ascii"))

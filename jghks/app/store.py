@@ -79,9 +79,7 @@ def write_entry(store: str | os.PathLike, name: str, result: dict) -> Path:
     try:
         with open(tmp, "wb") as f:
             np.savez(f, **result)
-            f.flush()
-            os.fsync(f.fileno())  # the data is on disk before the name points at it
-        commit()
+        commit()  # fsync, mode, rename
     finally:
         discard()
     return path
@@ -135,9 +133,7 @@ def write_index(store: str | os.PathLike, index: dict) -> None:
     try:
         with open(tmp, "w") as f:
             json.dump(index, f, indent=1, sort_keys=True)
-            f.flush()
-            os.fsync(f.fileno())
-        commit()
+        commit()  # fsync, mode, rename
     finally:
         discard()
 

@@ -228,3 +228,24 @@ def test_temporaries_of_a_killed_compute_are_removed_by_the_next_one(tmp_path):
     assert res.returncode == 0, res.stderr
     assert not stale.exists() and live.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == [live.name, "o.npz"]
+
+
+def test_ply_polygons_are_reported_like_obj_and_off(tmp_path):
+    """Item 12: PLY polygons were triangulated silently (OBJ and OFF reported it)."""
+    import pytest
+    import trimesh
+
+    text = ("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
+            "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+            "end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0.5 0\n4 0 1 2 3\n3 1 4 2\n")
+    ascii_ply = tmp_path / "quad.ply"
+    ascii_ply.write_text(text)
+    binary_ply = tmp_path / "quad_binary.ply"
+    trimesh.load(ascii_ply, process=False, force="mesh").export(binary_ply, encoding="binary")
+    for path, n in ((ascii_ply, 1), (binary_ply, 0)):  # the binary copy holds triangles only
+        with pytest.warns(jghks.RepairWarning, match="triangulated 1 polygon") if n else \
+                __import__("contextlib").nullcontext():
+            mesh = jghks.load_mesh(path)
+        assert mesh.n_faces == 3 and len(mesh.repairs) == n
+    res = run_cli("check", ascii_ply)
+    assert "1 polygons in the file, triangulated" in res.stdout

@@ -27,7 +27,7 @@ class RawMesh:
     verts: np.ndarray
     faces: np.ndarray
     name: str
-    n_polygons: int = 0  # faces with more than three corners in the file (OBJ/OFF; 0 if unknown)
+    n_polygons: int = 0  # faces with more than three corners in the file (0 if unknown)
     n_file_faces: int = 0  # faces in the file as written (OBJ/OFF; triangles otherwise)
 
 
@@ -90,8 +90,22 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
     if ext == ".stl" and len(verts):
         verts, inverse = np.unique(verts, axis=0, return_inverse=True)
         faces = inverse.reshape(-1)[faces]
-    n_poly, n_file = _count_polygons(path, ext)
+    n_poly, n_file = (_ply_polygons(loaded) if ext == ".ply" else _count_polygons(path, ext))
     return RawMesh(verts, faces, name, n_poly, n_file or len(faces))
+
+
+def _ply_polygons(loaded) -> tuple[int, int]:
+    """(faces with > 3 corners, faces) of a PLY file, from the face lists trimesh keeps
+    (``metadata["_ply_raw"]``); (0, 0) where it kept none."""
+    try:
+        data = loaded.metadata["_ply_raw"]["face"]["data"]
+        lists = data.get("vertex_indices", data.get("vertex_index"))
+        sizes = ([len(f) for f in lists] if lists.dtype == object
+                 else [lists.shape[1]] * len(lists))
+    except (KeyError, AttributeError, TypeError, IndexError):
+        return 0, 0
+    sizes = np.asarray(sizes, dtype=np.int64)
+    return int(np.sum(sizes > 3)), int(len(sizes))
 
 
 def load_mesh(path: str | os.PathLike, repair: bool = False,

@@ -249,3 +249,39 @@ def test_ply_polygons_are_reported_like_obj_and_off(tmp_path):
         assert mesh.n_faces == 3 and len(mesh.repairs) == n
     res = run_cli("check", ascii_ply)
     assert "1 polygons in the file, triangulated" in res.stdout
+
+
+SILENT = """
+import socket, sys, threading, time
+import jghks
+server = socket.socket()
+server.bind(("127.0.0.1", 0))
+server.listen(8)
+held = []
+threading.Thread(target=lambda: [held.append(server.accept()) for _ in range(8)],
+                 daemon=True).start()
+t = time.perf_counter()
+try:
+    jghks.run_batch([sys.argv[1]], sys.argv[2], k=6, ts=4, progress=False,
+                    scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}", connect_timeout=2.0)
+except ValueError as exc:
+    print(f"{time.perf_counter() - t:.1f}", exc)
+"""
+
+
+def test_a_silent_scheduler_port_is_reported_not_waited_on_forever(tmp_path):
+    """Item 6: --scheduler pointing at a port that accepts and never answers hung forever
+    (Client(timeout=) alone still does). Now one error within the timeout, and the process
+    exits."""
+    import subprocess
+    import sys
+
+    import pytest
+
+    pytest.importorskip("distributed")
+    d = _tiny_folder(tmp_path)
+    out = subprocess.run([sys.executable, "-c", SILENT, str(d), str(tmp_path / "s")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-1500:]
+    seconds, message = out.stdout.split(" ", 1)
+    assert float(seconds) < 30 and "did not answer as a Dask scheduler" in message

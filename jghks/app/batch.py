@@ -27,8 +27,8 @@ from .._version import __version__
 from ..operators.laplacians import DEFAULT_HODGE0
 from . import store as st
 from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
-from .workers import (COMPILE_CACHE, Job, connect, dask_results, local_results,
-                      require_distributed)
+from .workers import (COMPILE_CACHE, CONNECT_TIMEOUT, Job, connect, dask_results,
+                      local_results, require_distributed)
 
 #: File types searched for in folders (what :func:`jghks.load_mesh` reads).
 MESH_SUFFIXES = (".obj", ".off", ".ply", ".stl")
@@ -137,7 +137,8 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
               bc1: str = "absolute", hodge0: str = DEFAULT_HODGE0,
               hodge1_stiffness: str = "whitney",
               workers: int = 2, scheduler=None, threads: int = 1, retry_failed: bool = False,
-              progress: bool = True, compile_cache: bool = True) -> BatchReport:
+              progress: bool = True, compile_cache: bool = True,
+              connect_timeout: float = CONNECT_TIMEOUT) -> BatchReport:
     """Compute spectra and signatures of every mesh in ``inputs`` (files or folders) into the
     store folder ``store`` (created if needed), with the options of
     :func:`jghks.compute_signatures`.
@@ -201,7 +202,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
                 jobs.append(Job(name, str(path.resolve()), str(store.resolve()), options, fsha,
                                 threads, cache))
         if scheduler is not None and jobs:
-            client = connect(scheduler)  # before the progress bar: a wrong address says so
+            client = connect(scheduler, connect_timeout)  # before the progress bar
             try:
                 _drain(dask_results(jobs, client), jobs, records, report, store, index,
                        progress)

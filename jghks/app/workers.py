@@ -198,17 +198,42 @@ def require_distributed():
     return distributed
 
 
-def connect(scheduler):
-    """A ``distributed.Client`` for an address (or the client given)."""
+#: Seconds to wait for a Dask scheduler to answer (``run_batch(connect_timeout=)``).
+CONNECT_TIMEOUT = 10.0
+
+
+def connect(scheduler, timeout: float = CONNECT_TIMEOUT):
+    """A ``distributed.Client`` for an address (or the client given), within ``timeout``
+    seconds or a ValueError that says what was found there: nothing listening, or something
+    that accepts connections but does not answer as a Dask scheduler (an HTTP server, a silent
+    port; 0.2 waited forever there, as ``Client(timeout=)`` alone still does)."""
+    import threading
+
     distributed = require_distributed()
     if not isinstance(scheduler, str):
         return scheduler
-    try:
-        return distributed.Client(scheduler)
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"cannot reach a Dask scheduler at {scheduler} ({exc}); start one "
-                         "(`dask scheduler`, then `dask worker ADDRESS`) or fix "
-                         "--scheduler") from None
+    hint = ("start one (`dask scheduler`, then `dask worker ADDRESS`) or fix --scheduler")
+    result: dict = {}
+
+    def attempt():  # in a daemon thread: a handshake that never ends cannot hold the exit
+        try:
+            result["client"] = distributed.Client(scheduler, timeout=timeout)
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            result["error"] = exc
+
+    thread = threading.Thread(target=attempt, daemon=True, name="jghks-connect")
+    thread.start()
+    thread.join(timeout + 2.0)
+    if thread.is_alive():
+        raise ValueError(f"{scheduler}: something accepts connections there but did not answer "
+                         f"as a Dask scheduler within {timeout + 2.0:.0f} s (another kind of "
+                         f"server, or a silent port); {hint}")
+    exc = result.get("error")
+    if exc is not None:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        raise ValueError(f"cannot reach a Dask scheduler at {scheduler} ({type(exc).__name__}: "
+                         f"{msg}); {hint}") from None
+    return result["client"]
 
 
 def dask_results(jobs, client):

@@ -213,6 +213,7 @@ def connect(scheduler, timeout: float = CONNECT_TIMEOUT):
     if not isinstance(scheduler, str):
         return scheduler
     hint = ("start one (`dask scheduler`, then `dask worker ADDRESS`) or fix --scheduler")
+    _probe(scheduler, timeout, hint)
     result: dict = {}
 
     def attempt():  # in a daemon thread: a handshake that never ends cannot hold the exit
@@ -234,6 +235,22 @@ def connect(scheduler, timeout: float = CONNECT_TIMEOUT):
         raise ValueError(f"cannot reach a Dask scheduler at {scheduler} ({type(exc).__name__}: "
                          f"{msg}); {hint}") from None
     return result["client"]
+
+
+def _probe(address: str, timeout: float, hint: str) -> None:
+    """A plain TCP connection first (for tcp:// addresses): nothing listening is said at once,
+    without the Dask client's retries."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme != "tcp" or parts.hostname is None or parts.port is None:
+        return  # other transports: the client reports
+    try:
+        socket.create_connection((parts.hostname, parts.port), timeout=timeout).close()
+    except OSError as exc:
+        raise ValueError(f"cannot reach a Dask scheduler at {address} (nothing answers: "
+                         f"{exc.strerror or exc}); {hint}") from None
 
 
 def dask_results(jobs, client):

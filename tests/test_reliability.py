@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import jax.numpy as jnp
 import numpy as np
 from helpers import DATA, run_cli, x64
@@ -285,3 +287,54 @@ def test_a_silent_scheduler_port_is_reported_not_waited_on_forever(tmp_path):
     assert out.returncode == 0, out.stderr[-1500:]
     seconds, message = out.stdout.split(" ", 1)
     assert float(seconds) < 30 and "did not answer as a Dask scheduler" in message
+
+
+def _grid_text(n=6):
+    from jghks.mesh import shapes
+
+    m = shapes.square(n)
+    return m, [f"{x} {y} {z}" for x, y, z in m.verts], [f"{a} {b} {c}" for a, b, c in m.faces]
+
+
+def test_malformed_files_are_refused_not_read_as_another_mesh(tmp_path):
+    """Item 4: a 0-based OBJ passed `check` as "usable with --repair" and --repair computed a
+    scrambled surface; an OFF shorter than its header was read as a different surface; a
+    truncated ASCII PLY computed on the part that was read; OBJ relative indices between
+    vertex lines resolved against the final vertex count. Each is now one clear error, from
+    `check` and `load_mesh` alike; the intact files still read."""
+    import pytest
+
+    m, vlines, flines = _grid_text()
+    nv, nf = len(vlines), len(flines)
+    one_based = [" ".join(str(int(t) + 1) for t in f.split()) for f in flines]
+    files = {
+        "zero_based.obj": ("".join(f"v {v}\n" for v in vlines)
+                           + "".join(f"f {f}\n" for f in flines), "counts vertices from 1"),
+        "short.off": (f"OFF\n{nv} {nf} 0\n" + "".join(f"{v}\n" for v in vlines)
+                      + "".join(f"3 {f}\n" for f in flines[:-2]), "truncated"),
+        "short.ply": ("ply\nformat ascii 1.0\n"
+                      f"element vertex {nv}\nproperty float x\nproperty float y\n"
+                      f"property float z\nelement face {nf}\n"
+                      "property list uchar int vertex_indices\nend_header\n"
+                      + "".join(f"{v}\n" for v in vlines)
+                      + "".join(f"3 {f}\n" for f in flines[: nf // 4]), "truncated"),
+        "interleaved.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\nv 1 1 0\nf -3 -1 -2\n",
+                            "relative .negative. face indices"),
+    }
+    for fname, (text, message) in files.items():
+        path = tmp_path / fname
+        path.write_text(text)
+        with pytest.raises(ValueError, match=message):
+            jghks.load_mesh(path)
+        res = run_cli("check", path)
+        assert res.returncode == 2 and re.search(message, res.stderr), (fname, res.stderr)
+        res = run_cli("compute", path, "--repair", "-k", "5", "--times", "3",
+                      "-o", tmp_path / "o.npz")
+        assert res.returncode == 2 and re.search(message, res.stderr), (fname, res.stderr)
+    good = tmp_path / "good.obj"
+    good.write_text("".join(f"v {v}\n" for v in vlines) + "".join(f"f {f}\n" for f in one_based))
+    assert jghks.load_mesh(good).n_faces == nf
+    whole = tmp_path / "whole.off"
+    whole.write_text(f"OFF\n{nv} {nf} 0\n" + "".join(f"{v}\n" for v in vlines)
+                     + "".join(f"3 {f}\n" for f in flines))
+    np.testing.assert_array_equal(jghks.load_mesh(whole).faces, m.faces)

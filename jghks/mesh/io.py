@@ -87,11 +87,80 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
         faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise ValueError(f"{name}: could not be read as {ext[1:].upper()}: {exc}") from exc
+    _check_counts(path, ext, name, loaded, len(verts), len(faces))
     if ext == ".stl" and len(verts):
         verts, inverse = np.unique(verts, axis=0, return_inverse=True)
         faces = inverse.reshape(-1)[faces]
     n_poly, n_file = (_ply_polygons(loaded) if ext == ".ply" else _count_polygons(path, ext))
     return RawMesh(verts, faces, name, n_poly, n_file or len(faces))
+
+
+def _check_counts(path: str, ext: str, name: str, loaded, n_verts: int, n_faces: int) -> None:
+    """Refuse files whose declared structure disagrees with what was read (0.2 computed on
+    such files as if they were whole): OBJ indices of 0 (OBJ counts from 1) or relative
+    (negative) indices with vertices defined after faces (they resolve against the vertices
+    read so far, which the reader does not do); OFF and PLY files shorter than their header's
+    vertex and face counts."""
+    if ext == ".obj":
+        seen_face, late_vertex, relative, zero = False, False, False, False
+        with open(path, "rb") as fh:
+            for line in fh:
+                if line.startswith((b"f ", b"f\t")):
+                    seen_face = True
+                    refs = [t.split(b"/")[0] for t in line.split()[1:]]
+                    zero |= any(r == b"0" for r in refs)
+                    relative |= any(r.startswith(b"-") for r in refs)
+                elif line.startswith((b"v ", b"v\t")) and seen_face:
+                    late_vertex = True
+        if zero:
+            raise ValueError(f"{name}: face indices of 0: OBJ counts vertices from 1 (this file "
+                             "looks 0-based); add 1 to every face index.")
+        if relative and late_vertex:
+            raise ValueError(f"{name}: relative (negative) face indices with vertices defined "
+                             "after faces; write absolute indices (e.g. re-export the file).")
+        return
+    declared = _declared_counts(path, ext)
+    read = (n_verts, n_faces_read(loaded, ext, n_faces))
+    if declared is not None and (read[0] < declared[0] or read[1] < declared[1]):
+        raise ValueError(
+            f"{name}: the header declares {declared[0]} vertices and {declared[1]} faces but "
+            f"the file holds {read[0]} and {read[1]}: it is truncated; re-export or "
+            "re-download it.")
+
+
+def n_faces_read(loaded, ext: str, n_faces: int) -> int:
+    """Faces as the file stores them (polygons count once), where the reader says."""
+    if ext == ".ply":
+        n = _ply_polygons(loaded)[1]
+        return n if n else n_faces
+    return n_faces
+
+
+def _declared_counts(path: str, ext: str) -> tuple[int, int] | None:
+    """(vertices, faces) an OFF or PLY header declares; None when unknown."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return None
+    if ext == ".off":
+        lines = [ln.split(b"#")[0].split() for ln in head.splitlines()]
+        tokens = [t for ln in lines for t in ln]
+        if tokens and tokens[0].upper().endswith(b"OFF"):
+            tokens = tokens[1:]
+        try:
+            return int(tokens[0]), int(tokens[1])
+        except (IndexError, ValueError):
+            return None
+    if ext == ".ply" and head.startswith(b"ply"):
+        counts = {}
+        for line in head.split(b"end_header")[0].splitlines():
+            parts = line.split()
+            if len(parts) == 3 and parts[0] == b"element" and parts[1] in (b"vertex", b"face"):
+                counts[parts[1]] = int(parts[2])
+        if b"vertex" in counts:
+            return counts[b"vertex"], counts.get(b"face", 0)
+    return None
 
 
 def _ply_polygons(loaded) -> tuple[int, int]:

@@ -338,3 +338,32 @@ def test_malformed_files_are_refused_not_read_as_another_mesh(tmp_path):
     whole.write_text(f"OFF\n{nv} {nf} 0\n" + "".join(f"{v}\n" for v in vlines)
                      + "".join(f"3 {f}\n" for f in flines))
     np.testing.assert_array_equal(jghks.load_mesh(whole).faces, m.faces)
+
+
+def test_messages_say_what_is_wrong(tmp_path):
+    """Item 11 (in part): a gzip or binary file given as OBJ said "No module named
+    'charset_normalizer'"; a folder said "no such file"; a 2-D OBJ "cannot reshape"; `render`
+    on a mesh "pickled (object) data"; memory_limit=nan disabled the check and -1 said
+    "-0.00 GiB"."""
+    import gzip
+
+    import pytest
+
+    from jghks.app import resources
+
+    obj = DATA / "sphere.obj"
+    (tmp_path / "z.obj").write_bytes(gzip.compress(obj.read_bytes()))
+    (tmp_path / "b.obj").write_bytes(bytes(range(256)) * 8)
+    (tmp_path / "flat.obj").write_text("v 0 0\nv 1 0\nv 0 1\nf 1 2 3\n")
+    (tmp_path / "d.obj").mkdir()
+    for name, message in (("z.obj", "gzip-compressed"), ("b.obj", "not a text file"),
+                          ("flat.obj", "3 coordinates"), ("d.obj", "is a folder")):
+        res = run_cli("check", tmp_path / name)
+        assert res.returncode == 2 and message in res.stderr, (name, res.stderr)
+        assert "charset_normalizer" not in res.stderr and "reshape" not in res.stderr
+    res = run_cli("render", obj, "-o", tmp_path / "f.png")
+    assert res.returncode == 2 and "render reads the .npz file" in res.stderr
+    for bad in (float("nan"), -1.0, 0.0):
+        with pytest.raises(ValueError, match="memory_limit must be a number of bytes > 0"):
+            resources.check_fits(100, 300, 200, 10, 10, limit=bad)
+    assert resources.check_fits(100, 300, 200, 10, 10, limit=float("inf")) > 0

@@ -205,6 +205,9 @@ def _cmd_compute(args) -> int:
 
 def _cmd_render(args) -> int:
     check_outputs({"-o/--output": (args.output, ".png")}, (args.npz,))
+    if not str(args.npz).endswith(".npz"):
+        raise ValueError(f"{args.npz}: render reads the .npz file that `jghks compute` writes "
+                         "(for a mesh: jghks compute MESH -o r.npz --png f.png)")
     try:
         with np.load(args.npz) as data:
             result = {key: data[key] for key in data.files}

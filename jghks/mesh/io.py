@@ -77,16 +77,23 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
     name = os.path.basename(path)
     if ext not in _FORMATS:
         raise ValueError(f"{name}: unsupported format {ext!r}; use one of {sorted(_FORMATS)}.")
+    if os.path.isdir(path):
+        raise ValueError(f"{path}: is a folder, not a mesh file (`jghks batch` takes folders).")
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no such file.")
     try:
         loaded = trimesh.load(
             path, process=False, maintain_order=True, skip_materials=True, force="mesh"
         )
-        verts = np.asarray(loaded.vertices, dtype=np.float64).reshape(-1, 3)
+        verts = np.asarray(loaded.vertices, dtype=np.float64)
         faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
     except Exception as exc:  # trimesh raises many types for unreadable files
-        raise ValueError(f"{name}: could not be read as {ext[1:].upper()}: {exc}") from exc
+        raise ValueError(f"{name}: could not be read as {ext[1:].upper()}: "
+                         f"{_reason(exc, path)}") from exc
+    if verts.size and (verts.ndim != 2 or verts.shape[1] != 3):
+        raise ValueError(f"{name}: vertices must have 3 coordinates (x y z), got "
+                         f"{verts.shape[1] if verts.ndim == 2 else verts.shape}.")
+    verts = verts.reshape(-1, 3)
     _check_counts(path, ext, name, loaded, len(verts), len(faces))
     if ext == ".stl" and len(verts):
         verts, inverse = np.unique(verts, axis=0, return_inverse=True)
@@ -161,6 +168,22 @@ def _declared_counts(path: str, ext: str) -> tuple[int, int] | None:
         if b"vertex" in counts:
             return counts[b"vertex"], counts.get(b"face", 0)
     return None
+
+
+def _reason(exc: Exception, path: str) -> str:
+    """What went wrong, in the user's terms: a binary or compressed file given as text says so
+    (trimesh's own error there is about a missing text-encoding module)."""
+    if isinstance(exc, (ImportError, UnicodeDecodeError)):
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(4096)
+        except OSError:
+            head = b""
+        if head.startswith(b"\x1f\x8b"):
+            return "it is gzip-compressed; decompress it first (gunzip)."
+        if b"\0" in head or isinstance(exc, UnicodeDecodeError):
+            return "it is not a text file (binary data where text was expected)."
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _ply_polygons(loaded) -> tuple[int, int]:

@@ -367,3 +367,17 @@ def test_messages_say_what_is_wrong(tmp_path):
         with pytest.raises(ValueError, match="memory_limit must be a number of bytes > 0"):
             resources.check_fits(100, 300, 200, 10, 10, limit=bad)
     assert resources.check_fits(100, 300, 200, 10, 10, limit=float("inf")) > 0
+
+
+def test_coordinates_out_of_the_float_range_are_named():
+    """Item 11: 1e+-200 coordinates said "zero area" (the squares under- or overflow)."""
+    import pytest
+
+    from jghks.mesh import shapes
+
+    base = shapes.square(4)
+    for scale in (1e200, 1e-200):
+        with pytest.raises(ValueError, match="rescale the mesh"):
+            jghks.Mesh.from_arrays(base.verts * scale, base.faces)
+    for scale in (1e-60, 1e60):  # far, but representable: still read
+        assert jghks.Mesh.from_arrays(base.verts * scale, base.faces).n_faces == base.n_faces

@@ -101,6 +101,12 @@ class Mesh:
                 f"{name}: {bad.sum()} vertices have NaN or infinite coordinates "
                 f"(first: {np.flatnonzero(bad)[:5].tolist()}); fix or remove them before loading."
             )
+        extent = float(np.max(np.abs(v))) if v.size else 0.0
+        if extent > 1e100 or 0.0 < extent < 1e-100:
+            raise ValueError(
+                f"{name}: coordinates of magnitude {extent:.3g}: areas and the Laplacians' "
+                "entries would overflow or underflow float64 there; rescale the mesh (to unit "
+                "size, say: every signature scales by a known power of the length unit).")
         out = ((f < 0) | (f >= len(v))).any(axis=1)
         if out.any():
             raise ValueError(

@@ -195,22 +195,57 @@ def _batch_until_first_entry(tmp_path, n=4):
     return folder, store, n, proc
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _gone(pids, seconds: float) -> bool:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        alive = [p for p in pids if Path(f"/proc/{p}").exists()
+                 and "Z" not in Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1][:3]]
+        if not alive:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT, signal.SIGTERM])
 def test_killed_in_the_middle_then_resumed(tmp_path, sig, capsys):
+    """SIGINT to the group (Ctrl-C), SIGTERM to the main process alone (`kill PID`: 0.2 died
+    at once and left its workers computing), SIGKILL to the main process alone (its workers
+    must not outlive it: 0.2's went on writing entries without the lock)."""
     folder, store, n, proc = _batch_until_first_entry(tmp_path)
+    workers_ = _children(proc.pid)
     try:
-        os.killpg(proc.pid, sig)  # the whole group, as Ctrl-C in a terminal does
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)  # the whole group, as Ctrl-C in a terminal does
+        else:
+            os.kill(proc.pid, sig)  # the main process only
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+    assert workers_ and _gone(workers_, 10), "a worker outlived the batch"
     assert 1 <= len(entries(store)) < n, "the run was not stopped in the middle"
+    if sig == signal.SIGTERM:
+        assert proc.returncode == exits.EXIT_TERMINATED == 143 and "(interrupted)" in err
     if sig == signal.SIGINT:
         assert proc.returncode == exits.EXIT_INTERRUPTED and "(interrupted)" in err
+    if sig != signal.SIGKILL:
         finished = [name for name, r in jghks.list_signatures(store).items()
                     if r["status"] == "done"]
         assert set(finished) <= set(entries(store))  # the index was saved on the way out
-    else:
+    if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
     (store / "entries" / ".jghks-stale.npz").write_bytes(b"half a file")  # as a kill leaves
     rc, err = run_cli(["batch", str(folder), "-o", str(store), "--workers", "0", *ARGS], capsys)

@@ -26,7 +26,7 @@ from .._deprecation import renamed_keywords
 from .._version import __version__
 from ..operators.laplacians import DEFAULT_HODGE0
 from . import store as st
-from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
 from .workers import (COMPILE_CACHE, CONNECT_TIMEOUT, Job, connect, dask_results,
                       local_results, require_distributed)
 
@@ -299,9 +299,25 @@ def add_parser(sub, add_operator_options, parse_times) -> None:
     p.set_defaults(run=_cmd_batch)
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def _cmd_batch(args) -> int:
+    import signal
+    import threading
+
     if args.workers < 0 or args.threads < 1:
         raise ValueError("--workers must be >= 0 and --threads >= 1")
+    # SIGTERM (a scheduler's kill, `kill PID`) is handled like Ctrl-C: workers stopped, index
+    # saved, summary printed, exit 143 (0.2 died at once and left its workers computing)
+    previous = (signal.signal(signal.SIGTERM, _on_sigterm)
+                if threading.current_thread() is threading.main_thread() else None)
+    terminated = False
     try:
         report = run_batch(
             args.inputs, args.output, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1,
@@ -312,5 +328,9 @@ def _cmd_batch(args) -> int:
         raise ValueError(str(exc)) from None
     except BatchInterrupted as exc:
         report = exc.report
+        terminated = isinstance(exc.__context__, _Terminated)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     print(report.summary(), file=sys.stderr)
-    return report.exit_status
+    return EXIT_TERMINATED if terminated else report.exit_status

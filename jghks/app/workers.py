@@ -49,6 +49,26 @@ def init_worker(threads: int) -> None:
     if threads == 1 and "xla_cpu_multi_thread_eigen" not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} {XLA_ONE_THREAD}".strip()
     threadpool_limits(threads)
+    _die_with_parent()
+
+
+def _die_with_parent(every: float = 0.5) -> None:
+    """A worker ends within ``every`` seconds of its parent's death (SIGKILL of the main
+    process included: 0.2's workers went on computing and writing entries without the lock,
+    then sat idle forever). A daemon thread watches the parent pid: an orphan is re-parented,
+    and then exits at once (``os._exit``: nothing of a half-done job is written, its
+    temporary is removed by the next run)."""
+    import threading
+
+    parent = os.getppid()
+
+    def watch():
+        while True:
+            time.sleep(every)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="jghks-parent-watch").start()
 
 
 @dataclass(frozen=True)

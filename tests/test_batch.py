@@ -186,8 +186,8 @@ def _batch_until_first_entry(tmp_path, n=4):
     stored (or the batch ended): (folder, store, n, proc)."""
     folder = tmp_path / "meshes"
     folder.mkdir()
-    for i in range(n):  # distinct sizes: every mesh compiles its own kernels, ~1 s each
-        write_obj(shapes.torus(8 + i, 5), folder / f"t{i}.obj")
+    for i in range(n):  # ~0.2 s each: one size bucket, so only the first one compiles
+        write_obj(shapes.torus(36 + 2 * i, 18), folder / f"t{i}.obj")
     store = tmp_path / "store"
     proc = _start_batch(folder, store)
     while not entries(store) and proc.poll() is None:

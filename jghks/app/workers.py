@@ -53,16 +53,26 @@ def init_worker(threads: int) -> None:
 
 
 def _die_with_parent(every: float = 0.5) -> None:
-    """A worker ends within ``every`` seconds of its parent's death (SIGKILL of the main
-    process included: 0.2's workers went on computing and writing entries without the lock,
-    then sat idle forever). A daemon thread watches the parent pid: an orphan is re-parented,
-    and then exits at once (``os._exit``: nothing of a half-done job is written, its
-    temporary is removed by the next run)."""
+    """A worker ends when its parent dies (SIGKILL of the main process included: 0.2's workers
+    went on computing and writing entries without the lock, then sat idle forever): at once
+    on Linux (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), elsewhere within ``every`` seconds (a
+    daemon thread that sees the parent pid change). Nothing of a half-done job is written;
+    its temporary is removed by the next run."""
     import threading
 
     parent = os.getppid()
+    try:  # Linux: the kernel kills this process the moment its parent dies
+        import ctypes
+        import signal
 
-    def watch():
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # it died before that took effect
+        os._exit(1)
+
+    def watch():  # elsewhere (and as a second line): poll
         while True:
             time.sleep(every)
             if os.getppid() != parent:

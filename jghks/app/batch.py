@@ -189,14 +189,15 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
             same = (old.get("file_sha256") == fsha and old.get("options_key") == opt_key
                     and old.get("version") == __version__)
             entry = st.entry_path(store, name)
-            if same and old.get("status") == "done" and st.entry_intact(entry, old):
+            intact = old.get("status") == "done" and st.entry_intact(entry, old)  # hashed once
+            if same and intact:
                 report.skipped.append(name)
             elif same and old.get("status") == "failed" and old.get("remembered") \
                     and not retry_failed:
                 report.failed[name] = old["error"] + " (recorded earlier; --retry-failed)"
             else:
                 if old.get("status") == "done" and old.get("entry_sha256") and entry.exists() \
-                        and not st.entry_intact(entry, old):
+                        and not intact:
                     entry.unlink()  # damaged or replaced: recomputed, never trusted (we hold
                     # the lock; a worker would otherwise skip it by its readable key)
                 jobs.append(Job(name, str(path.resolve()), str(store.resolve()), options, fsha,

@@ -94,15 +94,15 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
         raise ValueError(f"{name}: vertices must have 3 coordinates (x y z), got "
                          f"{verts.shape[1] if verts.ndim == 2 else verts.shape}.")
     verts = verts.reshape(-1, 3)
-    _check_counts(path, ext, name, loaded, len(verts), len(faces))
+    n_poly, n_file = (_ply_polygons(loaded) if ext == ".ply" else _count_polygons(path, ext))
+    _check_counts(path, ext, name, len(verts), n_file or len(faces))
     if ext == ".stl" and len(verts):
         verts, inverse = np.unique(verts, axis=0, return_inverse=True)
         faces = inverse.reshape(-1)[faces]
-    n_poly, n_file = (_ply_polygons(loaded) if ext == ".ply" else _count_polygons(path, ext))
     return RawMesh(verts, faces, name, n_poly, n_file or len(faces))
 
 
-def _check_counts(path: str, ext: str, name: str, loaded, n_verts: int, n_faces: int) -> None:
+def _check_counts(path: str, ext: str, name: str, n_verts: int, n_faces: int) -> None:
     """Refuse files whose declared structure disagrees with what was read (0.2 computed on
     such files as if they were whole): OBJ indices of 0 (OBJ counts from 1) or relative
     (negative) indices with vertices defined after faces (they resolve against the vertices
@@ -126,21 +126,12 @@ def _check_counts(path: str, ext: str, name: str, loaded, n_verts: int, n_faces:
             raise ValueError(f"{name}: relative (negative) face indices with vertices defined "
                              "after faces; write absolute indices (e.g. re-export the file).")
         return
-    declared = _declared_counts(path, ext)
-    read = (n_verts, n_faces_read(loaded, ext, n_faces))
-    if declared is not None and (read[0] < declared[0] or read[1] < declared[1]):
+    declared = _declared_counts(path, ext)  # n_faces: as the file stores them (polygons once)
+    if declared is not None and (n_verts < declared[0] or n_faces < declared[1]):
         raise ValueError(
             f"{name}: the header declares {declared[0]} vertices and {declared[1]} faces but "
-            f"the file holds {read[0]} and {read[1]}: it is truncated; re-export or "
+            f"the file holds {n_verts} and {n_faces}: it is truncated; re-export or "
             "re-download it.")
-
-
-def n_faces_read(loaded, ext: str, n_faces: int) -> int:
-    """Faces as the file stores them (polygons count once), where the reader says."""
-    if ext == ".ply":
-        n = _ply_polygons(loaded)[1]
-        return n if n else n_faces
-    return n_faces
 
 
 def _declared_counts(path: str, ext: str) -> tuple[int, int] | None:

@@ -253,28 +253,42 @@ def test_ply_polygons_are_reported_like_obj_and_off(tmp_path):
     assert "1 polygons in the file, triangulated" in res.stdout
 
 
-SILENT = """
-import socket, sys, threading, time
+PEERS = """
+import socket, struct, sys, threading, time
 import jghks
-server = socket.socket()
-server.bind(("127.0.0.1", 0))
-server.listen(8)
-held = []
-threading.Thread(target=lambda: [held.append(server.accept()) for _ in range(8)],
-                 daemon=True).start()
-t = time.perf_counter()
-try:
-    jghks.run_batch([sys.argv[1]], sys.argv[2], k=6, ts=4, progress=False,
-                    scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}", connect_timeout=2.0)
-except ValueError as exc:
-    print(f"{time.perf_counter() - t:.1f}", exc)
+ANSWERS = {"silent": None, "http": b"HTTP/1.1 400 Bad Request\\r\\n\\r\\n",
+           "frames": struct.pack("<QQQ", 16, 1, 1 << 44), "noise": bytes(range(256)) * 64}
+def serve(server, answer):
+    held = []
+    while True:
+        conn, _ = server.accept()
+        held.append(conn)  # a silent peer keeps the connection open and says nothing
+        if answer is not None:
+            try:
+                conn.sendall(answer)
+            except OSError:
+                pass
+for name, answer in ANSWERS.items():
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    threading.Thread(target=serve, args=(server, answer), daemon=True).start()
+    t = time.perf_counter()
+    try:
+        jghks.run_batch([sys.argv[1]], sys.argv[2] + name, k=6, ts=4, progress=False,
+                        scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}",
+                        connect_timeout=2.0)
+        print(name, "none", "no error")
+    except ValueError as exc:
+        print(name, f"{time.perf_counter() - t:.1f}", " ".join(str(exc).split()))
 """
 
 
-def test_a_silent_scheduler_port_is_reported_not_waited_on_forever(tmp_path):
+def test_a_peer_that_is_not_a_dask_scheduler_is_named_within_the_timeout(tmp_path):
     """Item 6: --scheduler pointing at a port that accepts and never answers hung forever
-    (Client(timeout=) alone still does). Now one error within the timeout, and the process
-    exits."""
+    (Client(timeout=) alone still does); one that answers garbage was reported as "out of
+    memory" (Dask reads a frame length from it and tries to allocate it). Now each is one
+    error within the timeout that says what was found, and the process exits."""
     import subprocess
     import sys
 
@@ -282,11 +296,17 @@ def test_a_silent_scheduler_port_is_reported_not_waited_on_forever(tmp_path):
 
     pytest.importorskip("distributed")
     d = _tiny_folder(tmp_path)
-    out = subprocess.run([sys.executable, "-c", SILENT, str(d), str(tmp_path / "s")],
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", PEERS, str(d), str(tmp_path / "s")],
+                         capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr[-1500:]
-    seconds, message = out.stdout.split(" ", 1)
-    assert float(seconds) < 30 and "did not answer as a Dask scheduler" in message
+    lines = dict(line.split(" ", 1) for line in out.stdout.splitlines())
+    assert set(lines) == {"silent", "http", "frames", "noise"}, out.stdout
+    for name, line in lines.items():
+        seconds, message = line.split(" ", 1)
+        expected = ("did not answer as a Dask scheduler" if name == "silent"
+                    else "its answer is not Dask's protocol")
+        assert seconds != "none" and float(seconds) < 30 and expected in message, (name, line)
+        assert "out of memory" not in message
 
 
 def _grid_text(n=6):
@@ -381,3 +401,25 @@ def test_coordinates_out_of_the_float_range_are_named():
             jghks.Mesh.from_arrays(base.verts * scale, base.faces)
     for scale in (1e-60, 1e60):  # far, but representable: still read
         assert jghks.Mesh.from_arrays(base.verts * scale, base.faces).n_faces == base.n_faces
+
+
+def test_a_truncated_stl_and_a_mesh_without_degrees_of_freedom_are_named(tmp_path):
+    """Item 11, the rest: a truncated binary STL said "not a text file" (0.2: "No module named
+    'charset_normalizer'"); a single triangle with bc0='dirichlet' said "use k <= 0"."""
+    import pytest
+    import trimesh
+
+    whole = tmp_path / "whole.stl"
+    trimesh.creation.icosphere(1).export(whole)
+    data = whole.read_bytes()
+    for cut in (len(data) // 2, len(data) - 7, 84):
+        (tmp_path / "cut.stl").write_bytes(data[:cut])
+        res = run_cli("check", tmp_path / "cut.stl")
+        assert res.returncode == 2 and "binary STL" in res.stderr and "truncated" in res.stderr
+    assert jghks.load_mesh(whole).n_faces == 80
+    tri = jghks.Mesh.from_arrays(np.eye(3), np.array([[0, 1, 2]]))
+    for kw, message in (({"bc0": "dirichlet"}, "every vertex is on the boundary"),
+                        ({"bc1": "relative"}, "every edge is on the boundary")):
+        with pytest.raises(ValueError, match=message) as err:
+            jghks.compute_signatures(tri, k=1, ts=2, **kw)
+        assert "k <= 0" not in str(err.value)

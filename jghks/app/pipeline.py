@@ -247,6 +247,14 @@ def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk):
         raise ValueError(f"k must be a whole number >= 1, got {k!r}")
     n0 = len(free_dofs(mesh, 0, bc0))
     n1 = len(free_dofs(mesh, 1, bc1))
+    for n, opt, bc, where, other in ((n0, "bc0", bc0, ("vertex", "vertices"), "bc0='neumann'"),
+                                     (n1, "bc1", bc1, ("edge", "edges"), "bc1='absolute'")):
+        if n == 0:
+            raise ValueError(
+                f"Delta{opt[-1]} with {opt}={bc!r} has no degrees of freedom on {mesh.name}: "
+                f"every {where[0]} is on the boundary. Use {other}, or a mesh with interior "
+                f"{where[1]}."
+            )
     if k > min(n0, n1):
         which = "Delta0" if n0 <= n1 else "Delta1"
         raise ValueError(

@@ -243,7 +243,7 @@ def connect(scheduler, timeout: float = CONNECT_TIMEOUT):
     if not isinstance(scheduler, str):
         return scheduler
     hint = ("start one (`dask scheduler`, then `dask worker ADDRESS`) or fix --scheduler")
-    _probe(scheduler, timeout, hint)
+    listening = _probe(scheduler, timeout, hint)
     result: dict = {}
 
     def attempt():  # in a daemon thread: a handshake that never ends cannot hold the exit
@@ -261,26 +261,31 @@ def connect(scheduler, timeout: float = CONNECT_TIMEOUT):
                          f"server, or a silent port); {hint}")
     exc = result.get("error")
     if exc is not None:
-        msg = " ".join(str(exc).split()) or type(exc).__name__
-        raise ValueError(f"cannot reach a Dask scheduler at {scheduler} ({type(exc).__name__}: "
-                         f"{msg}); {hint}") from None
+        msg = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        if listening:  # garbage read as Dask's frames gives e.g. MemoryError: say what it is
+            raise ValueError(f"{scheduler}: something listens there but its answer is not "
+                             f"Dask's protocol ({msg[:200]}); it is not a Dask scheduler, {hint}"
+                             ) from None
+        raise ValueError(f"cannot reach a Dask scheduler at {scheduler} ({msg}); {hint}"
+                         ) from None
     return result["client"]
 
 
-def _probe(address: str, timeout: float, hint: str) -> None:
+def _probe(address: str, timeout: float, hint: str) -> bool:
     """A plain TCP connection first (for tcp:// addresses): nothing listening is said at once,
-    without the Dask client's retries."""
+    without the Dask client's retries. True where something accepted the connection."""
     import socket
     from urllib.parse import urlsplit
 
     parts = urlsplit(address if "://" in address else f"tcp://{address}")
     if parts.scheme != "tcp" or parts.hostname is None or parts.port is None:
-        return  # other transports: the client reports
+        return False  # other transports: the client reports
     try:
         socket.create_connection((parts.hostname, parts.port), timeout=timeout).close()
     except OSError as exc:
         raise ValueError(f"cannot reach a Dask scheduler at {address} (nothing answers: "
                          f"{exc.strerror or exc}); {hint}") from None
+    return True
 
 
 def dask_results(jobs, client):

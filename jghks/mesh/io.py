@@ -81,6 +81,11 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
         raise ValueError(f"{path}: is a folder, not a mesh file (`jghks batch` takes folders).")
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no such file.")
+    if ext == ".stl":
+        with open(path, "rb") as fh:
+            damaged = _binary_stl_size(path, fh.read(84))
+        if damaged:
+            raise ValueError(f"{name}: could not be read as STL: {damaged}")
     try:
         loaded = trimesh.load(
             path, process=False, maintain_order=True, skip_materials=True, force="mesh"
@@ -175,6 +180,19 @@ def _reason(exc: Exception, path: str) -> str:
         if b"\0" in head or isinstance(exc, UnicodeDecodeError):
             return "it is not a text file (binary data where text was expected)."
     return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _binary_stl_size(path: str, head: bytes) -> str | None:
+    """What is wrong with a binary STL file whose size disagrees with its triangle count (84
+    bytes of header and count, then 50 bytes per triangle); None where it is not one."""
+    if len(head) < 84 or head[:5].lower() == b"solid":
+        return None
+    count = int(np.frombuffer(head[80:84], dtype="<u4")[0])
+    size = os.path.getsize(path)
+    if size == 84 + 50 * count:
+        return None
+    return (f"it is a binary STL file of {size} bytes, but its header announces {count} "
+            f"triangles ({84 + 50 * count} bytes): it is truncated or damaged; export it again.")
 
 
 def _ply_polygons(loaded) -> tuple[int, int]:

@@ -9,6 +9,7 @@ import itertools
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -123,3 +124,34 @@ def x64(enabled: bool = True):
     from jghks._jax import x64 as context
 
     return context(enabled)
+
+
+def children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether a process exists and is not a zombie (from /proc)."""
+    try:
+        return "Z" not in Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1][:3]
+    except OSError:
+        return False
+
+
+def gone(pids, seconds: float) -> bool:
+    """Whether every one of ``pids`` has ended within ``seconds``."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if not [p for p in pids if alive(p)]:
+            return True
+        time.sleep(0.1)
+    return False

@@ -19,6 +19,7 @@ import jghks
 from jghks.app import batch, cli, exits, workers
 from jghks.mesh import shapes
 from jghks.app import store as st
+from helpers import children as _children, gone as _gone
 
 ROOT = Path(__file__).resolve().parents[1]
 OPTS = dict(k=8, ts=6)  # tiny: the tests are about the machinery, not the numbers
@@ -193,30 +194,6 @@ def _batch_until_first_entry(tmp_path, n=4):
     while not entries(store) and proc.poll() is None:
         time.sleep(0.01)
     return folder, store, n, proc
-
-
-def _children(pid: int) -> list[int]:
-    """Processes whose parent is ``pid`` (from /proc)."""
-    out = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
-
-
-def _gone(pids, seconds: float) -> bool:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        alive = [p for p in pids if Path(f"/proc/{p}").exists()
-                 and "Z" not in Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1][:3]]
-        if not alive:
-            return True
-        time.sleep(0.1)
-    return False
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT, signal.SIGTERM])

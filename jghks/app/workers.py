@@ -25,8 +25,9 @@ from . import store as st
 XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 
 
-def init_worker(threads: int) -> None:
-    """Start-up of a local worker process: keep it to ``threads`` BLAS/OpenMP/XLA threads.
+def init_worker(threads: int, parent: int | None = None) -> None:
+    """Start-up of a local worker process: end with ``parent`` (the pid of the process that
+    started the pool; :func:`_die_with_parent`), and keep to ``threads`` BLAS/OpenMP/XLA threads.
 
     N workers each running BLAS and XLA thread pools as wide as the machine oversubscribe it
     N-fold (on 2 shared cores, a second BLAS thread made solves several times slower). The
@@ -38,6 +39,7 @@ def init_worker(threads: int) -> None:
     by default (``distributed.nanny.pre-spawn-environ``); pass XLA_FLAGS in the workers'
     environment (``LocalCluster(env=...)``, or exported before ``dask worker``).
     """
+    _die_with_parent(os.getppid() if parent is None else parent)
     from threadpoolctl import threadpool_limits
 
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -49,18 +51,20 @@ def init_worker(threads: int) -> None:
     if threads == 1 and "xla_cpu_multi_thread_eigen" not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} {XLA_ONE_THREAD}".strip()
     threadpool_limits(threads)
-    _die_with_parent()
 
 
-def _die_with_parent(every: float = 0.5) -> None:
+def _die_with_parent(parent: int, every: float = 0.5) -> None:
     """A worker ends when its parent dies (SIGKILL of the main process included: 0.2's workers
     went on computing and writing entries without the lock, then sat idle forever): at once
     on Linux (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), elsewhere within ``every`` seconds (a
     daemon thread that sees the parent pid change). Nothing of a half-done job is written;
-    its temporary is removed by the next run."""
+    its temporary is removed by the next run.
+
+    ``parent`` comes from the parent itself: a parent killed while this process was still
+    starting (importing what unpickles the initializer, seconds) has already been replaced by
+    init or a subreaper, and ``os.getppid()`` here would take that one for the parent."""
     import threading
 
-    parent = os.getppid()
     try:  # Linux: the kernel kills this process the moment its parent dies
         import ctypes
         import signal
@@ -183,7 +187,7 @@ def local_results(jobs, workers: int, threads: int):
     pending = list(jobs)
     while pending:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
-                                   initargs=(threads,))
+                                   initargs=(threads, os.getpid()))
         try:
             futures = {pool.submit(run_job, job): job for job in pending}
             finished, broken = set(), False

@@ -57,8 +57,7 @@ def _count_polygons(path: str, ext: str) -> tuple[int, int]:
                 sizes = [int(t[0]) for t in tokens[head + nv: head + nv + nf]]
     except (OSError, ValueError, IndexError):
         return 0, 0
-    sizes = np.asarray(sizes, dtype=np.int64)
-    return int(np.sum(sizes > 3)), int(len(sizes))
+    return sum(size > 3 for size in sizes), len(sizes)  # Python ints: a count may be any size
 
 
 def read_raw(path: str | os.PathLike) -> RawMesh:
@@ -169,6 +168,9 @@ def _declared_counts(path: str, ext: str) -> tuple[int, int] | None:
 def _reason(exc: Exception, path: str) -> str:
     """What went wrong, in the user's terms: a binary or compressed file given as text says so
     (trimesh's own error there is about a missing text-encoding module)."""
+    short = _shorter_than_header(path, exc)
+    if short:
+        return short
     if isinstance(exc, (ImportError, UnicodeDecodeError)):
         try:
             with open(path, "rb") as fh:
@@ -193,6 +195,25 @@ def _binary_stl_size(path: str, head: bytes) -> str | None:
         return None
     return (f"it is a binary STL file of {size} bytes, but its header announces {count} "
             f"triangles ({84 + 50 * count} bytes): it is truncated or damaged; export it again.")
+
+
+def _shorter_than_header(path: str, exc: Exception) -> str | None:
+    """Why an OFF or PLY file trimesh could not read is shorter than its header says (trimesh's
+    own words are "cannot reshape array" and "PLY is unexpected length"); None otherwise."""
+    ext = os.path.splitext(path)[1].lower()
+    declared = _declared_counts(path, ext) if ext in (".off", ".ply") else None
+    if declared is None:
+        return None
+    says = (f"its header declares {declared[0]} vertices and {declared[1]} faces but the file is "
+            "shorter: it is truncated or damaged; re-export or re-download it.")
+    if ext == ".ply":
+        return says if "unexpected length" in str(exc) else None
+    try:
+        with open(path, "rb") as fh:
+            rows = sum(1 for line in fh if line.split(b"#")[0].strip())
+    except OSError:
+        return None
+    return says if rows < 1 + declared[0] + declared[1] else None
 
 
 def _ply_polygons(loaded) -> tuple[int, int]:

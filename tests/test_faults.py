@@ -64,8 +64,9 @@ def _watch(proc: subprocess.Popen, seconds: float, seen: set[int]) -> None:
         time.sleep(0.05)
 
 
-def _done_and_intact(store: Path) -> dict[str, str]:
-    """name -> entry SHA-256 of every entry the index says is done, each checked on disk."""
+def _done_and_intact(store: Path, folder: Path) -> dict[str, str]:
+    """name -> entry SHA-256 of every entry the index says is done, each checked on disk, and
+    of the mesh file as it is now (an edited mesh's old entry is intact but due for a redo)."""
     if not (store / st.INDEX).exists():
         return {}
     out = {}
@@ -73,7 +74,8 @@ def _done_and_intact(store: Path) -> dict[str, str]:
         if record["status"] == "done":
             path = st.entry_path(store, name)
             assert st.entry_intact(path, record), f"{name}: recorded as done, damaged on disk"
-            out[name] = record["entry_sha256"]
+            if record["file_sha256"] == st.file_sha256(folder / f"{name}.obj"):
+                out[name] = record["entry_sha256"]
     return out
 
 
@@ -99,8 +101,7 @@ def test_kill_9_at_random_moments_then_a_rerun_loses_nothing(tmp_path, capsys):
         edited = set(rng.sample(range(n), 2) if r else [])  # work for every round: new content
         for i in edited:
             _write_torus(folder, i, version=r)
-        for i in edited:
-            done.pop(f"t{i}", None)
+        done = {k: h for k, h in done.items() if int(k[1:]) not in edited}
         workers = rng.choice([1, 2])
         proc = _start(folder, store, workers)
         seen: set[int] = set()
@@ -124,14 +125,14 @@ def test_kill_9_at_random_moments_then_a_rerun_loses_nothing(tmp_path, capsys):
         survivors = {p: Path(f"/proc/{p}/cmdline").read_bytes()[:300] for p in seen if alive(p)}
         assert gone(seen, 10), f"{log[-1]}: processes outlived the batch: " \
                                f"{survivors} {[p for p in seen if alive(p)]}"
-        now = _done_and_intact(store)
+        now = _done_and_intact(store, folder)
         lost = {k for k, h in done.items() if now.get(k) != h}
         assert not lost, f"{log[-1]}: entries done before were lost or changed: {lost}"
         done = now
     rc = cli.main(["batch", str(folder), "-o", str(store), "--workers", "0", *ARGS])
     err = capsys.readouterr().err
     assert rc == 0 and "0 failed" in err, (log, err)
-    final = _done_and_intact(store)
+    final = _done_and_intact(store, folder)
     assert sorted(final) == [f"t{i}" for i in range(n)], (log, err)
     assert all(final[k] == h for k, h in done.items())  # nothing done was computed again
     for name in final:  # each entry is of the file as it is now, not of an edited-away one

@@ -54,6 +54,7 @@ from .mesh import (
     Mesh as Mesh,
     MeshReport as MeshReport,
     RepairWarning as RepairWarning,
+    MeshWarning as MeshWarning,
     check_mesh as check_mesh,
     largest_component as largest_component,
     load_mesh as load_mesh,

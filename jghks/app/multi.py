@@ -16,6 +16,7 @@ from ..kernels.padded import Buckets, Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, time_scales
 from ..mesh import Mesh
 from ..spectra import Spectrum
+from ..mesh.container import takes_mesh
 
 
 class Padded(NamedTuple):
@@ -29,6 +30,7 @@ class Padded(NamedTuple):
     n_faces: int
 
 
+@takes_mesh
 def pad_inputs(mesh: Mesh, spec0: Spectrum, spec1: Spectrum, *, k: int | None = None,
                buckets: Buckets = Buckets(), dtype=None) -> Padded:
     """Pad ``mesh``'s spectra and face geometry to its bucket (:meth:`jghks.Buckets.shape`),

@@ -24,6 +24,7 @@ from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
 from .multi import Warmer, pad_inputs, signatures_padded
+from ..mesh.container import as_mesh, takes_mesh
 
 
 def mesh_hash(mesh: Mesh) -> str:
@@ -33,6 +34,7 @@ def mesh_hash(mesh: Mesh) -> str:
 
 
 @renamed_keywords(stiffness_star1="hodge1_stiffness")
+@takes_mesh
 def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absolute",
             hodge0: str = DEFAULT_HODGE0, hodge1_stiffness: str = "whitney",
             progress: Callable[[str], None] | None = None, timings: bool = False):
@@ -67,6 +69,7 @@ def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absol
 
 
 @renamed_keywords(stiffness_star1="hodge1_stiffness")
+@takes_mesh
 def compute_signatures(
     mesh: Mesh,
     k: int = 100,
@@ -194,7 +197,9 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
         n_times, ts = int(ts), None
     else:
         ts = jax.device_put(np.asarray(ts, host_dtype(dtype)))
-    items = list(items)
+    items = [item if isinstance(item, (tuple, list)) else as_mesh(item) for item in items]
+    items = [(as_mesh(item[0]), *item[1:]) if isinstance(item, (tuple, list)) else item
+             for item in items]
     meshes = [item if isinstance(item, Mesh) else item[0] for item in items]
     out = []
     # each bucket's program compiles in the background while the host solves spectra

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..mesh import Mesh, topology
 from .heat import HeatGeodesics
+from ..mesh.container import takes_mesh
 
 
 def _largest_face_component(faces: np.ndarray) -> np.ndarray:
@@ -25,6 +26,7 @@ def _largest_face_component(faces: np.ndarray) -> np.ndarray:
     return label == np.bincount(label).argmax()
 
 
+@takes_mesh
 def submesh(mesh: Mesh, keep_faces, *, clean: bool = True, name: str | None = None
             ) -> tuple[Mesh, np.ndarray]:
     """The faces ``keep_faces`` (a boolean mask or indices) as a new mesh, and its vertex map.
@@ -55,6 +57,7 @@ def submesh(mesh: Mesh, keep_faces, *, clean: bool = True, name: str | None = No
     return Mesh.from_arrays(mesh.verts[used], remap[faces], name=name), used
 
 
+@takes_mesh
 def remove_disc(mesh: Mesh, center: int, radius: float, *,
                 geodesics: HeatGeodesics | None = None) -> tuple[Mesh, np.ndarray]:
     """Remove the faces whose vertices lie, on average, within geodesic ``radius`` of vertex
@@ -66,6 +69,7 @@ def remove_disc(mesh: Mesh, center: int, radius: float, *,
     return submesh(mesh, keep, name=f"{mesh.name}[hole r={radius:.3g} at {center}]")
 
 
+@takes_mesh
 def keep_halfspace(mesh: Mesh, point, normal) -> tuple[Mesh, np.ndarray]:
     """Keep the faces whose centroid lies on the side of the plane (point, normal) that
     ``normal`` points to (e.g. cut off a limb or half a body)."""

@@ -35,6 +35,7 @@ import scipy.sparse as sp
 from ..linalg.factor import factorize
 from ..operators.dec import cotan_laplacian, dual_areas
 from ..mesh import Mesh
+from ..mesh.container import as_mesh, takes_mesh
 
 
 class HeatGeodesics:
@@ -48,7 +49,7 @@ class HeatGeodesics:
     def __init__(self, mesh: Mesh, t_factor: float = 10.0):
         if t_factor <= 0 or not np.isfinite(t_factor):
             raise ValueError(f"t_factor must be positive and finite, got {t_factor}")
-        self.mesh = mesh
+        self.mesh = mesh = as_mesh(mesh)
         e = mesh.edges
         h = float(np.mean(np.linalg.norm(mesh.verts[e[:, 1]] - mesh.verts[e[:, 0]], axis=1)))
         self.t = t_factor * h * h
@@ -141,6 +142,7 @@ class HeatGeodesics:
                              f"{idx.min()}..{idx.max()}")
         return idx
 
+@takes_mesh
 def geodesic_distance(mesh: Mesh, sources, t_factor: float = 10.0) -> np.ndarray:
     """(v,) heat-method geodesic distance from each vertex to the nearest source vertex."""
     return HeatGeodesics(mesh, t_factor).distance(sources)

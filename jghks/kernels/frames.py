@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
+from ..mesh.container import takes_mesh
 
 if TYPE_CHECKING:  # a Mesh is only read here; the kernels import nothing from the host stages
     from ..mesh import Mesh
@@ -75,6 +76,7 @@ def host_dtype(dtype=None) -> np.dtype:
     return np.dtype(jax.dtypes.canonicalize_dtype(float if dtype is None else dtype))
 
 
+@takes_mesh
 def face_frames(mesh: Mesh) -> np.ndarray:
     """(f, 2, 3) orthonormal frame (e1, e2) of every face, e1 along the edge corner 0 -> 1."""
     p = mesh.verts[mesh.faces]
@@ -86,6 +88,7 @@ def face_frames(mesh: Mesh) -> np.ndarray:
     return np.stack([e1, e2], axis=1)
 
 
+@takes_mesh
 def face_geometry(mesh: Mesh, dtype=None, n_faces: int | None = None,
                   n_verts: int | None = None) -> FaceGeometry:
     """Frames, local gradients and incidence of every face of ``mesh``, computed in float64 on

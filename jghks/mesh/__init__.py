@@ -9,7 +9,8 @@ repair of defective input, and meshes built in code.
 - :mod:`~jghks.mesh.shapes`: squares, spheres, tori with known spectra.
 """
 
-from .container import Mesh as Mesh
+from .container import Mesh as Mesh, MeshWarning as MeshWarning, as_mesh as as_mesh
+from .container import takes_mesh as takes_mesh
 from .diagnose import MeshReport as MeshReport, check_mesh as check_mesh
 from .io import RawMesh as RawMesh, load_mesh as load_mesh, read_raw as read_raw
 from .repair import (

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import warnings
 
 import numpy as np
 
@@ -89,7 +90,22 @@ class Mesh:
         mesh = cls(_readonly(verts), _readonly(faces_in.astype(np.int64)), name, maps[0],
                    maps[1], tuple(repairs))
         mesh._validate()
+        if mesh.n_faces > 1 and np.unique(mesh.faces).size == 3 * mesh.n_faces:
+            warnings.warn(
+                f"{name}: a triangle soup: no vertex is shared by two faces, so every face is a "
+                "surface of its own (an OBJ with texture seams read with process=False gives "
+                "this). Merge coincident vertices first: jghks.load_mesh(path, repair=True), "
+                "or trimesh's merge_vertices().", MeshWarning, stacklevel=2)
         return mesh
+
+    @classmethod
+    def from_trimesh(cls, mesh, name: str | None = None) -> Mesh:
+        """A :class:`Mesh` of a ``trimesh.Trimesh`` (its ``vertices`` and ``faces``, as they are:
+        nothing merged or reordered), validated like :meth:`from_arrays`. The name is ``name``,
+        else the file name trimesh recorded, else "trimesh"."""
+        meta = getattr(mesh, "metadata", None) or {}
+        return cls.from_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces),
+                               name=name or meta.get("file_name") or "trimesh")
 
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
@@ -334,6 +350,32 @@ class Mesh:
 
     def __repr__(self) -> str:
         return f"Mesh({self.summary()})"
+
+
+class MeshWarning(UserWarning):
+    """The mesh is valid but probably not what was meant (e.g. a triangle soup)."""
+
+
+def as_mesh(mesh) -> Mesh:
+    """``mesh`` itself, or a ``trimesh.Trimesh`` (anything with ``vertices`` and ``faces``) as a
+    :class:`Mesh` (:meth:`Mesh.from_trimesh`); a ValueError for anything else."""
+    if isinstance(mesh, Mesh):
+        return mesh
+    if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+        return Mesh.from_trimesh(mesh)
+    raise ValueError(f"expected a jghks.Mesh or a trimesh.Trimesh, got {type(mesh).__name__} "
+                     "(build one with jghks.load_mesh(path) or jghks.Mesh.from_arrays(v, f))")
+
+
+def takes_mesh(func):
+    """Let ``func``'s first argument be a :class:`Mesh` or a ``trimesh.Trimesh``
+    (:func:`as_mesh`)."""
+
+    @functools.wraps(func)
+    def wrapper(mesh, *args, **kwargs):
+        return func(as_mesh(mesh), *args, **kwargs)
+
+    return wrapper
 
 
 def _as_numbers(x, what: str, name: str) -> np.ndarray:

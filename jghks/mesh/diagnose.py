@@ -124,11 +124,15 @@ class MeshReport:
 
 
 def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
-    """Diagnose a :class:`Mesh`, a path (OBJ/OFF/PLY/STL) or a ``(verts, faces)`` pair.
+    """Diagnose a :class:`Mesh`, a ``trimesh.Trimesh``, a path (OBJ/OFF/PLY/STL) or a
+    ``(verts, faces)`` pair.
 
     Never raises for a defective mesh: only for an unreadable file or unusable arguments
     (ValueError). ``try_repair`` also runs the repair on a copy, to report what it would do.
     """
+    if hasattr(mesh_or_path, "vertices") and hasattr(mesh_or_path, "faces"):  # trimesh
+        mesh_or_path = RawMesh(np.asarray(mesh_or_path.vertices, dtype=np.float64),
+                               np.asarray(mesh_or_path.faces, dtype=np.int64), "trimesh")
     if isinstance(mesh_or_path, Mesh):
         raw = RawMesh(np.asarray(mesh_or_path.verts), np.asarray(mesh_or_path.faces),
                       mesh_or_path.name)

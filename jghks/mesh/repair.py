@@ -39,6 +39,7 @@ import numpy as np
 
 from . import geometry, topology
 from .container import Mesh
+from .container import takes_mesh
 
 
 class RepairWarning(UserWarning):
@@ -181,6 +182,7 @@ def repair_arrays(
                          f"refused: {exc}") from exc
 
 
+@takes_mesh
 def largest_component(mesh: Mesh, report: Callable[[str], None] | None = None) -> Mesh:
     """The connected component of largest area (maps composed with the input's), reported."""
     if mesh.n_components == 1:

@@ -25,11 +25,13 @@ import scipy.sparse as sp
 
 from ..mesh import Mesh
 from ..mesh.geometry import corner_dual_areas
+from ..mesh.container import takes_mesh
 
 HODGE0_KINDS = ("dec", "barycentric", "mixed", "whitney")
 HODGE1_KINDS = ("dec", "whitney")
 
 
+@takes_mesh
 def d0(mesh: Mesh) -> sp.csr_matrix:
     """Exterior derivative on 0-forms, (e, v): (d0 u)[a->b] = u[b] - u[a]."""
     e = mesh.edges
@@ -39,6 +41,7 @@ def d0(mesh: Mesh) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, e.ravel())), shape=(n, mesh.n_verts))
 
 
+@takes_mesh
 def d1(mesh: Mesh) -> sp.csr_matrix:
     """Exterior derivative on 1-forms, (f, e): the signed sum of a face's three edge values."""
     f = mesh.n_faces
@@ -49,6 +52,7 @@ def d1(mesh: Mesh) -> sp.csr_matrix:
     )
 
 
+@takes_mesh
 def dual_areas(mesh: Mesh, kind: str = "dec") -> np.ndarray:
     """(v,) diagonal 0-form Hodge star (dual cell areas, L^2) for the diagonal kinds.
 
@@ -63,6 +67,7 @@ def dual_areas(mesh: Mesh, kind: str = "dec") -> np.ndarray:
     return np.bincount(mesh.faces.ravel(), weights=per_corner.ravel(), minlength=mesh.n_verts)
 
 
+@takes_mesh
 def hodge0(mesh: Mesh, kind: str = "dec") -> sp.csr_matrix:
     """0-form Hodge star / mass matrix, (v, v), L^2.
 
@@ -114,6 +119,7 @@ def whitney_hodge1_local(mesh: Mesh) -> np.ndarray:
     )
 
 
+@takes_mesh
 def hodge1(mesh: Mesh, kind: str = "whitney") -> sp.csr_matrix:
     """1-form Hodge star, (e, e), dimensionless.
 
@@ -135,11 +141,13 @@ def hodge1(mesh: Mesh, kind: str = "whitney") -> sp.csr_matrix:
     return sp.csr_matrix((vals.ravel(), (rows, cols)), shape=(n, n))
 
 
+@takes_mesh
 def hodge2(mesh: Mesh) -> sp.csr_matrix:
     """2-form Hodge star, (f, f), L^-2: diag(1 / area) (DEC and Whitney agree)."""
     return sp.diags(1.0 / mesh.areas).tocsr()
 
 
+@takes_mesh
 def cotan_laplacian(mesh: Mesh) -> sp.csr_matrix:
     """The cotangent stiffness matrix (v, v), positive semi-definite: d0^T hodge1_dec d0."""
     D = d0(mesh)

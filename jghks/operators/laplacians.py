@@ -29,6 +29,7 @@ import weakref
 
 from . import dec
 from ..mesh import Mesh
+from ..mesh.container import takes_mesh
 
 #: The 0-form star when none is asked for (see the module docstring for the evidence).
 DEFAULT_HODGE0 = "mixed"
@@ -84,6 +85,7 @@ def _positive_diagonal(mesh: Mesh, kind: str, what: str) -> np.ndarray:
     return areas
 
 
+@takes_mesh
 def free_dofs(mesh: Mesh, degree: int, bc: str) -> np.ndarray:
     """Indices of the degrees of freedom a boundary condition keeps.
 
@@ -115,6 +117,7 @@ def _check_nonempty(mesh: Mesh, keep: np.ndarray, what: str) -> None:
         )
 
 
+@takes_mesh
 def laplacian0(
     mesh: Mesh, bc: str = "neumann", hodge0: str = DEFAULT_HODGE0
 ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -132,6 +135,7 @@ def laplacian0(
     return K[keep][:, keep].tocsr(), M[keep][:, keep].tocsr()
 
 
+@takes_mesh
 def laplacian1(
     mesh: Mesh,
     bc: str = "absolute",
@@ -151,6 +155,7 @@ def laplacian1(
     return symmetrize(K), M
 
 
+@takes_mesh
 def laplacian1_operator(mesh: Mesh, bc: str = "absolute", hodge1_stiffness: str = "whitney",
                         hodge0: str = DEFAULT_HODGE0):
     """Delta1's stiffness as a function ``X (n, m) -> K X`` without assembling K (its factors
@@ -184,6 +189,7 @@ def _delta1_factors(mesh, bc, hodge1_stiffness, hodge0):
     return D1, dec.hodge2(mesh), SD0, 1.0 / star0, M
 
 
+@takes_mesh
 def laplacian2(mesh: Mesh) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """Delta2 on faces, for completeness: stiffness hodge2 d1 hodge1_dec^-1 d1^T hodge2 (L^-4),
     mass hodge2 (L^-2). Needs every DEC edge weight positive (a Delaunay mesh)."""

@@ -10,8 +10,10 @@ from .pencil import eigenpairs
 from .record import SolveRecord
 from .solvers import pop_solver
 from .spectrum import Spectrum, embed
+from ..mesh.container import takes_mesh
 
 
+@takes_mesh
 def spectrum0(
     mesh: Mesh,
     k: int,

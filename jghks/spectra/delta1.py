@@ -18,8 +18,10 @@ from .solvers import (
 )
 from .record import SolveRecord
 from .spectrum import Spectrum, check_k, embed
+from ..mesh.container import takes_mesh
 
 
+@takes_mesh
 def spectrum1(
     mesh: Mesh,
     k: int,
@@ -129,6 +131,7 @@ def check_hint(hint: Spectrum | None, mesh: Mesh, bc: str, kind: str) -> None:
                          "mesh, or no hint.")
 
 
+@takes_mesh
 def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str = DEFAULT_HODGE0,
               threads: int | None = None, blas_threads: int | None = 1,
               **solver_options) -> tuple[Spectrum, Spectrum]:

@@ -10,95 +10,59 @@ Application: the compute pipeline, batches, the result store, figures, the ``jgh
 Importing jghks changes no global JAX configuration and loads no plotting, Dask or tqdm.
 """
 
-from ._version import __version__ as __version__
-from .app.batch import run_batch as run_batch
-from .app.multi import pad_inputs as pad_inputs
-from .app.pipeline import compute_signatures as compute_signatures
-from .app.pipeline import signatures_batch as signatures_batch
-from .app.store import list_signatures as list_signatures, load_signatures as load_signatures
-from .geodesics import (
-    HeatGeodesics as HeatGeodesics,
-    geodesic_distance as geodesic_distance,
-    keep_halfspace as keep_halfspace,
-    remove_disc as remove_disc,
-    submesh as submesh,
-)
-from .kernels import (
-    Buckets as Buckets,
-    Signatures as Signatures,
-    all_signatures as all_signatures,
-    FaceGeometry as FaceGeometry,
-    Invariants as Invariants,
-    face_frames as face_frames,
-    face_geometry as face_geometry,
-    face_to_vertex as face_to_vertex,
-    ghks as ghks,
-    ghks_invariants as ghks_invariants,
-    ghks_invariants_by_face as ghks_invariants_by_face,
-    heat_trace as heat_trace,
-    heat_weights as heat_weights,
-    hks as hks,
-    hks_scaled as hks_scaled,
-    integrated_trace as integrated_trace,
-    invariants as invariants,
-    normalize_by_trace as normalize_by_trace,
-    pad_geometry as pad_geometry,
-    pad_spectrum as pad_spectrum,
-    time_scales as time_scales,
-    to_ambient as to_ambient,
-    whitney_barycenter as whitney_barycenter,
-    whitney_by_face as whitney_by_face,
-    whitney_vectors as whitney_vectors,
-)
-from .mesh import (
-    Mesh as Mesh,
-    MeshReport as MeshReport,
-    RepairWarning as RepairWarning,
-    MeshWarning as MeshWarning,
-    check_mesh as check_mesh,
-    largest_component as largest_component,
-    load_mesh as load_mesh,
-    repair_arrays as repair_arrays,
-)
-from .operators import (
-    HodgeFallbackWarning as HodgeFallbackWarning,
-    cotan_laplacian as cotan_laplacian,
-    d0 as d0,
-    d1 as d1,
-    dual_areas as dual_areas,
-    free_dofs as free_dofs,
-    hodge0 as hodge0,
-    hodge1 as hodge1,
-    hodge2 as hodge2,
-    laplacian0 as laplacian0,
-    laplacian1 as laplacian1,
-    laplacian2 as laplacian2,
-)
-from .spectra import (
-    Arpack as Arpack,
-    Auto as Auto,
-    Dense as Dense,
-    Lanczos as Lanczos,
-    PlainEigsh as PlainEigsh,
-    ShiftInvert as ShiftInvert,
-    SolveRecord as SolveRecord,
-    SolverError as SolverError,
-    Spectrum as Spectrum,
-    count_below as count_below,
-    eigenpairs as eigenpairs,
-    spectra01 as spectra01,
-    spectrum0 as spectrum0,
-    spectrum1 as spectrum1,
-)
-from . import matching as matching  # noqa: E402  (jghks.matching.fit_time_weights)
+from __future__ import annotations
+
+import importlib
+
 from . import _deprecation
+from ._version import __version__ as __version__
+
+#: public name -> the module that defines it (imported on first use: `import jghks` is cheap,
+#: so `jghks --help` and user code that needs one function do not pay for JAX and scipy).
+_PUBLIC = {
+    "jghks.app.batch": ("run_batch",),
+    "jghks.app.multi": ("pad_inputs",),
+    "jghks.app.pipeline": ("compute_signatures", "signatures_batch"),
+    "jghks.app.store": ("list_signatures", "load_signatures"),
+    "jghks.geodesics": ("geodesic_distance", "HeatGeodesics", "keep_halfspace", "remove_disc",
+        "submesh"),
+    "jghks.kernels": ("all_signatures", "Buckets", "face_frames", "face_geometry",
+        "face_to_vertex", "FaceGeometry", "ghks", "ghks_invariants", "ghks_invariants_by_face",
+        "heat_trace", "heat_weights", "hks", "hks_scaled", "integrated_trace", "Invariants",
+        "invariants", "normalize_by_trace", "pad_geometry", "pad_spectrum", "Signatures",
+        "time_scales", "to_ambient", "whitney_barycenter", "whitney_by_face", "whitney_vectors"),
+    "jghks.mesh": ("check_mesh", "largest_component", "load_mesh", "Mesh", "MeshReport",
+        "MeshWarning", "repair_arrays", "RepairWarning"),
+    "jghks.operators": ("cotan_laplacian", "d0", "d1", "dual_areas", "free_dofs", "hodge0",
+        "hodge1", "hodge2", "HodgeFallbackWarning", "laplacian0", "laplacian1", "laplacian2"),
+    "jghks.spectra": ("Arpack", "Auto", "count_below", "Dense", "eigenpairs", "Lanczos",
+        "PlainEigsh", "ShiftInvert", "SolveRecord", "SolverError", "spectra01", "Spectrum",
+        "spectrum0", "spectrum1"),
+}
+
+#: the stages, reachable as attributes (``jghks.kernels.padded``) once imported or on first use
+_STAGES = ("app", "geodesics", "kernels", "linalg", "matching", "mesh", "operators", "spectra")
+_WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
+__all__ = sorted([*_WHERE, *_STAGES, "__version__"], key=str.lower)
 
 _deprecation.install_module_aliases()
 
 
 def __getattr__(name: str):
-    """``jghks.<module of the 0.1 layout>`` (``jghks.viz``, ``jghks.pipeline``, ...): the module
-    at its new place, with a DeprecationWarning."""
-    if f"jghks.{name}" in _deprecation.MOVED_MODULES:
+    """A public name, imported from its module on first use (and kept: later lookups are plain
+    attribute reads); ``jghks.<module of the 0.1 layout>`` (``jghks.viz``, ``jghks.pipeline``,
+    ...): the module at its new place, with a DeprecationWarning."""
+    if name in _WHERE:
+        value = getattr(importlib.import_module(_WHERE[name]), name)
+    elif name in _STAGES:
+        value = importlib.import_module(f"jghks.{name}")
+    elif f"jghks.{name}" in _deprecation.MOVED_MODULES:
         return _deprecation.moved_module(f"jghks.{name}")
-    raise AttributeError(f"module 'jghks' has no attribute {name!r}")
+    else:
+        raise AttributeError(f"module 'jghks' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -32,7 +32,7 @@ ALLOWED = {
     "app": {"base", "linalg", "mesh", "operators", "geodesics", "spectra", "kernels",
             "matching"},
 }
-BASE = {"_version", "_deprecation", "_jax"}
+BASE = {"_version", "_deprecation", "_jax", "_options"}
 
 
 def stage_of(module: str) -> str:

@@ -24,7 +24,7 @@ import numpy as np
 
 from .._deprecation import renamed_keywords
 from .._version import __version__
-from ..operators.laplacians import DEFAULT_HODGE0
+from .._options import DEFAULT_HODGE0
 from . import store as st
 from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
 from .workers import (COMPILE_CACHE, CONNECT_TIMEOUT, Job, connect, dask_results,

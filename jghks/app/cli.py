@@ -18,17 +18,18 @@ import time
 import warnings
 from importlib import resources
 
-import numpy as np
+from typing import TYPE_CHECKING
 
+# Only what the parser needs is imported here: `jghks --help` must not wait for numpy, scipy
+# and JAX (0.2: 2.4 s); each command imports the stages it runs.
+from .._options import DEFAULT_HODGE0
 from .._version import __version__
-from ..mesh import Mesh, check_mesh, largest_component, load_mesh
-from ..operators.laplacians import DEFAULT_HODGE0, HodgeFallbackWarning, resolve_hodge0
-from ..spectra import SolverError, spectrum0, spectrum1
-from . import figures
 from .exits import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_NEEDS_REPAIR, EXIT_OK
 from .files import atomic_path, check_outputs
-from .pipeline import OUTPUT_KEYS, compute_signatures
-from .resources import check_fits
+from .keys import OUTPUT_KEYS
+
+if TYPE_CHECKING:
+    from ..mesh import Mesh
 
 
 # Meshes shipped in the package (credits in jghks/data/CREDITS.txt).
@@ -37,6 +38,8 @@ DEFAULT_MESHES = ("spot_low_resolution.obj", "hand_lowres.obj")
 
 def packaged_mesh(name: str) -> Mesh:
     """Load one of the meshes shipped with the package by file name."""
+    from ..mesh import load_mesh
+
     with resources.as_file(resources.files("jghks") / "data" / name) as path:
         return load_mesh(path)
 
@@ -46,6 +49,9 @@ def _progress(msg: str) -> None:
 
 
 def _spectra_summary(mesh: Mesh, k: int, bc0: str, bc1: str, hodge0: str, stiffness: str) -> str:
+    from ..operators.laplacians import resolve_hodge0
+    from ..spectra import spectrum0, spectrum1
+
     hodge0 = resolve_hodge0(mesh, hodge0)  # once, so a fallback is reported once
     t = time.perf_counter()
     s0 = spectrum0(mesh, k, bc=bc0, hodge0=hodge0)
@@ -124,6 +130,8 @@ def _memory_gib(text: str) -> float:
 
 
 def _load(args) -> Mesh:
+    from ..mesh import largest_component, load_mesh
+
     report = lambda msg: _progress(f"warning: {msg}")  # noqa: E731
     mesh = load_mesh(args.mesh, repair=args.repair, report=report)
     if args.largest_component:
@@ -132,6 +140,8 @@ def _load(args) -> Mesh:
 
 
 def _cmd_check(args) -> int:
+    from ..mesh import check_mesh
+
     report = check_mesh(args.mesh)
     print(report)
     if report.ok:
@@ -142,6 +152,8 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_spectra(args) -> int:
+    from .resources import check_fits
+
     mesh = _load(args)
     check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, args.k, 0, chunk=None,
                          limit=args.memory_limit, name=mesh.name)
@@ -151,6 +163,8 @@ def _cmd_spectra(args) -> int:
 
 def _parse_times(text: str):
     """'100' -> a count; '0.1,0.5,2' -> explicit time scales."""
+    import numpy as np
+
     try:
         if "," not in text and "." not in text and "e" not in text.lower():
             n = int(text)
@@ -169,6 +183,8 @@ def _parse_times(text: str):
 
 
 def _save_npz(result: dict, path: str) -> None:
+    import numpy as np
+
     tmp, commit, discard = atomic_path(path, suffix=".npz", clean_stale=True)
     try:
         np.savez_compressed(tmp, **result)
@@ -178,6 +194,8 @@ def _save_npz(result: dict, path: str) -> None:
 
 
 def _compute(mesh: Mesh, args) -> dict:
+    from .pipeline import compute_signatures
+
     return compute_signatures(
         mesh, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1, hodge0=args.hodge0,
         hodge1_stiffness=args.hodge1_stiffness, progress=_progress,
@@ -186,6 +204,8 @@ def _compute(mesh: Mesh, args) -> dict:
 
 
 def _cmd_compute(args) -> int:
+    from . import figures
+
     check_outputs({"-o/--output": (args.output, ".npz"), "--ply": (args.ply, ".ply"),
                    "--png": (args.png, ".png")}, (args.mesh,))  # before the long computation
     mesh = _load(args)
@@ -204,6 +224,10 @@ def _cmd_compute(args) -> int:
 
 
 def _cmd_render(args) -> int:
+    import numpy as np
+
+    from . import figures
+
     check_outputs({"-o/--output": (args.output, ".png")}, (args.npz,))
     if not str(args.npz).endswith(".npz"):
         raise ValueError(f"{args.npz}: render reads the .npz file that `jghks compute` writes "
@@ -235,6 +259,8 @@ DEMO_ROWS = {
 
 
 def _cmd_demo(args) -> int:
+    from . import figures
+
     os.makedirs(args.out, exist_ok=True)
     for name in DEFAULT_MESHES:
         mesh = packaged_mesh(name)
@@ -333,6 +359,9 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "k", 1) < 1:
         print("jghks: error: -k must be at least 1", file=sys.stderr)
         return 2
+    from ..operators.laplacians import HodgeFallbackWarning
+    from ..spectra import SolverError
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", HodgeFallbackWarning)

@@ -26,7 +26,6 @@ import numpy as np
 from . import signatures as sig
 from .frames import face_geometry
 from .signatures import GHKS_INVARIANTS
-from ..mesh.container import takes_mesh
 
 
 @partial(jax.jit, static_argnames=("scaled",))
@@ -78,7 +77,6 @@ def standardize(D, stats: ChannelStats):
     return (D - stats.mean) / stats.std
 
 
-@takes_mesh
 def mesh_descriptors(mesh, spec0=None, spec1=None, ts=None, *,
                      invariants: tuple[str, ...] = GHKS_INVARIANTS, scaled_hks: bool = False,
                      log: bool = True, chunk: int | None = sig.DEFAULT_CHUNK

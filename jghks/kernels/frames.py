@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
-from ..mesh.container import takes_mesh
 
 if TYPE_CHECKING:  # a Mesh is only read here; the kernels import nothing from the host stages
     from ..mesh import Mesh
@@ -76,9 +75,18 @@ def host_dtype(dtype=None) -> np.dtype:
     return np.dtype(jax.dtypes.canonicalize_dtype(float if dtype is None else dtype))
 
 
-@takes_mesh
+def require_mesh(mesh, where: str) -> None:
+    """A ValueError that says how to convert, where a ``trimesh.Trimesh`` (or anything else that
+    is not a :class:`jghks.Mesh`) reaches the JAX stage: the kernels take the mesh whose edge
+    numbering the Delta1 spectrum uses, and this stage does not import the mesh stage."""
+    if not (hasattr(mesh, "verts") and hasattr(mesh, "face_edges")):
+        raise ValueError(f"{where} takes a jghks.Mesh (the one the spectra were solved on), got "
+                         f"{type(mesh).__name__}; convert a trimesh with jghks.Mesh.from_trimesh")
+
+
 def face_frames(mesh: Mesh) -> np.ndarray:
     """(f, 2, 3) orthonormal frame (e1, e2) of every face, e1 along the edge corner 0 -> 1."""
+    require_mesh(mesh, "face_frames")
     p = mesh.verts[mesh.faces]
     e1 = p[:, 1] - p[:, 0]
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
@@ -88,7 +96,6 @@ def face_frames(mesh: Mesh) -> np.ndarray:
     return np.stack([e1, e2], axis=1)
 
 
-@takes_mesh
 def face_geometry(mesh: Mesh, dtype=None, n_faces: int | None = None,
                   n_verts: int | None = None) -> FaceGeometry:
     """Frames, local gradients and incidence of every face of ``mesh``, computed in float64 on
@@ -97,6 +104,7 @@ def face_geometry(mesh: Mesh, dtype=None, n_faces: int | None = None,
 
     ``n_faces`` / ``n_verts``: padded sizes (:func:`jghks.pad_geometry`), padded here on the
     host so that no device computation, and no compile, depends on the mesh's own sizes."""
+    require_mesh(mesh, "face_geometry")
     p = mesh.verts[mesh.faces]
     frames = face_frames(mesh)
     xj = np.linalg.norm(p[:, 1] - p[:, 0], axis=1)

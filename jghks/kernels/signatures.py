@@ -24,7 +24,6 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .frames import FaceGeometry, face_geometry
-from ..mesh.container import takes_mesh
 
 
 class Invariants(NamedTuple):
@@ -268,7 +267,6 @@ def face_to_vertex(values: Float[Array, "... f"], faces, areas: Float[Array, " f
 
 
 # ---------------------------------------------------------------------- from a mesh
-@takes_mesh
 def whitney_barycenter(mesh, spec1, ambient: bool = False, dtype=None):
     """(k, f, 2) Whitney interpolants of the Delta1 eigenforms of ``spec1`` at the barycenter of
     every face of ``mesh``, in each face's frame (:func:`jghks.face_frames`); with

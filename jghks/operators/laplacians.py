@@ -31,8 +31,7 @@ from . import dec
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh
 
-#: The 0-form star when none is asked for (see the module docstring for the evidence).
-DEFAULT_HODGE0 = "mixed"
+from .._options import DEFAULT_HODGE0  # noqa: E402 - the 0-form star when none is asked for
 
 #: Meshes already warned about by hodge0="auto" (one warning per mesh, not per call).
 _WARNED: weakref.WeakSet = weakref.WeakSet()

@@ -77,3 +77,62 @@ def test_help_imports_neither_jax_nor_scipy():
                          timeout=120, check=False)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split("\n")[:2] == ["[]", "True"], out.stdout
+
+
+def test_the_command_line_speaks_in_its_own_options(tmp_path):
+    """Items 6 and 8: CLI messages said `hodge0='mixed'` (the Python keyword) instead of
+    `--hodge0 mixed`, and the loader's refusals pointed to trimesh functions instead of
+    --repair."""
+    from helpers import run_cli
+
+    from jghks.mesh import shapes
+
+    (tmp_path / "obtuse.obj").write_text("v 0 0 0\nv 1 0 0\nv 0.5 0.01 0\nf 1 2 3\n")
+    res = run_cli("spectra", tmp_path / "obtuse.obj", "-k", "2", "--hodge0", "auto")
+    assert res.returncode == 0 and "--hodge0 dec" in res.stderr and "--hodge0 mixed" in res.stderr
+    res = run_cli("spectra", tmp_path / "obtuse.obj", "-k", "2", "--hodge0", "dec")
+    assert res.returncode == 2 and "--hodge0 mixed" in res.stderr and "hodge0=" not in res.stderr
+    m = shapes.square(3)
+    faces = m.faces.copy()
+    faces[0] = faces[0][::-1]
+    (tmp_path / "flip.obj").write_text("".join(f"v {x} {y} {z}\n" for x, y, z in m.verts)
+                                       + "".join(f"f {a + 1} {b + 1} {c + 1}\n"
+                                                 for a, b, c in faces))
+    res = run_cli("spectra", tmp_path / "flip.obj", "-k", "2")
+    assert res.returncode == 2 and "--repair reorients" in res.stderr
+    assert "trimesh" not in res.stderr and "repair=True" not in res.stderr
+    with pytest.raises(ValueError, match=r"repair=True\) \(on the command line: --repair\)"):
+        jghks.load_mesh(tmp_path / "flip.obj")
+
+
+def test_batch_repairs_and_keeps_the_largest_component_on_request(tmp_path, capsys):
+    """Item 6: `jghks batch` had no --repair / --largest-component, so every defective mesh of
+    a data set failed, with a message that pointed to trimesh."""
+    from jghks.app import cli
+    from jghks.mesh import shapes
+
+    folder = tmp_path / "in"
+    folder.mkdir()
+    m = shapes.square(4)
+    faces = m.faces.copy()
+    faces[0] = faces[0][::-1]  # one face flipped: refused as it is, repairable
+    far = m.verts + [5.0, 0, 0]  # and a second, smaller component
+    small = np.array([[0, 1, 5]])
+    verts = np.vstack([m.verts, far[:6] * [1, 0.5, 1]])
+    faces = np.vstack([faces, small + m.n_verts])
+    trimesh.Trimesh(verts, faces, process=False).export(folder / "flip.obj")
+    args = ["batch", str(folder), "-k", "4", "--times", "3", "--no-progress", "--workers", "0"]
+    rc = cli.main([*args, "-o", str(tmp_path / "plain")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "--repair" in err and "trimesh" not in err
+    rc = cli.main([*args, "-o", str(tmp_path / "fixed"), "--repair", "--largest-component"])
+    err = capsys.readouterr().err
+    assert rc == 0 and "1 done" in err, err
+    r = jghks.load_signatures(tmp_path / "fixed", "flip", keys=["faces", "face_map"])
+    assert len(r["faces"]) == m.n_faces  # the small component is gone
+    repairs = r["metadata"]["mesh"]["repairs"]
+    assert any("orient" in line for line in repairs) and any("component" in line for line in repairs), repairs
+    # the flags are part of the cache key: the same store without them recomputes
+    rc = cli.main([*args, "-o", str(tmp_path / "fixed"), "--repair"])
+    err = capsys.readouterr().err
+    assert rc == 0 and "1 done" in err, err

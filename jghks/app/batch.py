@@ -26,6 +26,7 @@ from .._deprecation import renamed_keywords
 from .._version import __version__
 from .._options import DEFAULT_HODGE0
 from . import store as st
+from .words import cli_words
 from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
 from .workers import (COMPILE_CACHE, CONNECT_TIMEOUT, Job, connect, dask_results,
                       local_results, require_distributed)
@@ -135,13 +136,16 @@ def _remove_stale_temporaries(store: Path) -> None:
 @renamed_keywords(times="ts", stiffness_star1="hodge1_stiffness")
 def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
               bc1: str = "absolute", hodge0: str = DEFAULT_HODGE0,
-              hodge1_stiffness: str = "whitney",
-              workers: int = 2, scheduler=None, threads: int = 1, retry_failed: bool = False,
+              hodge1_stiffness: str = "whitney", repair: bool = False,
+              largest_component: bool = False, workers: int = 2, scheduler=None, threads: int = 1, retry_failed: bool = False,
               progress: bool = True, compile_cache: bool = True,
               connect_timeout: float = CONNECT_TIMEOUT) -> BatchReport:
     """Compute spectra and signatures of every mesh in ``inputs`` (files or folders) into the
     store folder ``store`` (created if needed), with the options of
-    :func:`jghks.compute_signatures`.
+    :func:`jghks.compute_signatures`. ``repair`` / ``largest_component``: each mesh is loaded with
+    ``load_mesh(repair=True)`` / cut to its largest component first, as ``jghks compute
+    --repair --largest-component`` does; the changes are kept in the entry's metadata and the
+    flags are part of the cache key.
 
     ``workers`` local processes (0: in this process) unless ``scheduler`` is given: a Dask
     scheduler address (``"tcp://host:8786"``) or a ``distributed.Client``. ``threads``: BLAS and
@@ -160,6 +164,10 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
     options = {"k": int(k),
                "ts": int(ts) if np.ndim(ts) == 0 else [float(x) for x in np.ravel(ts)],
                "bc0": bc0, "bc1": bc1, "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness}
+    for flag, value in (("repair", repair), ("largest_component", largest_component)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{flag} must be True or False, got {value!r}")
+    prepare = {"repair": bool(repair), "largest_component": bool(largest_component)}
     meshes = find_meshes(inputs)
     if scheduler is not None:
         require_distributed()  # before any work
@@ -174,7 +182,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
         _remove_stale_temporaries(store)
         index = st.read_index(store)
         records = index["entries"]
-        opt_key = st.options_key(options)
+        opt_key = st.options_key(st.keyed_options(options, prepare))
         in_process = scheduler is None and workers == 0
         cache = (str((store / COMPILE_CACHE).resolve()) if compile_cache and not in_process
                  else None)
@@ -201,7 +209,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
                     entry.unlink()  # damaged or replaced: recomputed, never trusted (we hold
                     # the lock; a worker would otherwise skip it by its readable key)
                 jobs.append(Job(name, str(path.resolve()), str(store.resolve()), options, fsha,
-                                threads, cache))
+                                threads, cache, prepare))
         if scheduler is not None and jobs:
             client = connect(scheduler, connect_timeout)  # before the progress bar
             try:
@@ -237,7 +245,8 @@ def _drain(results, jobs, records, report, store, index, progress) -> None:
     try:
         for job, rec in results:
             rec = {"source": job.source, "file_sha256": job.file_sha256,
-                   "options_key": st.options_key(job.options), "version": __version__, **rec,
+                   "options_key": st.options_key(job.keyed_options), "version": __version__,
+                   **rec,
                    "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")}
             status = rec["status"]
             if status == "failed":
@@ -269,7 +278,7 @@ def _counts(report: BatchReport) -> str:
 
 
 # ---------------------------------------------------------------------- command line
-def add_parser(sub, add_operator_options, parse_times) -> None:
+def add_parser(sub, add_operator_options, add_input_options, parse_times) -> None:
     """The ``jghks batch`` sub-command (called by :func:`jghks.app.cli.build_parser`)."""
     p = sub.add_parser(
         "batch", help="compute HKS and GHKS of many meshes into a store folder (cached, "
@@ -283,6 +292,7 @@ def add_parser(sub, add_operator_options, parse_times) -> None:
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="mesh files or folders")
     p.add_argument("-o", "--output", required=True, metavar="STORE", help="store folder")
     add_operator_options(p)
+    add_input_options(p)
     p.add_argument("--times", type=parse_times, default=100,
                    help="number of time scales or a comma-separated list (default 100)")
     p.add_argument("--workers", type=int, default=2,
@@ -322,7 +332,8 @@ def _cmd_batch(args) -> int:
     try:
         report = run_batch(
             args.inputs, args.output, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1,
-            hodge0=args.hodge0, hodge1_stiffness=args.hodge1_stiffness, workers=args.workers,
+            hodge0=args.hodge0, hodge1_stiffness=args.hodge1_stiffness, repair=args.repair,
+            largest_component=args.largest_component, workers=args.workers,
             scheduler=args.scheduler, threads=args.threads, retry_failed=args.retry_failed,
             progress=not args.no_progress, compile_cache=not args.no_compile_cache)
     except ImportError as exc:
@@ -333,5 +344,5 @@ def _cmd_batch(args) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
-    print(report.summary(), file=sys.stderr)
+    print(cli_words(report.summary()), file=sys.stderr)  # --repair, not repair=True
     return EXIT_TERMINATED if terminated else report.exit_status

@@ -27,6 +27,7 @@ from .._version import __version__
 from .exits import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_NEEDS_REPAIR, EXIT_OK
 from .files import atomic_path, check_outputs
 from .keys import OUTPUT_KEYS
+from .words import cli_words
 
 if TYPE_CHECKING:
     from ..mesh import Mesh
@@ -132,7 +133,7 @@ def _memory_gib(text: str) -> float:
 def _load(args) -> Mesh:
     from ..mesh import largest_component, load_mesh
 
-    report = lambda msg: _progress(f"warning: {msg}")  # noqa: E731
+    report = lambda msg: _progress(f"warning: {cli_words(msg)}")  # noqa: E731
     mesh = load_mesh(args.mesh, repair=args.repair, report=report)
     if args.largest_component:
         mesh = largest_component(mesh, report=report)
@@ -350,7 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from . import batch  # `jghks batch`: its own module (jghks/app/batch.py)
 
-    batch.add_parser(sub, _add_operator_options, _parse_times)
+    batch.add_parser(sub, _add_operator_options, _add_input_options, _parse_times)
     return ap
 
 
@@ -365,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", HodgeFallbackWarning)
-            warnings.showwarning = lambda msg, *a, **k: _progress(f"warning: {msg}")
+            warnings.showwarning = lambda msg, *a, **k: _progress(f"warning: {_one_line(msg)}")
             return args.run(args)
     except (ValueError, OSError) as exc:
         print(f"jghks: error: {_one_line(exc)}", file=sys.stderr)
@@ -386,8 +387,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERNAL
 
 
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
+def _one_line(exc) -> str:
+    """A message on one line, in the command line's words (:func:`cli_words`)."""
+    return cli_words(" ".join(str(exc).split()))
+
+
 
 
 if __name__ == "__main__":

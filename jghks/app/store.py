@@ -52,6 +52,14 @@ def options_key(options: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def keyed_options(options: dict, prepare: dict) -> dict:
+    """The options a cache key is made of: the computation's, plus the preparation of the mesh
+    (``repair``, ``largest_component``) where any is on, so that stores written without them
+    keep their keys."""
+    on = {flag: True for flag, value in prepare.items() if value}
+    return {**options, **on} if on else options
+
+
 def cache_key(mesh_sha256: str, options: dict, version: str) -> str:
     """The key an entry is stored under: mesh content, options and library version.
 

@@ -96,6 +96,12 @@ class Job:
     file_sha256: str
     threads: int = 1
     compile_cache: str | None = None  # JAX's persistent compilation cache folder, or None
+    prepare: dict | None = None  # {"repair": bool, "largest_component": bool} before computing
+
+    @property
+    def keyed_options(self) -> dict:
+        """What the cache key is made of: the options, and the preparation where there is one."""
+        return st.keyed_options(self.options, self.prepare or {})
 
 
 #: Folder of the store that holds JAX's persistent compilation cache (``jghks batch``).
@@ -126,19 +132,22 @@ def run_job(job: Job) -> dict:
     would repeat: input and solver errors)."""
     from threadpoolctl import threadpool_limits
 
-    from ..mesh import load_mesh
+    from ..mesh import largest_component, load_mesh
     from ..spectra import SolverError
     from .pipeline import compute_signatures, mesh_hash
 
     t = time.perf_counter()
     record = {"source": job.source, "file_sha256": job.file_sha256, "version": __version__,
-              "options_key": st.options_key(job.options)}
+              "options_key": st.options_key(job.keyed_options)}
     try:  # BLAS limit also where no init_worker ran (Dask), restored afterwards (workers=0)
         with warnings.catch_warnings(record=True) as caught, threadpool_limits(job.threads):
             warnings.simplefilter("always")
-            mesh = load_mesh(job.source)
+            prepare = job.prepare or {}
+            mesh = load_mesh(job.source, repair=prepare.get("repair", False))
+            if prepare.get("largest_component"):
+                mesh = largest_component(mesh)
             mesh_sha = mesh_hash(mesh)
-            key = st.cache_key(mesh_sha, job.options, __version__)
+            key = st.cache_key(mesh_sha, job.keyed_options, __version__)
             record.update(key=key, mesh_sha256=mesh_sha, n_verts=mesh.n_verts,
                           n_faces=mesh.n_faces)
             path = st.entry_path(job.store, job.name)

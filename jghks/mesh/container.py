@@ -134,8 +134,8 @@ class Mesh:
         if repeated.any():
             raise ValueError(
                 f"{name}: {repeated.sum()} faces repeat a vertex (collapsed triangles, first: "
-                f"{np.flatnonzero(repeated)[:5].tolist()}); remove them "
-                "(e.g. trimesh's Trimesh.update_faces(mesh.nondegenerate_faces()))."
+                f"{np.flatnonzero(repeated)[:5].tolist()}); {_REPAIR} "
+                "drops them."
             )
         used = np.zeros(len(v), bool)
         used[f.ravel()] = True
@@ -143,22 +143,22 @@ class Mesh:
             raise ValueError(
                 f"{name}: {(~used).sum()} of {len(v)} vertices are referenced by no face "
                 f"(first: {np.flatnonzero(~used)[:5].tolist()}); they would be isolated points "
-                "with zero area. Remove them (e.g. trimesh's remove_unreferenced_vertices())."
+                f"with zero area. {_REPAIR} drops them."
             )
         thin = geometry.zero_area_faces(v, f)
         if thin.any():
             raise ValueError(
                 f"{name}: {thin.sum()} faces have zero area (collinear corners, first: "
                 f"{np.flatnonzero(thin)[:5].tolist()}); cotangent weights are undefined there. "
-                "Remove or collapse them (e.g. a mesh-repair tool), then reload."
+                f"{_REPAIR} drops them."
             )
         counts = self.edge_face_count
         if counts.max() > 2:
             nm = int((counts > 2).sum())
             raise ValueError(
                 f"{name}: {nm} non-manifold edges (shared by more than two faces; up to "
-                f"{counts.max()}); the operators need a 2-manifold. Split or delete the extra "
-                "faces (duplicate faces are a common cause)."
+                f"{counts.max()}); the operators need a 2-manifold. "
+                f"{_REPAIR} drops duplicate faces and cuts such edges apart."
             )
         inc = self.incidence
         mis = topology.misoriented_edges(inc)
@@ -172,15 +172,14 @@ class Mesh:
             raise ValueError(
                 f"{name}: inconsistent face orientation: {mis.sum()} interior edges are "
                 "traversed in the same direction by both of their faces. The surface is "
-                "orientable: reorient the faces consistently (e.g. trimesh.repair.fix_winding) "
-                "and reload."
+                f"orientable: {_REPAIR} reorients the faces consistently."
             )
         pinched = topology.pinched_vertices(f, len(v), inc)
         if len(pinched):
             raise ValueError(
                 f"{name}: {len(pinched)} non-manifold vertices (the faces around them form more "
-                f"than one fan, first: {pinched[:5].tolist()}); split these vertices, one copy "
-                "per fan, before computing."
+                f"than one fan, first: {pinched[:5].tolist()}); {_REPAIR} "
+                "splits them, one copy per fan."
             )
 
     # ------------------------------------------------------------------ geometry
@@ -350,6 +349,10 @@ class Mesh:
 
     def __repr__(self) -> str:
         return f"Mesh({self.summary()})"
+
+
+#: How to fix what :func:`jghks.repair_arrays` fixes, in messages (API and command line).
+_REPAIR = "jghks.load_mesh(path, repair=True) (on the command line: --repair)"
 
 
 class MeshWarning(UserWarning):

@@ -79,7 +79,8 @@ def _positive_diagonal(mesh: Mesh, kind: str, what: str) -> np.ndarray:
     if bad.any():
         raise ValueError(
             f"{mesh.name}: hodge0={kind!r} is <= 0 at {bad.sum()} vertices (min "
-            f"{areas.min():.3g}); {what} would be indefinite. Use hodge0='auto' or 'mixed'."
+            f"{areas.min():.3g}); {what} would be indefinite. Use hodge0='mixed' (or "
+            "hodge0='auto')."
         )
     return areas
 

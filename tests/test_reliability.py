@@ -73,12 +73,12 @@ def test_outputs_that_would_destroy_or_fail_are_refused_before_solving(tmp_path,
     fig.txt` wrote a PNG under any name; an unwritable -o was found after the whole solve."""
     import shutil
 
-    from jghks.app import cli
+    from jghks.app import cli, pipeline
 
     mesh = tmp_path / "in.obj"
     shutil.copy(SPHERE, mesh)
     before = mesh.read_bytes()
-    monkeypatch.setattr(cli, "compute_signatures",
+    monkeypatch.setattr(pipeline, "compute_signatures",
                         lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
     ro = tmp_path / "ro"
     ro.mkdir()

@@ -16,7 +16,7 @@ from hypothesis import given, settings, strategies as st
 import scipy.sparse.csgraph as csgraph
 
 import jghks
-from jghks.app import cli, resources
+from jghks.app import cli, pipeline, resources
 from jghks.mesh.shapes import icosphere, square
 from helpers import DATA, run_cli, octahedron, shared_dir
 
@@ -382,7 +382,7 @@ def test_exit_codes(tmp_path, monkeypatch, capsys, exc, code, text):
     def fail(*a, **k):
         raise exc
 
-    monkeypatch.setattr(cli, "compute_signatures", fail)
+    monkeypatch.setattr(pipeline, "compute_signatures", fail)
     out = tmp_path / "o.npz"
     assert cli.main(["compute", SPHERE, "-o", str(out), "-k", "5"]) == code
     err = capsys.readouterr().err

@@ -81,8 +81,11 @@ def test_three_done_one_failed_then_second_run_does_no_work(folder, tmp_path, ca
     ref = jghks.compute_signatures(jghks.load_mesh(folder / "torus10x6.obj"), k=8, ts=6)
     got = jghks.load_signatures(store, "torus10x6")
     assert set(got) == set(ref)
-    for key in ("evals0", "evals1", "ts", "hks", "ghks_trace", "ghks_det_vertex"):
-        np.testing.assert_allclose(got[key], ref[key], rtol=1e-9, atol=1e-12 * abs(ref[key]).max())
+    for key in ("evals0", "evals1", "ts", "hks_ts"):  # small arrays: float64
+        np.testing.assert_allclose(got[key], ref[key], rtol=1e-12)
+    for key in ("hks", "ghks_trace", "ghks_det_vertex"):  # float32 entries, derived on load
+        assert got[key].dtype == np.float32
+        np.testing.assert_allclose(got[key], ref[key], rtol=0, atol=3e-7 * abs(ref[key]).max())
     np.testing.assert_allclose(got["verts"], torus.verts, atol=1e-6)  # OBJ keeps ~8 digits
     meta = got["metadata"]
     assert meta["parameters"]["k"] == 8 and meta["batch"]["key"] == index["torus10x6"]["key"]

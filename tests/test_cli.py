@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import jghks
+from jghks.app.keys import OUTPUT_KEYS
 from jghks.app import cli, figures
 from helpers import DATA, run_cli, run_cli_process
 
@@ -23,27 +24,41 @@ def computed(tmp_path_factory):
     return npz, ply, png
 
 
-def test_compute_writes_every_documented_key(computed):
+def test_compute_writes_every_documented_key(computed, tmp_path):
+    """The file holds the primary arrays (issue 17 item 2: float32 big arrays, no derived ones);
+    every documented key follows from them (jghks.app.results.complete), and `--keys all`
+    writes them all."""
+    from jghks.app import results
+
     npz, _, _ = computed
+    mesh = jghks.load_mesh(SPHERE)
     with np.load(npz) as data:
-        keys = set(data.files)
-        expected = {"evals0", "evals1", "ts", "hks", "ghks_smaller", "ghks_larger", "ghks_trace",
-                    "ghks_det", "verts", "faces", "metadata", "hks_scaled"}
-        expected |= {f"ghks_{i}_{s}" for i in ("smaller", "larger", "trace", "det")
-                     for s in ("normalized", "vertex")}
-        assert expected <= keys
-        mesh = jghks.load_mesh(SPHERE)
-        assert data["hks"].shape == (12, mesh.n_verts)
-        assert data["ghks_trace"].shape == (12, mesh.n_faces)
-        assert data["ghks_det_vertex"].shape == (12, mesh.n_verts)
-        meta = json.loads(str(data["metadata"]))
-        assert meta["mesh"]["sha256"] == jghks.app.pipeline.mesh_hash(mesh)
-        assert meta["parameters"]["k"] == 30 and meta["spectrum1"]["hodge0"] == "mixed"
-        assert {"numpy", "scipy", "jax", "jghks"} <= set(meta)
-        # the file's signatures are the library's
+        assert set(data.files) == set(results.PRIMARY)
+        assert data["hks_scaled"].dtype == np.float32 and data["evals1"].dtype == np.float64
+        full = results.complete({k: data[k] for k in data.files}, results.ALL)
+    documented = {k.replace("<inv>", inv) for k in OUTPUT_KEYS
+                  for inv in ("smaller", "larger", "trace", "det")}
+    assert documented == set(full) == set(results.ALL)
+    assert full["hks"].shape == (12, mesh.n_verts)
+    assert full["ghks_trace"].shape == (12, mesh.n_faces)
+    assert full["ghks_det_vertex"].shape == (12, mesh.n_verts)
+    meta = json.loads(str(full["metadata"]))
+    assert meta["mesh"]["sha256"] == jghks.app.pipeline.mesh_hash(mesh)
+    assert meta["parameters"]["k"] == 30 and meta["spectrum1"]["hodge0"] == "mixed"
+    assert {"numpy", "scipy", "jax", "jghks"} <= set(meta)
+    assert np.all(np.isfinite(full["hks"])) and full["evals1"].min() > 0
+    everything = tmp_path / "all.npz"
+    assert cli.main(["compute", SPHERE, "-o", str(everything), "-k", "30", "--times", "12",
+                     "--keys", "all", "--float64"]) == 0
+    with np.load(everything) as data:
+        assert set(data.files) == set(results.ALL)
+        for key in results.ALL:  # derived from the float32 file: float32 round-off
+            if key != "metadata":
+                want = data[key]
+                np.testing.assert_allclose(full[key], want, rtol=0,
+                                           atol=3e-7 * max(abs(want).max(), 1e-300))
         np.testing.assert_allclose(data["ghks_trace"],
                                    data["ghks_smaller"] + data["ghks_larger"], rtol=1e-10)
-        assert np.all(np.isfinite(data["hks"])) and data["evals1"].min() > 0
 
 
 def test_explicit_time_scales(tmp_path):
@@ -125,7 +140,7 @@ def test_failed_write_leaves_no_file(tmp_path, monkeypatch):
             fh.write(b"half")
         raise KeyboardInterrupt  # as if Ctrl-C arrived mid-write
 
-    monkeypatch.setattr(np, "savez_compressed", broken)
+    monkeypatch.setattr(np, "savez", broken)
     code = cli.main(["compute", CUBE, "-o", str(target), "-k", "5", "--times", "3"])
     assert code == 130
     assert list(tmp_path.iterdir()) == []  # neither the target nor the temporary file

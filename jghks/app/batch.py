@@ -136,13 +136,16 @@ def _remove_stale_temporaries(store: Path) -> None:
 @renamed_keywords(times="ts", stiffness_star1="hodge1_stiffness")
 def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
               bc1: str = "absolute", hodge0: str = DEFAULT_HODGE0,
-              hodge1_stiffness: str = "whitney", repair: bool = False,
-              largest_component: bool = False, workers: int = 2, scheduler=None, threads: int = 1, retry_failed: bool = False,
+              hodge1_stiffness: str = "whitney", shared_times: bool = False,
+              repair: bool = False, largest_component: bool = False, float64: bool = False,
+              workers: int = 2, scheduler=None, threads: int = 1, retry_failed: bool = False,
               progress: bool = True, compile_cache: bool = True,
               connect_timeout: float = CONNECT_TIMEOUT) -> BatchReport:
     """Compute spectra and signatures of every mesh in ``inputs`` (files or folders) into the
     store folder ``store`` (created if needed), with the options of
-    :func:`jghks.compute_signatures`. ``repair`` / ``largest_component``: each mesh is loaded with
+    :func:`jghks.compute_signatures`; entries hold the primary arrays (float32, or float64 with
+    ``float64``; :mod:`jghks.app.results`), from which :func:`jghks.load_signatures` derives the
+    rest. ``repair`` / ``largest_component``: each mesh is loaded with
     ``load_mesh(repair=True)`` / cut to its largest component first, as ``jghks compute
     --repair --largest-component`` does; the changes are kept in the entry's metadata and the
     flags are part of the cache key.
@@ -163,11 +166,14 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
     t_start = time.perf_counter()
     options = {"k": int(k),
                "ts": int(ts) if np.ndim(ts) == 0 else [float(x) for x in np.ravel(ts)],
-               "bc0": bc0, "bc1": bc1, "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness}
-    for flag, value in (("repair", repair), ("largest_component", largest_component)):
+               "bc0": bc0, "bc1": bc1, "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness,
+               "shared_times": shared_times}
+    for flag, value in (("shared_times", shared_times), ("repair", repair),
+                        ("largest_component", largest_component), ("float64", float64)):
         if not isinstance(value, (bool, np.bool_)):
             raise ValueError(f"{flag} must be True or False, got {value!r}")
-    prepare = {"repair": bool(repair), "largest_component": bool(largest_component)}
+    prepare = {"repair": bool(repair), "largest_component": bool(largest_component),
+               "float64": bool(float64)}
     meshes = find_meshes(inputs)
     if scheduler is not None:
         require_distributed()  # before any work
@@ -293,6 +299,10 @@ def add_parser(sub, add_operator_options, add_input_options, parse_times) -> Non
     p.add_argument("-o", "--output", required=True, metavar="STORE", help="store folder")
     add_operator_options(p)
     add_input_options(p)
+    p.add_argument("--shared-times", action="store_true",
+                   help="the HKS on the GHKS's time scales (default: its own, from Delta0)")
+    p.add_argument("--float64", action="store_true",
+                   help="entries' big arrays in float64 (default float32)")
     p.add_argument("--times", type=parse_times, default=100,
                    help="number of time scales or a comma-separated list (default 100)")
     p.add_argument("--workers", type=int, default=2,
@@ -332,8 +342,10 @@ def _cmd_batch(args) -> int:
     try:
         report = run_batch(
             args.inputs, args.output, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1,
-            hodge0=args.hodge0, hodge1_stiffness=args.hodge1_stiffness, repair=args.repair,
-            largest_component=args.largest_component, workers=args.workers,
+            hodge0=args.hodge0, hodge1_stiffness=args.hodge1_stiffness,
+            shared_times=args.shared_times, repair=args.repair,
+            largest_component=args.largest_component, float64=args.float64,
+            workers=args.workers,
             scheduler=args.scheduler, threads=args.threads, retry_failed=args.retry_failed,
             progress=not args.no_progress, compile_cache=not args.no_compile_cache)
     except ImportError as exc:

@@ -82,12 +82,13 @@ def _add_operator_options(p: argparse.ArgumentParser) -> None:
                    help="boundary condition of Delta0 (default neumann)")
     p.add_argument("--bc1", choices=["absolute", "relative"], default="absolute",
                    help="boundary condition of Delta1 (default absolute)")
-    p.add_argument("--hodge0", choices=["mixed", "dec", "auto", "barycentric"],
+    p.add_argument("--hodge0", choices=["mixed", "dec", "auto", "barycentric", "whitney"],
                    default=DEFAULT_HODGE0,
                    help="0-form star: 'mixed' (Meyer et al.'s Voronoi area, the default: "
                         "as accurate as the paper's and always positive), 'dec' (the paper's "
                         "circumcentric area, refused where <= 0), 'auto' ('dec' where positive, "
-                        "else 'mixed' with a warning) or 'barycentric'")
+                        "else 'mixed' with a warning), 'barycentric' (pyFM, LaPy lump=True) or "
+                        "'whitney' (the P1 mass, LaPy lump=False; with --hks-only)")
     p.add_argument("--hodge1-stiffness", "--stiffness-star1", choices=["whitney", "dec"],
                    default="whitney", action=_DeprecatedSpelling,
                    help="1-form star on the stiffness side of Delta1 (default whitney; "
@@ -183,12 +184,20 @@ def _parse_times(text: str):
     return np.sort(ts)
 
 
-def _save_npz(result: dict, path: str) -> None:
+def _save_npz(result: dict, path: str, args=None) -> None:
+    """The arrays ``--keys`` asks for (default: the primary ones, :mod:`jghks.app.results`),
+    big ones in float32 unless ``--float64``, uncompressed (zlib took 9.5 s of 14.8 on spot and
+    saved 6 %), written to a temporary name and moved into place."""
     import numpy as np
 
+    from . import results
+
+    keys = results.parse_keys(getattr(args, "keys", None), "evals1" not in result)
+    dtype = np.float64 if getattr(args, "float64", False) else np.float32
+    data = results.compact(result, keys, dtype)
     tmp, commit, discard = atomic_path(path, suffix=".npz", clean_stale=True)
     try:
-        np.savez_compressed(tmp, **result)
+        np.savez(tmp, **data)
         commit()
     finally:
         discard()
@@ -197,9 +206,18 @@ def _save_npz(result: dict, path: str) -> None:
 def _compute(mesh: Mesh, args) -> dict:
     from .pipeline import compute_signatures
 
+    if getattr(args, "hks_only", False):
+        from .hks import compute_hks
+
+        return compute_hks(mesh, k=args.k, ts=args.times, bc0=args.bc0, hodge0=args.hodge0,
+                           progress=_progress, memory_limit=getattr(args, "memory_limit", None))
+    if args.hodge0 == "whitney":
+        raise ValueError("--hodge0 whitney (the P1 mass, LaPy's lump=False) is for the HKS "
+                         "alone: add --hks-only, or use --hodge0 mixed, dec or barycentric")
     return compute_signatures(
         mesh, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1, hodge0=args.hodge0,
-        hodge1_stiffness=args.hodge1_stiffness, progress=_progress,
+        hodge1_stiffness=args.hodge1_stiffness, shared_times=args.shared_times,
+        progress=_progress,
         memory_limit=getattr(args, "memory_limit", None),
     )
 
@@ -213,13 +231,14 @@ def _cmd_compute(args) -> int:
     _progress(mesh.summary())
     t = time.perf_counter()
     result = _compute(mesh, args)
-    _save_npz(result, args.output)
+    _save_npz(result, args.output, args)
     _progress(f"wrote {args.output} ({time.perf_counter() - t:.1f} s)")
     if args.ply:
         figures.write_ply(result, args.ply)
         _progress(f"wrote {args.ply}")
     if args.png:
-        figures.render(result, args.png, rows=tuple(args.rows.split(",")), title=mesh.name)
+        rows = ("hks",) if args.hks_only else tuple(args.rows.split(","))
+        figures.render(result, args.png, rows=rows, title=mesh.name)
         _progress(f"wrote {args.png}")
     return 0
 
@@ -227,7 +246,7 @@ def _cmd_compute(args) -> int:
 def _cmd_render(args) -> int:
     import numpy as np
 
-    from . import figures
+    from . import figures, results
 
     check_outputs({"-o/--output": (args.output, ".png")}, (args.npz,))
     if not str(args.npz).endswith(".npz"):
@@ -238,15 +257,17 @@ def _cmd_render(args) -> int:
             result = {key: data[key] for key in data.files}
     except Exception as exc:  # noqa: BLE001 - OSError, BadZipFile, EOFError, pickled data
         raise ValueError(f"{args.npz}: not a readable .npz file ({exc})") from exc
-    missing = {"verts", "faces", "ts"} - set(result)
-    if missing:
-        raise ValueError(f"{args.npz}: not a jghks result (missing {sorted(missing)})")
+    missing = {"verts", "faces"} - set(result)
+    if missing or not {"ts", "hks_ts"} & set(result):
+        raise ValueError(f"{args.npz}: not a jghks result (missing "
+                         f"{sorted(missing) or ['ts']})")
     rows = tuple(args.rows.split(","))
     for row in rows:
-        key = "hks_scaled" if row == "hks" else f"ghks_{row}_normalized"
-        if key not in result:
+        if row not in ("trace", "det", "smaller", "larger", "hks"):
             raise ValueError(f"--rows: unknown signature {row!r} (use trace, det, smaller, "
                              "larger, hks)")
+    result = results.complete(result, [
+        "hks_scaled" if row == "hks" else f"ghks_{row}_normalized" for row in rows])
     figures.render(result, args.output, rows=rows, n_panels=args.panels, scale=args.scale,
                azimuth=args.azimuth, elevation=args.elevation, title=args.title)
     _progress(f"wrote {args.output}")
@@ -322,6 +343,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--times", type=_parse_times, default=100,
                    help="number of time scales (Sun et al. rule on the Delta1 spectrum) or a "
                         "comma-separated list (default 100)")
+    p.add_argument("--shared-times", action="store_true",
+                   help="the HKS on the GHKS's time scales (from Delta1) instead of its own "
+                        "(the Sun et al. rule on Delta0, as pyFM)")
+    p.add_argument("--hks-only", action="store_true",
+                   help="the HKS alone: no Delta1 solve (allows --hodge0 whitney)")
+    p.add_argument("--keys", default=None,
+                   help="comma-separated keys to write, or 'all' (default: the primary ones, "
+                        "from which render and load_signatures derive the rest)")
+    p.add_argument("--float64", action="store_true",
+                   help="write the big arrays in float64 (default float32)")
     p.add_argument("--ply", help="also write a binary PLY with per-vertex and per-face "
                                  "signatures at 8 time scales (MeshLab, ParaView)")
     p.add_argument("--png", help="also render a figure (see `jghks render`)")
@@ -347,6 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="jghks-demo", help="output folder (default ./jghks-demo)")
     p.add_argument("-k", type=int, default=100, help="eigenpairs per operator (default 100)")
     p.set_defaults(run=_cmd_demo, bc0="neumann", bc1="absolute", hodge0=DEFAULT_HODGE0,
+                   shared_times=False,
                    hodge1_stiffness="whitney")
 
     from . import batch  # `jghks batch`: its own module (jghks/app/batch.py)

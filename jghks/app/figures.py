@@ -122,7 +122,8 @@ def render(
     from matplotlib.ticker import FormatStrFormatter
 
     verts, faces = np.asarray(result["verts"]), np.asarray(result["faces"])
-    ts = np.asarray(result["ts"])
+    hks_ts = np.asarray(result.get("hks_ts", result.get("ts")))  # the HKS's own grid
+    ts = np.asarray(result.get("ts", hks_ts))
     cols = pick_times(ts, n_panels) if times is None else np.searchsorted(ts, times)
     basis = view_basis(verts, azimuth, elevation)
     cmap = matplotlib.colormaps["RdYlBu_r"]
@@ -151,7 +152,7 @@ def render(
             norm = Normalize(lo, hi, clip=True)
             ax = axes[r, c]
             draw_surface(ax, verts, faces, v, norm, cmap, basis)
-            ax.set_title(f"t = {ts[ti]:.3g}", fontsize=9)
+            ax.set_title(f"t = {(hks_ts if key == 'hks' else ts)[ti]:.3g}", fontsize=9)
             if not shared or c == len(cols) - 1:
                 sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
                 # enough significant digits to tell the ticks apart, no offset text
@@ -180,9 +181,10 @@ def write_ply(result: dict, path: str | os.PathLike, n_times: int = 8) -> None:
     per vertex ``hks_<i>`` (scaled) and ``ghks_<inv>_<i>`` (normalized, vertex average); per face
     ``ghks_<inv>_<i>`` (normalized). The time scales are written as header comments."""
     verts, faces = np.asarray(result["verts"]), np.asarray(result["faces"])
-    ts = np.asarray(result["ts"])
+    hks_ts = np.asarray(result.get("hks_ts", result.get("ts")))
+    ts = np.asarray(result.get("ts", hks_ts))
     idx = pick_times(ts, n_times)
-    invs = GHKS_INVARIANTS
+    invs = GHKS_INVARIANTS if "ghks_trace_normalized" in result else ()  # --hks-only: none
     vprops = [("x", verts[:, 0]), ("y", verts[:, 1]), ("z", verts[:, 2])]
     vprops += [(f"hks_{i}", np.asarray(result["hks_scaled"])[j]) for i, j in enumerate(idx)]
     for inv in invs:
@@ -193,7 +195,8 @@ def write_ply(result: dict, path: str | os.PathLike, n_times: int = 8) -> None:
         fprops += [(f"ghks_{inv}_{i}", np.asarray(result[f"ghks_{inv}_normalized"])[j])
                    for i, j in enumerate(idx)]
     header = ["ply", "format binary_little_endian 1.0", "comment written by jghks"]
-    header += [f"comment t_{i} = {ts[j]:.9g}" for i, j in enumerate(idx)]
+    header += [f"comment t_{i} = {ts[j]:.9g} (GHKS), {hks_ts[j]:.9g} (HKS)"
+               for i, j in enumerate(idx)]
     header += [f"element vertex {len(verts)}"]
     header += [f"property float {n}" for n, _ in vprops]
     header += [f"element face {len(faces)}", "property list uchar int vertex_indices"]

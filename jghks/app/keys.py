@@ -5,7 +5,8 @@ holds; importable without JAX (the command line's help lists them)."""
 OUTPUT_KEYS = {
     "evals0": "(k0,) Delta0 eigenvalues",
     "evals1": "(k1,) Delta1 eigenvalues",
-    "ts": "(t,) time scales",
+    "ts": "(t,) time scales of the GHKS (Sun et al. rule on the Delta1 spectrum, or given)",
+    "hks_ts": "(t,) time scales of the HKS (the rule on the Delta0 spectrum, or shared/given)",
     "hks": "(t, v) heat kernel signature",
     "hks_scaled": "(t, v) HKS divided by the heat trace",
     "ghks_smaller": "(t, f) smaller eigenvalue of K1 at each face barycenter",

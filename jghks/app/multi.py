@@ -98,14 +98,21 @@ def _warm(shape, k: int, n_times: int, dtype, chunk, use_x64: bool) -> None:
                                 zeros(f, 3), zeros(f), zeros(f, 3, kind=np.int32), zeros(v))
         ts = time_scales(zeros(k), n_times)  # the rule's program too (shape k)
         jax.block_until_ready(padded.all_signatures(spec(v, 0), spec(e, 1), geometry,
-                                                    jnp.ones_like(ts), chunk=chunk))
+                                                    jnp.ones_like(ts), jnp.ones_like(ts),
+                                                    chunk=chunk))
 
 
 def signatures_padded(item: Padded, ts=None, *, n_times: int | None = None,
-                      chunk: int | None = DEFAULT_CHUNK) -> Signatures:
+                      shared_times: bool = False, chunk: int | None = DEFAULT_CHUNK
+                      ) -> Signatures:
     """Run the bucket's program on one padded item; the result comes to the host (NumPy) and
-    is cut to the real mesh there (a cut on the device would compile per mesh size)."""
+    is cut to the real mesh there (a cut on the device would compile per mesh size).
+
+    ``ts`` (an array) serves both signatures; ``n_times``: each gets that many time scales by
+    the Sun et al. rule on its own spectrum, or both the Delta1 spectrum's (``shared_times``)."""
+    hks_ts = ts
     if ts is None:  # the rule runs on its own: its program is one for every bucket (shape k)
         ts = time_scales(item.spec1.evals, n_times)
-    out = padded.all_signatures(item.spec0, item.spec1, item.geometry, ts, chunk=chunk)
+        hks_ts = ts if shared_times else time_scales(item.spec0.evals, n_times)
+    out = padded.all_signatures(item.spec0, item.spec1, item.geometry, ts, hks_ts, chunk=chunk)
     return padded.unpad(jax.device_get(out), item.n_verts, item.n_faces)

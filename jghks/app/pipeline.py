@@ -80,6 +80,7 @@ def compute_signatures(
     bc1: str = "absolute",
     hodge0: str = DEFAULT_HODGE0,
     hodge1_stiffness: str = "whitney",
+    shared_times: bool = False,
     chunk: int | None = DEFAULT_CHUNK,
     progress: Callable[[str], None] | None = None,
     memory_limit: float | None = None,
@@ -87,8 +88,11 @@ def compute_signatures(
 ) -> dict[str, np.ndarray]:
     """Spectra of Delta0 and Delta1, HKS and GHKS (raw, normalized, per vertex) as numpy arrays.
 
-    ``ts`` is a count (time scales by the Sun et al. rule on the Delta1 spectrum, shared by both
-    signatures so they can be compared at the same t) or an explicit array. Computed in float64
+    ``ts`` is a count or an explicit array. A count gives each signature that many time scales
+    by the Sun et al. rule on its own spectrum: ``ts`` for the GHKS from Delta1, ``hks_ts`` for
+    the HKS from Delta0 (as pyFM and Sun et al. do; 0.2 used Delta1's grid for both, which put
+    its ``hks_scaled`` 22 % away from pyFM's); ``shared_times=True`` gives the HKS Delta1's
+    grid, so that the two can be compared at the same t. An array serves both. Computed in float64
     (x64 switched on for these calls only). Keys: see :data:`OUTPUT_KEYS`.
 
     Every parameter is checked before any solve, with one ValueError each: k in
@@ -108,6 +112,8 @@ def compute_signatures(
     """
     say = progress or (lambda msg: None)
     ts = _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk)
+    if not isinstance(shared_times, (bool, np.bool_)):
+        raise ValueError(f"shared_times must be True or False, got {shared_times!r}")
     n_times = ts if np.ndim(ts) == 0 else len(ts)
     need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
                                 chunk=chunk, limit=memory_limit, name=mesh.name)
@@ -130,22 +136,19 @@ def compute_signatures(
         # padded to the size bucket: meshes of similar size share one compiled program
         inputs = pad_inputs(mesh, s0, s1, k=k, buckets=buckets, dtype=jnp.float64)
         res = signatures_padded(inputs, None if np.ndim(ts) == 0 else jax.device_put(ts),
-                                n_times=int(ts) if np.ndim(ts) == 0 else None, chunk=chunk)
-        if np.any(np.asarray(res.ts) <= 0):
+                                n_times=int(ts) if np.ndim(ts) == 0 else None,
+                                shared_times=shared_times, chunk=chunk)
+        if np.any(np.asarray(res.ts) <= 0) or np.any(np.asarray(res.hks_ts) <= 0):
             raise ValueError("time scales must be positive")
         out = {
             "evals0": s0.evals,
             "evals1": s1.evals,
             "ts": res.ts,
+            "hks_ts": res.hks_ts,
             "hks": res.hks,
             "hks_scaled": res.hks_scaled,
             "ghks_integrated_trace": res.ghks_integrated_trace,
-            "verts": mesh.verts,
-            "faces": mesh.faces,
-            "areas": mesh.areas,
-            "vertex_map": (np.arange(mesh.n_verts) if mesh.vertex_map is None
-                           else mesh.vertex_map),
-            "face_map": np.arange(mesh.n_faces) if mesh.face_map is None else mesh.face_map,
+            **mesh_arrays(mesh),
         }
         for name in GHKS_INVARIANTS:
             out[f"ghks_{name}"] = getattr(res.ghks, name)
@@ -154,20 +157,12 @@ def compute_signatures(
         out = {key: np.asarray(val) for key, val in out.items()}
     t2 = time.perf_counter() - t
     meta = {
-        "jghks": __version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "jax": jax.__version__,
-        "python": platform.python_version(),
-        "mesh": {"name": mesh.name, "sha256": mesh_hash(mesh), "n_verts": mesh.n_verts,
-                 "n_faces": mesh.n_faces, "genus": mesh.genus, "betti1": mesh.betti1,
-                 "boundary_loops": mesh.n_boundary_loops, "components": mesh.n_components,
-                 "repairs": list(mesh.repairs)},
+        **provenance(mesh),
         "parameters": {"k": k, "k0": k0, "k1": k1, "bc0": bc0, "bc1": bc1,
                        "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness,
                        # the 0.1 name of hodge1_stiffness, kept for readers until 0.3
                        "stiffness_star1": hodge1_stiffness,
-                       "n_times": int(len(out["ts"]))},
+                       "n_times": int(len(out["ts"])), "shared_times": bool(shared_times)},
         "spectrum0": s0.info.to_dict(),
         "spectrum1": s1.info.to_dict(),
         "seconds": ({"spectra": t1} if t0 is None else {"spectrum0": t0, "spectrum1": t1})
@@ -177,9 +172,29 @@ def compute_signatures(
     return out
 
 
+def provenance(mesh: Mesh) -> dict:
+    """The metadata every result carries: library versions and the mesh (hash, topology,
+    repairs)."""
+    return {
+        "jghks": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
+        "jax": jax.__version__, "python": platform.python_version(),
+        "mesh": {"name": mesh.name, "sha256": mesh_hash(mesh), "n_verts": mesh.n_verts,
+                 "n_faces": mesh.n_faces, "genus": mesh.genus, "betti1": mesh.betti1,
+                 "boundary_loops": mesh.n_boundary_loops, "components": mesh.n_components,
+                 "repairs": list(mesh.repairs)},
+    }
+
+
+def mesh_arrays(mesh: Mesh) -> dict[str, np.ndarray]:
+    """``verts``, ``faces``, ``areas`` and the maps back to the input, as every result has."""
+    return {"verts": mesh.verts, "faces": mesh.faces, "areas": mesh.areas,
+            "vertex_map": np.arange(mesh.n_verts) if mesh.vertex_map is None else mesh.vertex_map,
+            "face_map": np.arange(mesh.n_faces) if mesh.face_map is None else mesh.face_map}
+
+
 def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets = Buckets(),
-                     chunk: int | None = DEFAULT_CHUNK, dtype=None, **spectra_options
-                     ) -> list[Signatures]:
+                     chunk: int | None = DEFAULT_CHUNK, dtype=None, shared_times: bool = False,
+                     **spectra_options) -> list[Signatures]:
     """HKS and GHKS of many meshes, one :class:`jghks.Signatures` each (NumPy arrays of the
     real sizes), with one compiled program per size bucket instead of one per mesh.
 
@@ -188,7 +203,8 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
             ``spectra_options`` as in :func:`jghks.app.pipeline.spectra`), or
             ``(mesh, spectrum0, spectrum1)`` triples.
         ts: a count (each mesh gets that many time scales by the Sun et al. rule on its own
-            Delta1 spectrum) or one (t,) array shared by every mesh (what matching needs).
+            spectra: the GHKS on Delta1's, the HKS on Delta0's, or both on Delta1's with
+            ``shared_times``) or one (t,) array shared by every mesh (what matching needs).
         k: eigenpairs per spectrum; spectra with fewer (tiny meshes) are padded to k.
         buckets: the size buckets (:class:`jghks.Buckets`).
         dtype: float type of the computation (default: JAX's default, float32 unless x64).
@@ -217,7 +233,8 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
             inputs = pad_inputs(mesh, s0, s1, k=max(k, s0.k, s1.k), buckets=buckets,
                                 dtype=dtype)
             warmer.wait(mesh)
-            out.append(signatures_padded(inputs, ts, n_times=n_times, chunk=chunk))
+            out.append(signatures_padded(inputs, ts, n_times=n_times, shared_times=shared_times,
+                                         chunk=chunk))
     return out
 
 
@@ -237,22 +254,25 @@ def _all_zero_message(mesh: Mesh, k: int) -> str:
 _OPTIONS = {
     "bc0": ("neumann", "dirichlet"),
     "bc1": ("absolute", "relative"),
-    "hodge0": ("auto", "dec", "mixed", "barycentric"),
+    "hodge0": ("auto", "dec", "mixed", "barycentric"),  # and "whitney" for the HKS alone
     "hodge1_stiffness": ("whitney", "dec"),
 }
 
 
-def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk):
+def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk,
+                      hks_only: bool = False):
     """One clear ValueError per bad parameter, before anything is solved; returns ts checked
-    (an int count or a sorted float64 array)."""
+    (an int count or a sorted float64 array). ``hks_only``: Delta0 alone (no Delta1 check;
+    hodge0='whitney', the P1 mass, allowed)."""
     for opt, value in (("bc0", bc0), ("bc1", bc1), ("hodge0", hodge0),
                        ("hodge1_stiffness", hodge1_stiffness)):
-        if value not in _OPTIONS[opt]:
+        if value not in _OPTIONS[opt] and not (hks_only and opt == "hodge0"
+                                               and value == "whitney"):
             raise ValueError(f"{opt} must be one of {list(_OPTIONS[opt])}, got {value!r}")
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
         raise ValueError(f"k must be a whole number >= 1, got {k!r}")
     n0 = len(free_dofs(mesh, 0, bc0))
-    n1 = len(free_dofs(mesh, 1, bc1))
+    n1 = n0 if hks_only else len(free_dofs(mesh, 1, bc1))
     for n, opt, bc, where, other in ((n0, "bc0", bc0, ("vertex", "vertices"), "bc0='neumann'"),
                                      (n1, "bc1", bc1, ("edge", "edges"), "bc1='absolute'")):
         if n == 0:

@@ -181,11 +181,23 @@ def load_signatures(store: str | os.PathLike, name: str, keys=None) -> dict:
 
 
 def _read_entry(path: Path, keys) -> dict:
+    """The arrays ``keys`` (None: every key the entry has or can derive), derived ones computed
+    from the stored primary arrays (:mod:`jghks.app.results`)."""
+    from . import results
+
     with np.load(path) as data:
-        wanted = data.files if keys is None else list(keys) + ["metadata"]
-        missing = [k for k in wanted if k not in data.files]
+        stored = set(data.files)
+        if keys is None:
+            keys = [k for k in results.ALL if k in stored or results.derivable(k, stored)]
+        wanted = list(dict.fromkeys([*keys, "metadata"]))
+        missing = [k for k in wanted if k not in stored and not results.derivable(k, stored)]
         if missing:
             raise ValueError(f"{path}: no array {missing} (has {', '.join(data.files)})")
-        out = {k: data[k] for k in dict.fromkeys(wanted)}
+        need = {k for k in wanted if k in stored}
+        for k in wanted:
+            if k not in stored:
+                need |= set(results.sources(k, stored))
+        out = results.complete({k: data[k] for k in need}, wanted)
+    out = {k: out[k] for k in wanted}
     out["metadata"] = json.loads(str(out["metadata"]))
     return out

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._version import __version__
+from . import results
 from . import store as st
 
 #: XLA flag that keeps XLA's CPU kernels (the signature products) on one thread.
@@ -96,7 +97,7 @@ class Job:
     file_sha256: str
     threads: int = 1
     compile_cache: str | None = None  # JAX's persistent compilation cache folder, or None
-    prepare: dict | None = None  # {"repair": bool, "largest_component": bool} before computing
+    prepare: dict | None = None  # {"repair", "largest_component", "float64"}: bools
 
     @property
     def keyed_options(self) -> dict:
@@ -160,7 +161,9 @@ def run_job(job: Job) -> dict:
             meta["batch"] = {"key": key, "name": job.name, "source": job.source,
                              "file_sha256": job.file_sha256}
             result["metadata"] = np.array(json.dumps(meta, default=str))
-            written = st.write_entry(job.store, job.name, result)
+            dtype = np.float64 if prepare.get("float64") else np.float32
+            written = st.write_entry(job.store, job.name,
+                                     results.compact(result, results.PRIMARY, dtype))
             record["entry_sha256"] = st.file_sha256(written)  # verified on skip and on load
         record["warnings"] = sorted({str(w.message) for w in caught})
         return {**record, "status": "done", "seconds": time.perf_counter() - t}

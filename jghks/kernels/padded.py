@@ -130,6 +130,7 @@ class Signatures(NamedTuple):
     f faces (padded sizes for a padded program, real ones after :func:`unpad`)."""
 
     ts: Float[Array, " t"]
+    hks_ts: Float[Array, " t"]  # the HKS's own time scales (by default from the Delta0 spectrum)
     hks: Float[Array, "t v"]
     hks_scaled: Float[Array, "t v"]
     ghks: sig.Invariants  # (t, f) each
@@ -140,16 +141,19 @@ class Signatures(NamedTuple):
 
 @partial(jax.jit, static_argnames=("n_times", "chunk"))
 def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] | None = None,
-               *, n_times: int | None = None, chunk: int | None = sig.DEFAULT_CHUNK
-               ) -> Signatures:
+               hks_ts: Float[Array, " t"] | None = None, *, n_times: int | None = None,
+               chunk: int | None = sig.DEFAULT_CHUNK) -> Signatures:
     """HKS and GHKS of one mesh from its (padded or not) spectra and face geometry.
 
     Args:
         spec0: Delta0 spectrum, evecs (v, k0); spec1: Delta1 spectrum, evecs (e, k1); masks
             (padding) respected.
         geometry: :func:`jghks.face_geometry` (or :func:`pad_geometry` of it).
-        ts: (t,) time scales; or None and ``n_times``: that many by the Sun et al. rule on the
-            Delta1 spectrum (:func:`jghks.time_scales`, zero modes skipped).
+        ts: (t,) time scales of the GHKS; or None and ``n_times``: that many by the Sun et al.
+            rule on the Delta1 spectrum (:func:`jghks.time_scales`, zero modes skipped).
+        hks_ts: (t,) time scales of the HKS; None: with ``n_times``, that many by the same rule
+            on the Delta0 spectrum (each signature on its own spectrum's grid, as pyFM and
+            Sun et al. do), with ``ts``, the same ``ts``. Pass ``hks_ts=ts`` to share a grid.
         chunk: faces per block of the GHKS (:func:`jghks.ghks_invariants`).
 
     Pure and shape-polymorphic only through padding: vmap it over stacked padded inputs
@@ -157,10 +161,12 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] 
     """
     if (ts is None) == (n_times is None):
         raise ValueError("give either ts (an array) or n_times (a count)")
+    if hks_ts is None:
+        hks_ts = ts if ts is not None else sig.time_scales(spec0.evals, n_times)
     if ts is None:
         ts = sig.time_scales(spec1.evals, n_times)
     dtype = spec1.evecs.dtype
-    ts = jnp.asarray(ts, dtype)
+    ts, hks_ts = jnp.asarray(ts, dtype), jnp.asarray(hks_ts, dtype)
     w0, w1 = _weights(spec0), _weights(spec1)
     # Every sum runs on exp(-(lam - lam_min) t), the weights relative to the smallest real
     # eigenvalue, and the raw values are scaled back by exp(-lam_min t) at the end: the ratios
@@ -177,10 +183,11 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] 
                           trace=rel.trace / safe, det=rel.det / safe * e1[:, None])
     inv = sig.Invariants(*(x * e1[:, None] for x in rel[:3]), det=rel.det * (e1 * e1)[:, None])
     per_vertex = sig.face_to_vertex(jnp.stack(norm), geometry.faces, areas, geometry.n_verts)
-    h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, ts, w0)
-    trace0 = sig.heat_trace(spec0.evals - s0, ts, w0)
+    h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, hks_ts, w0)
+    trace0 = sig.heat_trace(spec0.evals - s0, hks_ts, w0)
     scaled = h_rel / jnp.where(trace0 > 0, trace0, 1.0)[:, None]
-    return Signatures(ts=ts, hks=h_rel * jnp.exp(-s0 * ts)[:, None], hks_scaled=scaled,
+    return Signatures(ts=ts, hks_ts=hks_ts, hks=h_rel * jnp.exp(-s0 * hks_ts)[:, None],
+                      hks_scaled=scaled,
                       ghks=inv, ghks_normalized=norm, ghks_vertex=sig.Invariants(*per_vertex),
                       ghks_integrated_trace=total_rel * e1)
 
@@ -202,7 +209,7 @@ def unpad(out: Signatures, n_verts: int, n_faces: int) -> Signatures:
     def cut(inv, n):
         return sig.Invariants(*(x[..., :n] for x in inv))
 
-    return Signatures(ts=out.ts, hks=out.hks[..., :n_verts],
+    return Signatures(ts=out.ts, hks_ts=out.hks_ts, hks=out.hks[..., :n_verts],
                       hks_scaled=out.hks_scaled[..., :n_verts], ghks=cut(out.ghks, n_faces),
                       ghks_normalized=cut(out.ghks_normalized, n_faces),
                       ghks_vertex=cut(out.ghks_vertex, n_verts),

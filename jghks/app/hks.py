@@ -1,0 +1,65 @@
+"""The HKS alone: the Delta0 spectrum and the heat kernel signature, no Delta1 solve (``jghks
+compute --hks-only``; what pyFM and LaPy users compute, in their conventions: ``hodge0=
+"barycentric"`` is pyFM's and LaPy's ``lump=True`` mass, ``"whitney"`` LaPy's ``lump=False``)."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+
+import jax
+import numpy as np
+
+from .._jax import x64
+from .._options import DEFAULT_HODGE0
+from ..kernels.signatures import heat_trace, hks, time_scales
+from ..mesh import Mesh
+from ..mesh.container import takes_mesh
+from ..operators.laplacians import free_dofs, resolve_hodge0
+from ..spectra import spectrum0
+from . import resources
+from .pipeline import _check_parameters, mesh_arrays, provenance
+
+
+@takes_mesh
+def compute_hks(mesh: Mesh, k: int = 100, ts: int | np.ndarray = 100, *, bc0: str = "neumann",
+                hodge0: str = DEFAULT_HODGE0, progress: Callable[[str], None] | None = None,
+                memory_limit: float | None = None) -> dict[str, np.ndarray]:
+    """Delta0 spectrum and HKS (raw and scaled) as numpy arrays, in float64.
+
+    ``ts``: a count (that many time scales by the Sun et al. rule on the Delta0 spectrum, as
+    pyFM's ``auto_HKS``) or an explicit array. Keys: ``evals0``, ``hks_ts``, ``hks``,
+    ``hks_scaled``, ``verts``, ``faces``, ``areas``, ``vertex_map``, ``face_map``,
+    ``metadata`` (those of :func:`jghks.compute_signatures` that do not need Delta1).
+    """
+    say = progress or (lambda msg: None)
+    ts = _check_parameters(mesh, k, ts, bc0, "absolute", hodge0, "whitney", None, hks_only=True)
+    n_times = ts if np.ndim(ts) == 0 else len(ts)
+    need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
+                                chunk=None, limit=memory_limit, name=mesh.name)
+    say(f"memory estimate {resources.gib(need)}")
+    hodge0 = hodge0 if hodge0 == "whitney" else resolve_hodge0(mesh, hodge0)
+    k0 = min(k, len(free_dofs(mesh, 0, bc0)))
+    t = time.perf_counter()
+    say(f"Delta0 spectrum: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0})")
+    s0 = spectrum0(mesh, k0, bc=bc0, hodge0=hodge0)
+    t0, t = time.perf_counter() - t, time.perf_counter()
+    with x64():
+        evals, evecs = jax.device_put(s0.evals), jax.device_put(s0.evecs)
+        hks_ts = time_scales(evals, int(ts)) if np.ndim(ts) == 0 else jax.device_put(ts)
+        # relative to the smallest eigenvalue, as in jghks.all_signatures: no 0/0 at large t
+        lam = evals.min()
+        h_rel = hks(evals - lam, evecs, hks_ts)
+        trace = heat_trace(evals - lam, hks_ts)
+        scaled = h_rel / np.where(trace > 0, trace, 1.0)[:, None]
+        out = {"evals0": s0.evals, "hks_ts": np.asarray(hks_ts),
+               "hks": np.asarray(h_rel * np.exp(-lam * hks_ts)[:, None]),
+               "hks_scaled": np.asarray(scaled), **mesh_arrays(mesh)}
+    meta = {**provenance(mesh),
+            "parameters": {"k": k, "k0": k0, "bc0": bc0, "hodge0": hodge0,
+                           "n_times": int(len(out["hks_ts"])), "hks_only": True},
+            "spectrum0": s0.info.to_dict(),
+            "seconds": {"spectrum0": t0, "signatures": time.perf_counter() - t}}
+    out["metadata"] = np.array(json.dumps(meta, default=str))
+    return out

@@ -1,0 +1,156 @@
+"""What a result file holds (a `jghks compute` .npz, a `jghks batch` entry), and the arrays
+derived from it on request.
+
+A file stores the **primary** arrays only, the big ones in float32 by default:
+
+- ``hks_scaled`` (t, v) and ``ghks_smaller_normalized``, ``ghks_larger_normalized`` (t, f): the
+  ratios, of order 1/area at every t, so that float32 neither underflows nor overflows where
+  float64 would not (the raw HKS and GHKS decay like exp(-lam_1 t));
+- the small ones in float64: ``evals0``, ``evals1``, ``ts``, ``hks_ts``,
+  ``ghks_integrated_trace`` (t,), ``verts``, ``areas``; ``faces`` and the maps as integers.
+
+Everything else follows from them exactly (to float32 round-off), as :func:`complete` computes:
+``hks = hks_scaled * sum_i exp(-lam_i t)`` over ``evals0`` (the heat trace the scaled HKS was
+divided by); with ``I(t) = ghks_integrated_trace``, an invariant ``X`` of K1 is
+``X_normalized * I``, ``trace = smaller + larger`` and ``det = smaller * larger`` (so
+``det_normalized = smaller_normalized * larger_normalized * I``); ``X_vertex`` is the
+area-weighted average of ``X_normalized`` over the faces around each vertex. This is what cut
+`compute`'s file on spot (11.5k vertices, 100 time scales) from 192 MB to about 24 MB
+(experiments/README.md); ``--keys all`` (``keys="all"``) stores every key, ``--float64`` the
+big arrays in float64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .keys import OUTPUT_KEYS
+
+INVARIANTS = ("smaller", "larger", "trace", "det")
+
+#: Stored by default (with GHKS).
+PRIMARY = ("evals0", "evals1", "ts", "hks_ts", "hks_scaled", "ghks_smaller_normalized",
+           "ghks_larger_normalized", "ghks_integrated_trace", "verts", "faces", "areas",
+           "vertex_map", "face_map", "metadata")
+#: Stored by default by an HKS-only computation (no Delta1 solve).
+PRIMARY_HKS = ("evals0", "hks_ts", "hks_scaled", "verts", "faces", "areas", "vertex_map",
+               "face_map", "metadata")
+#: Every key a result can have, primary and derived (``--keys all``).
+ALL = tuple(k for k in OUTPUT_KEYS if "<inv>" not in k) + tuple(
+    f"ghks_{inv}_{kind}" for kind in ("normalized", "vertex") for inv in INVARIANTS)
+#: Kept in float64 whatever the file's float type: (t,) or (k,) arrays and the geometry.
+SMALL = {"evals0", "evals1", "ts", "hks_ts", "ghks_integrated_trace", "verts", "areas"}
+
+
+def parse_keys(text: str | None, hks_only: bool = False) -> tuple[str, ...]:
+    """``--keys``: None -> the primary keys, ``"all"`` -> every key, else a comma-separated list
+    (checked; ``metadata`` is always added)."""
+    if text is None:
+        return PRIMARY_HKS if hks_only else PRIMARY
+    names = ALL if text.strip() == "all" else tuple(k.strip() for k in text.split(",") if k.strip())
+    if hks_only:
+        names = tuple(k for k in names if not k.startswith(("ghks", "evals1")) and k != "ts")
+    unknown = sorted(set(names) - set(ALL))
+    if unknown or not names:
+        raise ValueError(f"--keys: unknown {unknown or 'empty list'}; choose among "
+                         f"{', '.join(ALL)} (or 'all')")
+    return tuple(dict.fromkeys([*names, "metadata"]))
+
+
+def compact(result: dict, keys=PRIMARY, dtype=np.float32) -> dict:
+    """The arrays of ``result`` a file stores: ``keys`` (primary or derived, derived ones
+    computed here when ``result`` lacks them), big float arrays as ``dtype``."""
+    full = complete(result, keys)
+    out = {}
+    for key in keys:
+        value = np.asarray(full[key])
+        if value.dtype.kind == "f" and key not in SMALL:
+            value = value.astype(dtype, copy=False)
+        out[key] = value
+    return out
+
+
+def complete(data: dict, keys) -> dict:
+    """``data`` (primary arrays, and perhaps derived ones) with every key of ``keys`` present:
+    derived arrays computed from the primary ones in float64, returned in the primary arrays'
+    float type. Raises ValueError when what a key needs is not in ``data``."""
+    out = dict(data)
+    for key in keys:
+        if key not in out:
+            out[key] = _derive(out, key)
+    return out
+
+
+def derivable(key: str, stored) -> bool:
+    """Whether ``key`` follows from the arrays ``stored`` (names)."""
+    try:
+        return key in stored or all(derivable(k, stored) for k in _needs(key))
+    except ValueError:
+        return False
+
+
+def sources(key: str, stored) -> set[str]:
+    """The stored arrays that ``key`` is computed from (itself where stored)."""
+    if key in stored:
+        return {key}
+    return set().union(*(sources(k, stored) for k in _needs(key)))
+
+
+def _derive(data: dict, key: str) -> np.ndarray:
+    need = _needs(key)
+    missing = [k for k in need if k not in data]
+    if missing:
+        raise ValueError(f"cannot derive {key!r}: the result has no {missing} (it was written "
+                         "with --keys or --hks-only; recompute with the keys wanted)")
+    if key == "hks":
+        return _like(np.asarray(data["hks_scaled"], np.float64)
+                     * _heat_trace(data["evals0"], data["hks_ts"])[:, None], data["hks_scaled"])
+    inv, kind = _parse(key)
+    if kind == "vertex":
+        return _to_vertex(complete(data, [f"ghks_{inv}_normalized"])[f"ghks_{inv}_normalized"],
+                          data["faces"], data["areas"], len(data["verts"]))
+    s = np.asarray(data["ghks_smaller_normalized"], np.float64)
+    big = np.asarray(data["ghks_larger_normalized"], np.float64)
+    total = np.asarray(data["ghks_integrated_trace"], np.float64)[:, None]
+    norm = {"smaller": s, "larger": big, "trace": s + big, "det": s * big * total}[inv]
+    return _like(norm if kind == "normalized" else norm * total, data["ghks_smaller_normalized"])
+
+
+def _needs(key: str) -> tuple[str, ...]:
+    if key == "hks":
+        return ("hks_scaled", "evals0", "hks_ts")
+    if key in PRIMARY:
+        raise ValueError(f"{key} is stored, not derived")
+    inv, kind = _parse(key)
+    base = ("ghks_smaller_normalized", "ghks_larger_normalized", "ghks_integrated_trace")
+    return base + (("faces", "areas", "verts") if kind == "vertex" else ())
+
+
+def _parse(key: str) -> tuple[str, str]:
+    parts = key.split("_")
+    if len(parts) in (2, 3) and parts[0] == "ghks" and parts[1] in INVARIANTS:
+        return parts[1], parts[2] if len(parts) == 3 else "raw"
+    raise ValueError(f"unknown result key {key!r} (keys: {', '.join(ALL)})")
+
+
+def _heat_trace(evals, ts) -> np.ndarray:
+    """(t,) sum_i exp(-lam_i t), in float64."""
+    return np.exp(-np.outer(np.asarray(ts, np.float64), np.asarray(evals, np.float64))).sum(1)
+
+
+def _to_vertex(values, faces, areas, n_verts: int) -> np.ndarray:
+    """(t, f) -> (t, v): area-weighted averages over each vertex's faces (0 where none)."""
+    import scipy.sparse as sp
+
+    faces = np.asarray(faces)
+    w = np.repeat(np.asarray(areas, np.float64), 3)
+    weights = sp.csr_matrix((w, (faces.reshape(-1), np.repeat(np.arange(len(faces)), 3))),
+                            shape=(n_verts, len(faces)))
+    den = np.asarray(weights.sum(axis=1)).ravel()
+    avg = (weights @ np.asarray(values, np.float64).T).T
+    return _like(np.where(den > 0, avg / np.where(den > 0, den, 1.0), 0.0), values)
+
+
+def _like(value: np.ndarray, model) -> np.ndarray:
+    model = np.asarray(model)
+    return value.astype(model.dtype if model.dtype.kind == "f" else np.float64, copy=False)

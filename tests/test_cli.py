@@ -69,28 +69,19 @@ def test_explicit_time_scales(tmp_path):
 
 
 def test_ply_is_readable(computed):
+    """The PLY read back by plyfile (an independent reader) and by jghks itself: the mesh, the
+    signatures as vertex and face properties, the quality."""
+    plyfile = pytest.importorskip("plyfile")
     _, ply, _ = computed
-    raw = ply.read_bytes()
-    head, body = raw.split(b"end_header\n", 1)
-    lines = head.decode().splitlines()
-    nv = int(next(line.split()[-1] for line in lines if line.startswith("element vertex")))
-    vprops = []
-    fprops = []
-    target = vprops
-    for line in lines:
-        if line.startswith("element face"):
-            target = fprops
-        elif line.startswith("property float"):
-            target.append(line.split()[-1])
     mesh = jghks.load_mesh(SPHERE)
-    assert nv == mesh.n_verts and "hks_0" in vprops and "ghks_trace_0" in fprops
-    vrec = np.frombuffer(body[: nv * 4 * len(vprops)], dtype=[(n, "<f4") for n in vprops])
-    np.testing.assert_allclose(np.stack([vrec["x"], vrec["y"], vrec["z"]], 1), mesh.verts,
+    data = plyfile.PlyData.read(str(ply))
+    v, f = data["vertex"].data, data["face"].data
+    assert len(v) == mesh.n_verts and "hks_0" in v.dtype.names and "ghks_trace_0" in f.dtype.names
+    np.testing.assert_allclose(np.stack([v["x"], v["y"], v["z"]], 1), mesh.verts,
                                rtol=1e-6, atol=1e-6)
-    fdt = np.dtype([("n", "u1"), ("idx", "<i4", (3,))] + [(n, "<f4") for n in fprops])
-    frec = np.frombuffer(body[nv * 4 * len(vprops):], dtype=fdt)
-    np.testing.assert_array_equal(frec["idx"], mesh.faces)
-    assert np.all(frec["n"] == 3)
+    np.testing.assert_array_equal(np.stack(f["vertex_indices"]), mesh.faces)
+    assert np.all(np.isfinite(v["quality"])) and v["red"].dtype == np.uint8
+    np.testing.assert_array_equal(jghks.load_mesh(ply).faces, mesh.faces)
 
 
 def test_png_is_written_and_render_reads_the_npz(computed, tmp_path):

@@ -136,3 +136,50 @@ def test_batch_repairs_and_keeps_the_largest_component_on_request(tmp_path, caps
     rc = cli.main([*args, "-o", str(tmp_path / "fixed"), "--repair"])
     err = capsys.readouterr().err
     assert rc == 0 and "1 done" in err, err
+
+
+def test_viewers_and_peers_read_the_signatures_with_their_own_readers(tmp_path):
+    """Item 1: ParaView/pyvista read 0 of 72 arrays of 0.2's --ply, MeshLab's loader no custom
+    attribute, and meshio crashed on it. Now: a .vtu that pyvista and meshio read with every
+    signature at every time scale, and a PLY whose vertex quality and colour pymeshlab reads
+    and whose properties meshio and plyfile read."""
+    meshio = pytest.importorskip("meshio")
+    plyfile = pytest.importorskip("plyfile")
+    pv = pytest.importorskip("pyvista")
+    pymeshlab = pytest.importorskip("pymeshlab")
+    from helpers import DATA, run_cli
+
+    from jghks.app import results
+
+    out = tmp_path / "r.npz"
+    res = run_cli("compute", DATA / "torus.obj", "-o", out, "-k", "12", "--times", "6",
+                  "--ply", tmp_path / "r.ply", "--vtu", tmp_path / "r.vtu", "--quality", "det",
+                  "--quality-time", "1e9")
+    assert res.returncode == 0, res.stderr
+    with np.load(out) as data:
+        r = results.complete({k: data[k] for k in data.files}, results.ALL)
+    n_v, n_f, n_t = len(r["verts"]), len(r["faces"]), len(r["ts"])
+    grid = pv.read(tmp_path / "r.vtu")  # VTK's own XML reader (ParaView's)
+    assert grid.n_points == n_v and grid.n_cells == n_f
+    np.testing.assert_allclose(grid.point_data["hks_scaled"], r["hks_scaled"].T, rtol=1e-6)
+    np.testing.assert_allclose(grid.cell_data["ghks_trace_normalized"],
+                               r["ghks_trace_normalized"].T, rtol=2e-6)
+    np.testing.assert_allclose(grid.field_data["ts"], r["ts"])
+    np.testing.assert_allclose(grid.field_data["hks_ts"], r["hks_ts"])
+    m = meshio.read(tmp_path / "r.vtu")
+    np.testing.assert_allclose(m.point_data["ghks_det_vertex"], r["ghks_det_vertex"].T, rtol=2e-6)
+    # PLY: MeshLab's loader, meshio, plyfile
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(tmp_path / "r.ply"))
+    cm = ms.current_mesh()
+    want = r["ghks_det_vertex"][n_t - 1]  # --quality-time beyond the grid: the last one
+    assert cm.vertex_number() == n_v and cm.has_vertex_scalar() and cm.has_vertex_color()
+    np.testing.assert_allclose(cm.vertex_scalar_array(), want, rtol=1e-6)
+    m = meshio.read(tmp_path / "r.ply")
+    np.testing.assert_allclose(m.point_data["quality"], want, rtol=1e-6)
+    assert {"hks_0", "ghks_trace_0"} <= set(m.point_data) and "ghks_trace_0" in m.cell_data
+    ply = plyfile.PlyData.read(str(tmp_path / "r.ply"))
+    assert ply["face"].count == n_f and "ghks_det_5" in ply["face"].data.dtype.names
+    res = run_cli("compute", DATA / "torus.obj", "-o", tmp_path / "h.npz", "-k", "12",
+                  "--times", "6", "--hks-only", "--ply", tmp_path / "h.ply", "--quality", "det")
+    assert res.returncode == 2 and "--hks-only result has the HKS alone" in res.stderr

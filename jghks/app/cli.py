@@ -223,10 +223,14 @@ def _compute(mesh: Mesh, args) -> dict:
 
 
 def _cmd_compute(args) -> int:
-    from . import figures
+    from . import exports, figures
 
     check_outputs({"-o/--output": (args.output, ".npz"), "--ply": (args.ply, ".ply"),
-                   "--png": (args.png, ".png")}, (args.mesh,))  # before the long computation
+                   "--vtu": (args.vtu, ".vtu"), "--png": (args.png, ".png")},
+                  (args.mesh,))  # before the long computation
+    quality = args.quality or ("hks" if args.hks_only else "trace")
+    if args.hks_only and quality != "hks":
+        raise ValueError(f"--quality {quality}: an --hks-only result has the HKS alone")
     mesh = _load(args)
     _progress(mesh.summary())
     t = time.perf_counter()
@@ -234,8 +238,11 @@ def _cmd_compute(args) -> int:
     _save_npz(result, args.output, args)
     _progress(f"wrote {args.output} ({time.perf_counter() - t:.1f} s)")
     if args.ply:
-        figures.write_ply(result, args.ply)
-        _progress(f"wrote {args.ply}")
+        exports.write_ply(result, args.ply, quality=quality, quality_time=args.quality_time)
+        _progress(f"wrote {args.ply} (quality: {quality})")
+    if args.vtu:
+        exports.write_vtu(result, args.vtu)
+        _progress(f"wrote {args.vtu}")
     if args.png:
         rows = ("hks",) if args.hks_only else tuple(args.rows.split(","))
         figures.render(result, args.png, rows=rows, title=mesh.name)
@@ -353,8 +360,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "from which render and load_signatures derive the rest)")
     p.add_argument("--float64", action="store_true",
                    help="write the big arrays in float64 (default float32)")
-    p.add_argument("--ply", help="also write a binary PLY with per-vertex and per-face "
-                                 "signatures at 8 time scales (MeshLab, ParaView)")
+    p.add_argument("--ply", help="also write a PLY (MeshLab: vertex quality and colour of "
+                                 "--quality; every signature at 8 time scales as properties)")
+    p.add_argument("--vtu", help="also write a VTK .vtu (ParaView, pyvista): every signature at "
+                                 "every time scale, point and cell arrays")
+    p.add_argument("--quality", choices=["hks", "trace", "det", "smaller", "larger"],
+                   default=None, help="the PLY's vertex quality and colour (default trace; hks "
+                                      "with --hks-only)")
+    p.add_argument("--quality-time", type=float, default=None, metavar="T",
+                   help="time scale of --quality (nearest one; default the middle one)")
     p.add_argument("--png", help="also render a figure (see `jghks render`)")
     p.add_argument("--rows", default="trace,det,hks", help="rows of the --png figure")
     p.set_defaults(run=_cmd_compute)

@@ -21,6 +21,7 @@ from ._version import __version__ as __version__
 #: so `jghks --help` and user code that needs one function do not pay for JAX and scipy).
 _PUBLIC = {
     "jghks.app.batch": ("run_batch",),
+    "jghks.app.hks": ("compute_hks",),
     "jghks.app.multi": ("pad_inputs",),
     "jghks.app.pipeline": ("compute_signatures", "signatures_batch"),
     "jghks.app.store": ("list_signatures", "load_signatures"),

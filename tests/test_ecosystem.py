@@ -183,3 +183,31 @@ def test_viewers_and_peers_read_the_signatures_with_their_own_readers(tmp_path):
     res = run_cli("compute", DATA / "torus.obj", "-o", tmp_path / "h.npz", "-k", "12",
                   "--times", "6", "--hks-only", "--ply", tmp_path / "h.ply", "--quality", "det")
     assert res.returncode == 2 and "--hks-only result has the HKS alone" in res.stderr
+
+
+def test_the_hks_is_pyfm_s_and_lapy_s_in_their_conventions():
+    """Item 3: 0.2 took the HKS time scales from the Delta1 spectrum, so `hks_scaled` was 22 %
+    away from pyFM's HKS on the same mesh. Now the HKS has its own Delta0 grid (hks_ts, pyFM's
+    auto_HKS rule), and with pyFM's mass (hodge0='barycentric') it is pyFM's mesh_HKS; with
+    LaPy's lump=False mass (hodge0='whitney', HKS alone) LaPy's eigenvalues."""
+    pytest.importorskip("pyFM")
+    lapy = pytest.importorskip("lapy")
+    from helpers import DATA
+    from pyFM.mesh import TriMesh
+    from pyFM.signatures.HKS_functions import mesh_HKS
+
+    mesh = jghks.load_mesh(DATA / "torus.obj")
+    peer = TriMesh(mesh.verts, mesh.faces)
+    peer.process(k=30, intrinsic=False, verbose=False)
+    ours = jghks.compute_hks(mesh, k=30, ts=12, hodge0="barycentric")
+    np.testing.assert_allclose(ours["hks_scaled"].T, mesh_HKS(peer, 12, k=30), rtol=1e-9)
+    full = jghks.compute_signatures(mesh, k=30, ts=12, hodge0="barycentric")
+    np.testing.assert_allclose(full["hks_scaled"], ours["hks_scaled"], rtol=1e-9)
+    shared = jghks.compute_signatures(mesh, k=30, ts=12, hodge0="barycentric",
+                                      shared_times=True)
+    np.testing.assert_array_equal(shared["hks_ts"], shared["ts"])
+    assert not np.allclose(shared["hks_scaled"], ours["hks_scaled"], rtol=0.05)
+    solver = lapy.Solver(lapy.TriaMesh(mesh.verts, mesh.faces), lump=False)
+    evals, _ = solver.eigs(k=30)
+    whitney = jghks.compute_hks(mesh, k=30, ts=12, hodge0="whitney")
+    np.testing.assert_allclose(whitney["evals0"][1:], evals[1:], rtol=1e-8)

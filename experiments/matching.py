@@ -196,12 +196,12 @@ class Geodesics:
         self._rows = {}
 
     def rows(self, shape: Shape, rows: np.ndarray, sym: bool = False):
-        from jghks.geodesics import HeatGeodesics
+        from jghks.geodesics import default_method
 
         key = (shape.name, sym)
-        if key not in self._rows:
+        if key not in self._rows:  # potpourri3d's heat method where installed (more accurate)
             ids = (shape.sym if sym else shape.gt)[rows]
-            self._rows[key] = HeatGeodesics(shape.mesh).from_each(ids)
+            self._rows[key] = default_method().solver(shape.mesh).from_each(ids)
         return self._rows[key]
 
 

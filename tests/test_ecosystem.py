@@ -30,7 +30,7 @@ def test_a_trimesh_is_accepted_wherever_a_mesh_is():
     np.testing.assert_allclose(jghks.geodesic_distance(tm, [0]),
                                jghks.geodesic_distance(mesh, [0]))
     np.testing.assert_allclose(jghks.HeatGeodesics(tm).distance([0]),
-                               jghks.geodesic_distance(mesh, [0]))
+                               jghks.geodesic_distance(mesh, [0], method=jghks.geodesics.Heat()))
     a = jghks.compute_signatures(tm, k=6, ts=3)
     b = jghks.compute_signatures(mesh, k=6, ts=3)
     np.testing.assert_allclose(a["ghks_trace"], b["ghks_trace"], rtol=1e-6)

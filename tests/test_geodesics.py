@@ -6,7 +6,13 @@ import pytest
 import jghks
 from jghks.mesh import shapes
 from jghks.geodesics import keep_halfspace, remove_disc, submesh
-from jghks.geodesics import HeatGeodesics, geodesic_distance
+from jghks.geodesics import Heat, HeatGeodesics, Potpourri3D
+
+
+def geodesic_distance(mesh, sources, t_factor=10.0):
+    """This module tests the heat method on our operators (the default is potpourri3d's where
+    it is installed: tested at the end)."""
+    return jghks.geodesic_distance(mesh, sources, method=Heat(t_factor))
 
 
 def great_circle(mesh, i):
@@ -127,3 +133,27 @@ def test_far_field_on_a_real_mesh_is_not_lost():
         ratio = np.median(d[dj > 0] / dj[dj > 0])
         assert 0.9 < ratio < 1.02, (source, ratio)
         assert d.max() > 0.8 * dj.max()
+
+
+def test_methods_against_exact_geodesics():
+    """Issue 17 item 4: against exact (MMP) geodesics (pygeodesic), potpourri3d's heat method is
+    the more accurate, and it is the default where installed; both beat 5 % of the diameter."""
+    pytest.importorskip("potpourri3d")
+    exact_lib = pytest.importorskip("pygeodesic.geodesic")
+    from helpers import DATA
+
+    m = jghks.load_mesh(DATA / "torus.obj")
+    exact, _ = exact_lib.PyGeodesicAlgorithmExact(m.verts, m.faces).geodesicDistances(
+        np.array([0]), None)
+    errors = {}
+    for method in (Heat(), Potpourri3D()):
+        d = jghks.geodesic_distance(m, [0], method=method)
+        errors[type(method).__name__] = np.abs(d - exact).mean() / exact.max()
+    assert errors["Potpourri3D"] < errors["Heat"] < 0.05, errors
+    assert isinstance(jghks.geodesics.default_method(), Potpourri3D)
+    np.testing.assert_array_equal(jghks.geodesic_distance(m, [0]),
+                                  jghks.geodesic_distance(m, [0], method=Potpourri3D()))
+    rows = Potpourri3D().solver(m).from_each([0, 3])
+    np.testing.assert_allclose(rows[0], jghks.geodesic_distance(m, [0]))
+    with pytest.raises(ValueError, match="not both"):
+        jghks.geodesic_distance(m, [0], t_factor=1.0, method=Heat())

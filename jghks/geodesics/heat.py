@@ -141,8 +141,3 @@ class HeatGeodesics:
             raise ValueError(f"source vertex ids must lie in [0, {self.mesh.n_verts}), got "
                              f"{idx.min()}..{idx.max()}")
         return idx
-
-@takes_mesh
-def geodesic_distance(mesh: Mesh, sources, t_factor: float = 10.0) -> np.ndarray:
-    """(v,) heat-method geodesic distance from each vertex to the nearest source vertex."""
-    return HeatGeodesics(mesh, t_factor).distance(sources)

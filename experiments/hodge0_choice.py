@@ -1,5 +1,5 @@
 """Which 0-form star should hodge0='auto' mean? Accuracy of the Delta0 and Delta1 spectra
-against the closed forms (METHOD.md section 10) for each star, and how often the paper's
+against the closed forms (docs/method.md §10) for each star, and how often the paper's
 circumcentric star is non-positive on the shared meshes.
 
     python experiments/hodge0_choice.py --data ../shared/meshes --out experiments/out

@@ -211,3 +211,21 @@ def test_the_hks_is_pyfm_s_and_lapy_s_in_their_conventions():
     evals, _ = solver.eigs(k=30)
     whitney = jghks.compute_hks(mesh, k=30, ts=12, hodge0="whitney")
     np.testing.assert_allclose(whitney["evals0"][1:], evals[1:], rtol=1e-8)
+
+
+def test_the_docstrings_cite_the_project_s_own_docs():
+    """Item 9: the docstrings cited a METHOD.md that is neither in the repository nor in the
+    package. Every citation is now of docs/method.md, and each cited section exists."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    doc = (root / "docs" / "method.md").read_text()
+    sections = set(re.findall(r"^## §(\d+)", doc, flags=re.M))
+    cited = set()
+    for path in (root / "jghks").rglob("*.py"):
+        text = path.read_text()
+        assert "METHOD.md" not in text, path
+        for ref in re.findall(r"docs/method\.md §(\d+)(?: (?:and|to) §(\d+))?", text):
+            cited |= {r for r in ref if r}
+    assert cited and cited <= sections, (cited, sections)

@@ -1,4 +1,4 @@
-"""Per-face orthonormal frames and the hat-function gradients in them (METHOD.md section 5).
+"""Per-face orthonormal frames and the hat-function gradients in them (docs/method.md §5).
 
 Host-side geometry (numpy, float64), computed once per mesh from its arrays (any object with
 the attributes of a :class:`jghks.Mesh`) and handed to the JAX kernels as device arrays.

@@ -1,4 +1,4 @@
-"""Heat kernel signatures as pure, jit-compiled JAX kernels (METHOD.md sections 5 to 8).
+"""Heat kernel signatures as pure, jit-compiled JAX kernels (docs/method.md §5 to §8).
 
 Every function here takes and returns JAX arrays, is free of side effects and works under
 ``jax.jit``, ``jax.vmap`` and ``jax.grad``. The dtype follows the inputs: float32 in, float32
@@ -70,7 +70,7 @@ def time_scales(evals: Float[Array, " k"], n: int = 100, rtol: float = 1e-8
 def whitney_coefficients(geometry: FaceGeometry, dtype=None) -> Float[Array, "f 3 2"]:
     """(f, 3, 2) D[f, j] = s_j (grad phi_{j+1} - grad phi_j) / 3, s_j the sign of edge j of face f:
     the Whitney interpolant of a 1-form a at the barycenter is sum_j a[edge j] D[f, j]
-    (METHOD.md section 5, (I alpha)(b) = 1/3 sum_j a_{j, j+1} (grad phi_{j+1} - grad phi_j))."""
+    (docs/method.md §5, (I alpha)(b) = 1/3 sum_j a_{j, j+1} (grad phi_{j+1} - grad phi_j))."""
     g = geometry.grads if dtype is None else geometry.grads.astype(dtype)
     s = geometry.face_signs.astype(g.dtype)
     return (jnp.roll(g, -1, axis=1) - g) * (s[..., None] / 3.0)
@@ -243,7 +243,7 @@ def integrated_trace(trace: Float[Array, "t f"], areas: Float[Array, " f"]) -> F
 
 @jax.jit
 def normalize_by_trace(invariants_: Invariants, areas: Float[Array, " f"]) -> Invariants:
-    """Every invariant divided by int_M tr K1(t), as the paper plots them (METHOD.md section 6).
+    """Every invariant divided by int_M tr K1(t), as the paper plots them (docs/method.md §6).
 
     At time scales where K1 underflows (exp(-lam_1 t) below the float range) the ratio is 0 / 0
     here; :func:`jghks.all_signatures` (and ``compute_signatures``) compute it relative to the

@@ -6,7 +6,7 @@ occurs and what to do, anything the operators cannot handle. Every array on a ``
 read-only host numpy array; derived quantities are computed once, on first use, by the free
 functions of :mod:`jghks.mesh.topology` and :mod:`jghks.mesh.geometry`.
 
-Conventions (METHOD.md section 1):
+Conventions (docs/method.md §1):
 
 - ``edges`` (e, 2): each edge runs from its lower to its higher vertex index, sorted
   lexicographically.

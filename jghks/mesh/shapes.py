@@ -1,4 +1,4 @@
-"""Meshes built in code, with known spectra (METHOD.md section 10): for tests and benchmarks."""
+"""Meshes built in code, with known spectra (docs/method.md §10): for tests and benchmarks."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 Nothing here needs positions, and nothing assumes the faces are valid: the functions work on
 defective input too (non-manifold edges, misoriented or pinched fans), which is how
 :class:`jghks.Mesh` validates, :mod:`jghks.mesh.repair` repairs and :mod:`jghks.mesh.diagnose`
-counts, all through the same code. Conventions (METHOD.md section 1):
+counts, all through the same code. Conventions (docs/method.md §1):
 
 - half-edge ``s`` of the flattened (3f,) list runs from corner ``s % 3`` to corner
   ``(s % 3 + 1) % 3`` of face ``s // 3`` (face-major order);

@@ -1,4 +1,4 @@
-"""Discrete exterior calculus on a :class:`~jghks.mesh.Mesh` (METHOD.md sections 1 and 2).
+"""Discrete exterior calculus on a :class:`~jghks.mesh.Mesh` (docs/method.md §1 and §2).
 
 All operators are scipy sparse CSR matrices in float64, assembled without Python loops over
 faces or edges. Sizes, signs and units, stated once:
@@ -102,7 +102,7 @@ def whitney_hodge1_local(mesh: Mesh) -> np.ndarray:
 
     With w_pq = phi_p grad phi_q - phi_q grad phi_p,
     int_T w_pq . w_rs = G_qs M_pr - G_qr M_ps - G_ps M_qr + G_pr M_qs,
-    G_ab = grad phi_a . grad phi_b and M the P1 mass (METHOD.md section 2).
+    G_ab = grad phi_a . grad phi_b and M the P1 mass (docs/method.md §2).
     """
     g = mesh.grad_barycentric
     G = np.einsum("fad,fbd->fab", g, g)

@@ -1,6 +1,6 @@
 """Hodge Laplacians in weak form: symmetric positive semi-definite (stiffness, mass) pairs.
 
-The eigenproblem of each is ``stiffness @ x = lam * mass @ x`` (METHOD.md section 3). Boundary
+The eigenproblem of each is ``stiffness @ x = lam * mass @ x`` (docs/method.md §3). Boundary
 conditions that remove degrees of freedom return matrices on the kept ones only; the kept
 indices come from :func:`free_dofs`.
 

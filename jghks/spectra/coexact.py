@@ -4,7 +4,7 @@ problem for the rest.
 With the Whitney star on both sides, Delta1's stiffness is ``S + B star0^-1 B^T`` with
 ``S = d1^T star2 d1`` and ``B = M1 d0`` (M1 the Whitney mass). Every 1-form splits M1-orthogonally
 into exact (``d0 phi``), harmonic and co-exact parts, and the eigenproblem splits with it
-(METHOD.md section 3):
+(docs/method.md §3):
 
 - exact: each Delta0 eigenpair (lam > 0, phi) gives the Delta1 eigenpair (lam, d0 phi / sqrt(lam))
   (``||d0 phi||^2_M1 = phi^T L phi = lam``). The HKS needs Delta0 anyway.

@@ -1,4 +1,4 @@
-"""The smallest eigenpairs of a (stiffness, mass) pencil (METHOD.md section 4).
+"""The smallest eigenpairs of a (stiffness, mass) pencil (docs/method.md §4).
 
 The default solver is a block thick-restart Lanczos (:mod:`jghks.linalg.lanczos`; ARPACK on
 request) in shift-invert mode around a small negative shift, with one sparse Cholesky

@@ -229,3 +229,27 @@ def test_the_docstrings_cite_the_project_s_own_docs():
         for ref in re.findall(r"docs/method\.md §(\d+)(?: (?:and|to) §(\d+))?", text):
             cited |= {r for r in ref if r}
     assert cited and cited <= sections, (cited, sections)
+
+
+def test_view_shows_every_signature_with_a_slider_over_t(tmp_path):
+    """Item 10: `jghks view OUT.npz` (polyscope), here with its mock backend (headless)."""
+    pytest.importorskip("polyscope")
+    from helpers import DATA, run_cli
+
+    from jghks.app import results, viewer
+
+    out = tmp_path / "r.npz"
+    assert run_cli("compute", DATA / "torus.obj", "-o", out, "-k", "10", "--times", "5"
+                   ).returncode == 0
+    res = run_cli("view", out, "--backend", "openGL_mock", "--frames", "2")
+    assert res.returncode == 0, res.stderr
+    with np.load(out) as data:
+        r = results.complete({k: data[k] for k in data.files}, results.ALL)
+    v = viewer.view(r, backend="openGL_mock", frames=1)
+    shown = v.current()
+    assert set(shown) == {"hks", *(f"ghks_{i}{s}" for i in ("smaller", "larger", "trace", "det")
+                                   for s in ("", " (faces)"))}
+    v.set_time(4)
+    np.testing.assert_allclose(v.current()["ghks_det"][1], r["ghks_det_vertex"][4], rtol=1e-6)
+    np.testing.assert_allclose(v.current()["hks"][1], r["hks_scaled"][4], rtol=1e-6)
+    assert run_cli("view", tmp_path / "missing.npz").returncode == 2

@@ -19,13 +19,20 @@ def test_large_time_scales_give_the_limit_not_nan(tmp_path):
     eigenvalue: the normalized GHKS tends to the first eigenspace's own ratio, which is what
     it must be at large t.
     """
-    out = tmp_path / "s.npz"
-    res = run_cli("compute", SPHERE, "-k", "20", "--times", "100,400", "-o", out)
+    from jghks.app import results
+
+    out, small = tmp_path / "s.npz", tmp_path / "default.npz"
+    res = run_cli("compute", SPHERE, "-k", "20", "--times", "100,400", "-o", out,
+                  "--keys", "all", "--float64")
     assert res.returncode == 0, res.stderr
+    assert run_cli("compute", SPHERE, "-k", "20", "--times", "100,400", "-o", small
+                   ).returncode == 0
     with np.load(out) as r:
         got = {key: r[key] for key in r.files if key != "metadata"}
+    with np.load(small) as r:  # the default file: float32 ratios, the rest derived from them
+        derived = results.complete({key: r[key] for key in r.files}, results.ALL)
     for key, val in got.items():
-        assert np.all(np.isfinite(val)), key
+        assert np.all(np.isfinite(val)) and np.all(np.isfinite(derived[key])), key
     assert got["ghks_integrated_trace"][-1] == 0.0  # it does underflow (exp(-2 * 400))
     # the same ratio evaluated directly in NumPy, every weight relative to the first one:
     # sum_i e^-(lam_i - lam_1) t |v_i|^2 / sum_i e^-(lam_i - lam_1) t int |v_i|^2
@@ -206,8 +213,8 @@ def test_a_damaged_entry_is_recomputed_and_never_fatal(tmp_path):
         assert res.returncode == 2, (what, res.stderr)
         res = run_cli("batch", d, "-o", store, *BATCH)
         assert res.returncode == 0 and "1 done, 0 skipped" in res.stderr, (what, res.stderr)
-        np.testing.assert_array_equal(jghks.load_signatures(store, "ico")["hks"],
-                                      np.load(__import__("io").BytesIO(good))["hks"])
+        np.testing.assert_array_equal(jghks.load_signatures(store, "ico")["hks_scaled"],
+                                      np.load(__import__("io").BytesIO(good))["hks_scaled"])
     res = run_cli("batch", d, "-o", store, *BATCH)
     assert "0 done, 1 skipped" in res.stderr  # an intact entry is still skipped
 

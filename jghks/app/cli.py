@@ -250,24 +250,42 @@ def _cmd_compute(args) -> int:
     return 0
 
 
+def _read_result(path: str, command: str) -> dict:
+    """A `jghks compute` .npz as a dict of arrays, or a ValueError saying why it is not one."""
+    import numpy as np
+
+    if not str(path).endswith(".npz"):
+        raise ValueError(f"{path}: {command} reads the .npz file that `jghks compute` writes "
+                         "(for a mesh: jghks compute MESH -o r.npz --png f.png)")
+    try:
+        with np.load(path) as data:
+            result = {key: data[key] for key in data.files}
+    except Exception as exc:  # noqa: BLE001 - OSError, BadZipFile, EOFError, pickled data
+        raise ValueError(f"{path}: not a readable .npz file ({exc})") from exc
+    missing = {"verts", "faces"} - set(result)
+    if missing or not {"ts", "hks_ts"} & set(result):
+        raise ValueError(f"{path}: not a jghks result (missing {sorted(missing) or ['ts']})")
+    return result
+
+
+def _cmd_view(args) -> int:
+    from .viewer import view
+
+    try:
+        view(_read_result(args.npz, "view"), name=os.path.basename(args.npz), backend=args.backend,
+             frames=args.frames)
+    except ImportError as exc:
+        raise ValueError(str(exc)) from None
+    return 0
+
+
 def _cmd_render(args) -> int:
     import numpy as np
 
     from . import figures, results
 
     check_outputs({"-o/--output": (args.output, ".png")}, (args.npz,))
-    if not str(args.npz).endswith(".npz"):
-        raise ValueError(f"{args.npz}: render reads the .npz file that `jghks compute` writes "
-                         "(for a mesh: jghks compute MESH -o r.npz --png f.png)")
-    try:
-        with np.load(args.npz) as data:
-            result = {key: data[key] for key in data.files}
-    except Exception as exc:  # noqa: BLE001 - OSError, BadZipFile, EOFError, pickled data
-        raise ValueError(f"{args.npz}: not a readable .npz file ({exc})") from exc
-    missing = {"verts", "faces"} - set(result)
-    if missing or not {"ts", "hks_ts"} & set(result):
-        raise ValueError(f"{args.npz}: not a jghks result (missing "
-                         f"{sorted(missing) or ['ts']})")
+    result = _read_result(args.npz, "render")
     rows = tuple(args.rows.split(","))
     for row in rows:
         if row not in ("trace", "det", "smaller", "larger", "hks"):
@@ -386,6 +404,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--elevation", type=float, default=15.0, help="camera elevation, deg")
     p.add_argument("--title", default=None)
     p.set_defaults(run=_cmd_render)
+
+    p = sub.add_parser("view", help="look at a `jghks compute` .npz in polyscope: every "
+                                    "signature, a slider over t (pip install 'jghks[view]')")
+    p.add_argument("npz", help="a file written by `jghks compute`")
+    p.add_argument("--backend", default=None, help=argparse.SUPPRESS)  # tests: openGL_mock
+    p.add_argument("--frames", type=int, default=None, help=argparse.SUPPRESS)
+    p.set_defaults(run=_cmd_view)
 
     p = sub.add_parser("demo", help="compute and draw both signatures on the meshes shipped "
                                     "with the package")

@@ -80,11 +80,12 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
         raise ValueError(f"{path}: is a folder, not a mesh file (`jghks batch` takes folders).")
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no such file.")
-    if ext == ".stl":
-        with open(path, "rb") as fh:
-            damaged = _binary_stl_size(path, fh.read(84))
-        if damaged:
-            raise ValueError(f"{name}: could not be read as STL: {damaged}")
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
+    damaged = (_binary_stl_size(path, head) if ext == ".stl"
+               else _not_text(head) if ext in (".obj", ".off") else None)
+    if damaged:
+        raise ValueError(f"{name}: could not be read as {ext[1:].upper()}: {damaged}")
     try:
         loaded = trimesh.load(
             path, process=False, maintain_order=True, skip_materials=True, force="mesh"
@@ -182,6 +183,17 @@ def _reason(exc: Exception, path: str) -> str:
         if b"\0" in head or isinstance(exc, UnicodeDecodeError):
             return "it is not a text file (binary data where text was expected)."
     return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _not_text(head: bytes) -> str | None:
+    """Why the start of an OBJ or OFF file is not text (these formats are text only); decided
+    here, not from trimesh's error, which depends on the text-decoding modules installed (with
+    charset_normalizer, a gzip file decodes to garbage that parses as an empty mesh)."""
+    if head.startswith(b"\x1f\x8b"):
+        return "it is gzip-compressed; decompress it first (gunzip)."
+    if b"\0" in head:
+        return "it is not a text file (binary data where text was expected)."
+    return None
 
 
 def _binary_stl_size(path: str, head: bytes) -> str | None:

@@ -50,6 +50,8 @@ INVARIANTS = ("smaller", "larger", "trace", "det")
 
 
 def _signatures(mesh, k, ts=100, **kw):
+    # the paper's claims compare the HKS and the GHKS at the same t: the shared grid
+    kw.setdefault("shared_times", True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
         return jghks.compute_signatures(mesh, k=k, ts=ts, **kw)

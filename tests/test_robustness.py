@@ -281,7 +281,7 @@ def test_two_disjoint_spheres():
     m, a, b = sphere_pair(1.0, 2.0)
     assert m.n_components == 2
     k = m.n_verts  # every Delta0 pair: the HKS is exact, no truncation effect
-    res = jghks.compute_signatures(m, k=k, ts=10)
+    res = jghks.compute_signatures(m, k=k, ts=10, shared_times=True)  # one grid for both
     ra = jghks.compute_signatures(a, k=a.n_verts, ts=res["ts"])
     rb = jghks.compute_signatures(b, k=b.n_verts, ts=res["ts"])
     # the spectrum of a union is the union of the spectra
@@ -293,6 +293,10 @@ def test_two_disjoint_spheres():
     lam = res["evals1"]
     np.testing.assert_allclose(res["ts"][-1], 4 * np.log(10) / lam[lam > 1e-9].min(), rtol=1e-12)
     np.testing.assert_allclose(res["ts"][0], 4 * np.log(10) / lam.max(), rtol=1e-12)
+    # the HKS's own grid: from the smallest nonzero Delta0 eigenvalue of either component
+    own = jghks.compute_signatures(m, k=k, ts=10)["hks_ts"]
+    lam0 = res["evals0"]
+    np.testing.assert_allclose(own[-1], 4 * np.log(10) / lam0[lam0 > 1e-9].min(), rtol=1e-12)
     # the HKS on each component is that component's own HKS
     np.testing.assert_allclose(res["hks"][:, : a.n_verts], ra["hks"], rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(res["hks"][:, a.n_verts:], rb["hks"], rtol=1e-8, atol=1e-12)

@@ -12,7 +12,6 @@ import os
 
 import numpy as np
 
-from ..kernels.signatures import GHKS_INVARIANTS
 from .files import atomic_path
 
 #: Row titles for the keys a figure can show.

@@ -2,7 +2,7 @@
 
 The package is a pipeline of stages; each imports only the stages before it:
 
-    linalg -> mesh -> operators -> (geodesics, spectra) -> kernels -> matching -> app
+    linalg -> mesh -> operators -> (geodesics, spectra) -> kernels -> fmaps -> matching -> app
 
 Host side (numpy/scipy, float64): meshes, DEC operators, Laplacians, spectra.
 JAX side (pure, jit/vmap/grad-friendly): Whitney vectors, GHKS, HKS, invariants, normalizations.
@@ -42,7 +42,8 @@ _PUBLIC = {
 }
 
 #: the stages, reachable as attributes (``jghks.kernels.padded``) once imported or on first use
-_STAGES = ("app", "geodesics", "kernels", "linalg", "matching", "mesh", "operators", "spectra")
+_STAGES = ("app", "fmaps", "geodesics", "kernels", "linalg", "matching", "mesh", "operators",
+           "spectra")
 _WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
 __all__ = sorted([*_WHERE, *_STAGES, "__version__"], key=str.lower)
 

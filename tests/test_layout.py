@@ -28,8 +28,9 @@ ALLOWED = {
     "geodesics": {"base", "linalg", "mesh", "operators"},
     "spectra": {"base", "linalg", "mesh", "operators"},
     "kernels": {"base"},
-    "matching": {"base", "kernels"},
-    "app": {"base", "linalg", "mesh", "operators", "geodesics", "spectra", "kernels",
+    "fmaps": {"base", "kernels"},
+    "matching": {"base", "kernels", "fmaps"},
+    "app": {"base", "linalg", "mesh", "operators", "geodesics", "spectra", "kernels", "fmaps",
             "matching"},
 }
 BASE = {"_version", "_deprecation", "_jax", "_options"}

@@ -165,7 +165,7 @@ def ghks_invariants(evals: Float[Array, " k"], vectors: Float[Array, "k f 2"],
     ``(3 k + 7 t) * chunk`` floats. ``chunk=None`` does all faces in one product."""
     if vectors.shape[-1] != 2:
         raise ValueError("ghks_invariants needs face-frame vectors (k, f, 2)")
-    return _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis=1)
+    return _invariant_blocks(heat_weights(evals, ts, weights), vectors, chunk, face_axis=1)
 
 
 @partial(jax.jit, static_argnames=("chunk",))
@@ -175,14 +175,23 @@ def ghks_invariants_by_face(evals: Float[Array, " k"], vectors: Float[Array, "f 
     """:func:`ghks_invariants` of face-major vectors (f, 2, k) (:func:`whitney_by_face`)."""
     if vectors.shape[1] != 2:
         raise ValueError("ghks_invariants_by_face needs face-major vectors (f, 2, k)")
-    return _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis=0)
+    return _invariant_blocks(heat_weights(evals, ts, weights), vectors, chunk, face_axis=0)
 
 
-def _invariant_blocks(evals, vectors, ts, weights, chunk, face_axis: int) -> Invariants:
-    """The loop of :func:`ghks_invariants`, for vectors (k, f, 2) (``face_axis=1``) or
-    (f, 2, k) (``face_axis=0``)."""
+@partial(jax.jit, static_argnames=("chunk", "by_face"))
+def spectral_invariants(W: Float[Array, "t k"], vectors, chunk: int | None = DEFAULT_CHUNK,
+                        by_face: bool = False) -> Invariants:
+    """The invariants of sum_i W[t, i] v_i(f) v_i(f)^T for any (t, k) spectral weights ``W``
+    (the heat kernel's are exp(-lam_i t); the wave kernel's band-pass filters in log lam,
+    :mod:`jghks.kernels.wave`), from (k, f, 2) vectors or, ``by_face``, (f, 2, k)."""
+    return _invariant_blocks(W.astype(vectors.dtype), vectors, chunk, face_axis=0 if by_face else 1)
+
+
+def _invariant_blocks(W, vectors, chunk, face_axis: int) -> Invariants:
+    """The loop of :func:`ghks_invariants` for (t, k) weights ``W``, for vectors (k, f, 2)
+    (``face_axis=1``) or (f, 2, k) (``face_axis=0``)."""
     f = vectors.shape[face_axis]
-    W = heat_weights(evals, ts, weights).astype(vectors.dtype)
+    W = W.astype(vectors.dtype)
     nt = W.shape[0]
 
     def block(v):  # a block of c faces -> (4, t, c)

@@ -1,0 +1,205 @@
+"""Functional maps (Ovsjanikov et al. 2012) with ZoomOut refinement (Melzi et al. 2019), pure JAX.
+
+Conventions (those of pyFM). Shape 1 is the source, 2 the target; Phi_s (n_s, k_s) are the
+Delta0 eigenvectors, orthonormal for the diagonal vertex mass m_s (Phi^T diag(m) Phi = I). The
+functional map C (k2, k1) takes the coefficients a = Phi1^T m1 f of a function f on shape 1 to
+those of the corresponding function on shape 2; a point-to-point map T_21 (every vertex of 2 ->
+a vertex of 1) gives C = Phi2^T m2 Phi1[T_21] (functions pulled back along T_21), and C gives
+T_21 back as: y -> the x whose carried delta C Phi1[x]^T is nearest to Phi2[y].
+
+:func:`functional_map` minimizes the convex quadratic energy in C
+
+    w_descr ||C A - B||^2                                  descriptor preservation
+  + w_lap   sum_ij R_ij C_ij^2                           Laplacian commutativity
+  + w_dcomm  sum_d ||C X1_d - X2_d C||^2                   descriptor commutativity
+  + w_orient sum_d ||C O1_d - O2_d C||^2                   orientation (Ren et al. 2018)
+
+each weight divided by the value its term takes at a random orthogonal C (so weights of 1
+balance the terms whatever the mesh, basis size or number of descriptors), with
+A = Phi1^T m1 F1, B = Phi2^T m2 F2 the descriptors' coefficients (each descriptor first
+scaled to unit L2 norm on its own shape), mu = lam / max(lam1, lam2) the eigenvalues made
+scale-free, X_d = Phi^T m diag(f_d) Phi the multiplication by descriptor d (Nogneng &
+Ovsjanikov 2017: a map that preserves f_d commutes with multiplying by it), and O_d the
+orientation operator of descriptor d: the coefficients of the function
+<n x grad f_d, grad u> (the rotated gradient of the descriptor along the gradient of u), which
+changes sign under a mirror, so that the term prefers the orientation-preserving map (left stays
+left). Without the last two terms the energy separates by rows of C and each row is one small
+linear solve (closed form, vmapped); with them, conjugate gradients on vec(C) from that start.
+Both are differentiable (:mod:`jghks.fmaps.fit` differentiates through them).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+
+class Energy(NamedTuple):
+    """Weights of the functional-map energy (arrays or floats: a pytree, no recompile)."""
+
+    descr: float = 1.0
+    lap: float = 1e-2
+    dcomm: float = 0.0
+    orient: float = 0.0
+
+
+# ---------------------------------------------------------------------- coefficients
+@jax.jit
+def normalize(F: Float[Array, "n p"], mass: Float[Array, " n"]) -> Float[Array, "n p"]:
+    """Each descriptor (column) divided by its L2 norm on the shape (mass-weighted)."""
+    norms = jnp.sqrt(jnp.sum(mass[:, None] * F * F, axis=0, keepdims=True))
+    return F / jnp.maximum(norms, jnp.finfo(F.dtype).tiny)
+
+
+@jax.jit
+def coefficients(evecs: Float[Array, "n k"], mass: Float[Array, " n"],
+                 F: Float[Array, "n p"]) -> Float[Array, "k p"]:
+    """(k, p) Phi^T diag(m) F: the spectral coefficients of p functions."""
+    return evecs.T @ (mass[:, None] * F)
+
+
+@jax.jit
+def orientation_operators(evecs: Float[Array, "n k"], F: Float[Array, "n p"],
+                          grads: Float[Array, "f 3 2"], faces: Int[Array, "f 3"],
+                          areas: Float[Array, " f"]) -> Float[Array, "p k k"]:
+    """(p, k, k) O_d = Phi^T M <J grad f_d, grad Phi> for each descriptor d: per face, the
+    rotated (by +90 degrees about the normal, J) gradient of f_d dotted with the gradient of
+    each basis function, spread to the face's corners with weight area / 3 (the lumped mass).
+    ``grads`` are the hat-function gradients in each face's frame (:func:`jghks.face_geometry`)."""
+    corner = evecs[faces]  # (f, 3, k)
+    grad_phi = jnp.einsum("fja,fjk->fak", grads, corner)  # (f, 2, k)
+    grad_f = jnp.einsum("fja,fjp->fap", grads, F[faces])  # (f, 2, p)
+    rot = jnp.stack([-grad_f[:, 1], grad_f[:, 0]], axis=1)  # J grad f
+    inner = jnp.einsum("fap,fak->pfk", rot, grad_phi)  # (p, f, k)
+    spread = (areas / 3.0)[:, None] * corner.sum(axis=1)  # (f, k): sum over corners of Phi
+    return jnp.einsum("fj,pfk->pjk", spread, inner)
+
+
+# ---------------------------------------------------------------------- the map
+@jax.jit
+def resolvent_mask(evals1: Float[Array, " k1"], evals2: Float[Array, " k2"],
+                   gamma: float = 0.5) -> Float[Array, "k2 k1"]:
+    """(k2, k1) penalty of C_ij for the Laplacian commutativity term: the squared difference of
+    the two eigenvalues' resolvent values, R(mu) = (mu^g, 1) / (mu^2g + 1) with mu = lam / the
+    largest eigenvalue of both (Ren et al. 2019). Unlike (lam1_j - lam2_i)^2 it stays bounded,
+    so the high frequencies do not swamp the low ones."""
+    scale = jnp.maximum(jnp.max(evals1), jnp.max(evals2))
+
+    def resolvent(lam):
+        mu = jnp.maximum(lam / scale, 0.0) ** gamma
+        return mu / (mu * mu + 1.0), 1.0 / (mu * mu + 1.0)
+
+    (x1, y1), (x2, y2) = resolvent(evals1), resolvent(evals2)
+    return (x1[None, :] - x2[:, None]) ** 2 + (y1[None, :] - y2[:, None]) ** 2
+
+
+
+@jax.jit
+def multiplication_operators(evecs: Float[Array, "n k"], mass: Float[Array, " n"],
+                             F: Float[Array, "n p"]) -> Float[Array, "p k k"]:
+    """(p, k, k) X_d = Phi^T diag(m f_d) Phi: multiplication by each descriptor, in the basis."""
+    return jnp.einsum("nk,np,nj->pkj", evecs, mass[:, None] * F, evecs)
+
+
+@partial(jax.jit, static_argnames=("maxiter",))
+def functional_map(A: Float[Array, "k1 p"], B: Float[Array, "k2 p"], evals1: Float[Array, " k1"],
+                   evals2: Float[Array, " k2"], energy: Energy = Energy(),
+                   dcomm: tuple | None = None, orient: tuple | None = None, maxiter: int = 500
+                   ) -> Float[Array, "k2 k1"]:
+    """The functional map C (k2, k1) minimizing the energy of the module docstring; ``dcomm``
+    and ``orient`` are the operator pairs (X1 (q, k1, k1), X2 (q, k2, k2)) of
+    :func:`multiplication_operators` and (O1, O2) of :func:`orientation_operators`."""
+    D2 = resolvent_mask(evals1, evals2)  # (k2, k1)
+    k = min(A.shape[0], B.shape[0])
+    # each term's weight is relative to the value the term takes at a random orthogonal map
+    # (E C_ij^2 = 1/k, cross terms average out), so that the weights compare across meshes,
+    # descriptor counts and bases: ||A||^2 + ||B||^2, sum(D2) / k, sum_d ||X1_d||^2 + ||X2_d||^2
+    w_d = energy.descr / (jnp.sum(A * A) + jnp.sum(B * B))
+    w_l = energy.lap / (jnp.sum(D2) / k)
+    AAt = A @ A.T
+
+    def row(b, d2):  # min w_d |A^T c - b|^2 + w_l sum_j d2_j c_j^2, per row of C
+        return jnp.linalg.solve(w_d * AAt + jnp.diag(w_l * d2), w_d * (A @ b))
+
+    C0 = jax.vmap(row)(B, D2)
+    pairs = [(w / (jnp.sum(ops[0] ** 2) + jnp.sum(ops[1] ** 2)), ops)
+             for w, ops in ((energy.dcomm, dcomm), (energy.orient, orient)) if ops is not None]
+    if not pairs:
+        return C0
+
+    def hessian(C):  # the energy's Hessian applied to C (it is quadratic)
+        out = w_d * (C @ AAt) + w_l * D2 * C
+        for w, (X1, X2) in pairs:
+            comm = jnp.einsum("ij,djk->dik", C, X1) - jnp.einsum("dij,jk->dik", X2, C)
+            out = out + w * (jnp.einsum("dik,djk->ij", comm, X1)
+                             - jnp.einsum("dji,djk->ik", X2, comm))
+        return out
+
+    rhs = w_d * (B @ A.T)
+    C, _ = jax.scipy.sparse.linalg.cg(hessian, rhs, x0=C0, maxiter=maxiter, tol=1e-10)
+    return C
+
+
+# ---------------------------------------------------------------------- point to point
+@partial(jax.jit, static_argnames=("chunk",))
+def pointwise_map(C: Float[Array, "k2 k1"], evecs1: Float[Array, "n1 k1"],
+                  evecs2: Float[Array, "n2 k2"], chunk: int = 4096) -> Int[Array, " n2"]:
+    """(n2,) for each vertex y of shape 2, the vertex x of shape 1 whose image C Phi1[x]^T (the
+    coefficients of a delta at x, carried to shape 2) is nearest to Phi2[y]. (Comparing Phi2 C
+    with Phi1 instead is the same only for an orthogonal C: from a 10 x 10 ground-truth block it
+    left ZoomOut at 0.069 mean error on a TOSCA cat pair, against 0.026 this way.) Memory:
+    ``chunk`` rows of distances at a time (chunk x n1)."""
+    emb1 = evecs1 @ C.T  # (n1, k2)
+    sq1 = jnp.sum(emb1 * emb1, axis=1)
+    n2 = evecs2.shape[0]
+    c = min(chunk, n2)
+    # blocks of c rows, the last one shifted back to end at n2 (it overlaps the one before):
+    # no padded copy (padding the rows and taking the argmin crashed XLA's CPU backend in
+    # jax 0.10.2: a segmentation fault, reproduced outside this code)
+    starts = jnp.minimum(jnp.arange(-(-n2 // c)) * c, n2 - c)
+
+    def nearest(start):
+        q = jax.lax.dynamic_slice_in_dim(evecs2, start, c, axis=0)
+        return jnp.argmin(sq1[None, :] - 2.0 * q @ emb1.T, axis=1)
+
+    rows = jax.lax.map(nearest, starts)  # (blocks, c)
+    return jnp.zeros(n2, rows.dtype).at[starts[:, None] + jnp.arange(c)].set(rows)
+
+
+@jax.jit
+def map_from_pointwise(p2p_21: Int[Array, " n2"], evecs1: Float[Array, "n1 k1"],
+                       evecs2: Float[Array, "n2 k2"], mass2: Float[Array, " n2"]
+                       ) -> Float[Array, "k2 k1"]:
+    """(k2, k1) C = Phi2^T m2 Phi1[T_21]: the functional map of a point-to-point map."""
+    return evecs2.T @ (mass2[:, None] * evecs1[p2p_21])
+
+
+@partial(jax.jit, static_argnames=("k_final", "step", "chunk"))
+def zoomout(C0: Float[Array, "a b"], evecs1: Float[Array, "n1 K1"], evecs2: Float[Array, "n2 K2"],
+            mass2: Float[Array, " n2"], k_final: int, step: int = 5, chunk: int = 4096
+            ) -> tuple[Float[Array, "k k"], Int[Array, " n2"]]:
+    """ZoomOut: from C0 (k0, k0), alternate point-to-point map and functional map, growing the
+    basis by ``step`` up to ``k_final`` (<= the columns of both bases). One compiled program:
+    every iteration works on k_final columns with the inactive ones masked to zero. Returns the
+    final (k_final, k_final) map and the point-to-point map T_21 from it."""
+    k0 = C0.shape[0]
+    Phi1, Phi2 = evecs1[:, :k_final], evecs2[:, :k_final]
+    C = jnp.zeros((k_final, k_final), C0.dtype).at[:k0, :k0].set(C0)
+    sizes = [k0, *range(k0 + step, k_final + 1, step)]
+    if sizes[-1] != k_final:
+        sizes.append(k_final)
+    cols = jnp.arange(k_final)
+
+    def body(C, k):  # C is zero outside its k_prev x k_prev block
+        prev = (cols < k[0]).astype(C.dtype)
+        grown = (cols < k[1]).astype(C.dtype)
+        p2p = pointwise_map(C, Phi1 * prev, Phi2 * prev, chunk=chunk)
+        return map_from_pointwise(p2p, Phi1 * grown, Phi2 * grown, mass2), None
+
+    steps = jnp.asarray([sizes[:-1], sizes[1:]]).T
+    C, _ = jax.lax.scan(body, C, steps)
+    return C, pointwise_map(C, Phi1, Phi2, chunk=chunk)

@@ -22,6 +22,7 @@ from ._version import __version__ as __version__
 _PUBLIC = {
     "jghks.app.batch": ("run_batch",),
     "jghks.app.hks": ("compute_hks",),
+    "jghks.app.match": ("match_meshes",),
     "jghks.app.multi": ("pad_inputs",),
     "jghks.app.pipeline": ("compute_signatures", "signatures_batch"),
     "jghks.app.store": ("list_signatures", "load_signatures"),

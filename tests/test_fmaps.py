@@ -154,3 +154,16 @@ def test_the_map_is_differentiable_in_the_descriptor_weights(pair):
         e = jnp.zeros_like(w).at[i].set(h)
         np.testing.assert_allclose(g[i], (loss(w + e) - loss(w - e)) / (2 * h), rtol=1e-4,
                                    atol=1e-10)
+
+
+def test_match_meshes_recovers_a_relabelled_and_moved_copy(pair):
+    """The README's example: jghks.match_meshes(a, b) on the cow and a relabelled, rotated and
+    shifted copy maps every vertex of the copy to its original."""
+    a, b, perm, *_ = pair
+    q, _ = np.linalg.qr(np.random.default_rng(2).normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))  # a rotation: a mirror would flip the orientation term
+    moved = jghks.Mesh.from_arrays(b.verts @ q.T + 3.0, b.faces)
+    p2p = jghks.match_meshes(a, moved, k_eig=60)
+    assert np.mean(p2p == perm) > 0.99
+    with pytest.raises(ValueError, match="descriptors must be among"):
+        jghks.match_meshes(a, moved, descriptors=("sift",))

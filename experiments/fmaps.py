@@ -1,0 +1,254 @@
+"""Functional maps on TOSCA with HKS, WKS, GHKS and GWKS descriptors, against pyFM (issue 18).
+
+For each test pair (shape 1 <- shape 2, both unit area), descriptors on each shape, then
+``jghks.fmaps``: the functional map (k = 35, descriptor preservation, resolvent Laplacian mask,
+descriptor commutativity, orientation term, all weights 0.1 relative to descriptor preservation),
+its point-to-point map, and ZoomOut to k = 110 in steps of 5 (jghks.app.match.point_map).
+Descriptors (jghks.app.match), on one shared set of time scales / energies taken from the first
+training shape's spectra: WKS (50 energies, pyFM's rule), HKS (16 t, log), GWKS and GHKS (four
+invariants x 16 energies / t, averaged to vertices, log). ``fitted``: one weight per descriptor channel, fitted with optimistix (BFGS on log weights)
+through the functional-map solve (descriptor and Laplacian terms: the closed form) to the
+ground-truth maps of training pairs (cat, centaur), then used in the full energy. The peer: pyFM
+1.3 on the same pairs in the same run, its quickstart settings (WKS, n_descr=100,
+subsample_step=2, k_process=200, k_descr=128; fit K=35, w_descr=1, w_lap=0.1, w_dcomm=1,
+w_orient=1; zoomout_refine nit=15, step=5).
+
+Errors: geodesic distance on shape 1 (potpourri3d's heat method) between the mapped and the
+true point, at ``--points`` ground-truth points per pair, in units of sqrt(area); "mirror": the
+smaller of the errors against the true and the left-right mirrored ground truth; a pair "flips"
+when the map is closer to the mirror than to the truth on average. Prints tables and writes
+OUT/fmaps.md, OUT/fmaps.json and figures into experiments/figures/.
+
+    python experiments/fmaps.py [--data ../shared/meshes] [--pairs 12] [--points 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "experiments"))
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)  # this script only (a process of its own)
+from matching import load_tosca, tosca_pairs  # noqa: E402
+
+import jghks  # noqa: E402
+from jghks import fmaps  # noqa: E402
+from jghks import matching as M  # noqa: E402
+from jghks.app.match import (  # noqa: E402
+    ENERGY,
+    K_EIG,
+    K_FIT,
+    Prepared,
+    fmap_inputs,
+    point_map,
+    shared_grids,
+)
+
+VARIANTS = {"WKS": ("wks",), "HKS": ("hks",), "GWKS": ("gwks",), "GHKS": ("ghks",),
+            "WKS+GWKS": ("wks", "gwks"), "HKS+GHKS": ("hks", "ghks")}
+FITTED = ("WKS+GWKS", "HKS+GHKS")
+
+
+def prepare(shape, grids):
+    from jghks.app.pipeline import spectra
+
+    s0, s1 = spectra(shape.mesh, K_EIG)
+    p = Prepared(shape.mesh, s0, s1, grids)
+    p.shape = shape
+    return p
+
+
+def fit_weights(train, parts):
+    """One weight per channel, fitted through the closed-form map to training ground truth."""
+    import optimistix as optx
+
+    data = []
+    for p1, p2 in train:
+        _, _, P1, P2, A, B = fmap_inputs(p1, p2, parts)
+        T21 = np.zeros(p2.mesh.n_verts, np.int64)
+        T21[p2.shape.gt] = p1.shape.gt
+        truth = fmaps.map_from_pointwise(jnp.asarray(T21), P1, P2, p2.mass)
+        data.append((A, B, p1.evals0[:K_FIT], p2.evals0[:K_FIT], truth))
+
+    stacked = tuple(jnp.stack(x) for x in zip(*data))  # the pairs as one batch (vmap)
+
+    def loss(theta, batch):
+        w = jnp.exp(theta)
+
+        def one(A, B, e1, e2, truth):
+            C = fmaps.functional_map(A * w, B * w, e1, e2, fmaps.Energy(1.0, 0.1))
+            return jnp.mean((C - truth) ** 2)
+
+        return jnp.mean(jax.vmap(one)(*batch)) + 1e-3 * jnp.mean(theta ** 2)
+
+    theta0 = jnp.zeros(data[0][0].shape[1])
+    sol = optx.minimise(loss, optx.BFGS(rtol=1e-6, atol=1e-8), theta0, args=stacked,
+                        max_steps=200, throw=False)
+    return (jnp.exp(sol.value), float(loss(theta0, stacked)), float(loss(sol.value, stacked)))
+
+
+PYFM = """
+import sys, numpy as np
+from pyFM.functional import FunctionalMapping
+from pyFM.mesh import TriMesh
+d = np.load(sys.argv[1])
+model = FunctionalMapping(TriMesh(d["v1"], d["f1"]), TriMesh(d["v2"], d["f2"]))
+model.preprocess(descr_type="WKS", n_descr=100, subsample_step=2, k_process=200, k_descr=128,
+                 verbose=False)
+model.fit(K=35, w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1, verbose=False)
+p2p = model.get_p2p()
+refined = model.zoomout_refine(nit=15, step=5, verbose=False)
+np.savez(sys.argv[2], fmap=p2p, zoomout=model.get_p2p(FM=refined))
+"""
+
+
+def pyfm_map(s1, s2):
+    """pyFM's maps for the pair, in a fresh interpreter (pyFM's nearest-neighbour search forks
+    worker processes, which deadlocked once in this process, where JAX's threads run)."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        pair, out = Path(tmp) / "pair.npz", Path(tmp) / "maps.npz"
+        np.savez(pair, v1=s1.mesh.verts, f1=s1.mesh.faces, v2=s2.mesh.verts, f2=s2.mesh.faces)
+        subprocess.run([sys.executable, "-c", PYFM, str(pair), str(out)], check=True,
+                       capture_output=True, timeout=900)
+        with np.load(out) as maps:
+            return maps["fmap"], maps["zoomout"]
+
+
+def errors(p2p_21, s1, s2, rows, dist, dist_sym):
+    pred = p2p_21[s2.gt[rows]]
+    err = dist[np.arange(len(rows)), pred]
+    sym = None if dist_sym is None else np.minimum(err, dist_sym[np.arange(len(rows)), pred])
+    flip = None if dist_sym is None else bool(dist_sym[np.arange(len(rows)), pred].mean()
+                                              < err.mean())
+    return err, sym, flip
+
+
+def summary(errs, syms, flips):
+    e = np.concatenate(errs)
+    out = {"mean_err": float(e.mean()), "within_0.05": float((e < 0.05).mean()),
+           "auc": M.curve_area(M.error_curve(e)), "curve": M.error_curve(e).tolist()}
+    if syms and all(s is not None for s in syms):
+        s = np.concatenate(syms)
+        out |= {"mean_err_mirror": float(s.mean()), "within_0.05_mirror": float((s < 0.05).mean()),
+                "auc_mirror": M.curve_area(M.error_curve(s)), "flips": int(sum(flips))}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "meshes")
+    ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results")
+    ap.add_argument("--pairs", type=int, default=12, help="test pairs (every n-th of the list)")
+    ap.add_argument("--train-pairs", type=int, default=6)
+    ap.add_argument("--points", type=int, default=1000)
+    ap.add_argument("--no-pyfm", action="store_true")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    shapes = load_tosca(args.data, {"cat", "centaur", "dog", "horse", "wolf"})
+    test_all = tosca_pairs(args.data, {"dog", "horse", "wolf"})
+    test = test_all[:: max(1, len(test_all) // args.pairs)][: args.pairs]
+    train_all = tosca_pairs(args.data, {"cat", "centaur"})
+    train = train_all[:: max(1, len(train_all) // args.train_pairs)][: args.train_pairs]
+    cache: dict[str, Prepared] = {}
+    from jghks.app.pipeline import spectra
+
+    shared = shared_grids(*spectra(shapes[train[0][0]].mesh, K_EIG))
+
+    def prep(name):
+        if name not in cache:
+            cache[name] = prepare(shapes[name], shared)
+        return cache[name]
+
+    fitted = {}
+    for name in FITTED:
+        w, before, after = fit_weights([(prep(a), prep(b)) for a, b in train], VARIANTS[name])
+        fitted[name] = w
+        print(f"fitted {name}: loss {before:.4g} -> {after:.4g}", flush=True)
+    methods = [*VARIANTS, *(f"{n} fitted" for n in FITTED)] + ([] if args.no_pyfm else ["pyFM"])
+    acc = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in methods}
+    geo = jghks.geodesics.default_method()
+    rng = np.random.default_rng(0)
+    for a, b in test:
+        s1, s2 = shapes[a], shapes[b]
+        rows = np.sort(rng.choice(len(s1.gt), min(args.points, len(s1.gt)), replace=False))
+        solver = geo.solver(s1.mesh)
+        dist = solver.from_each(s1.gt[rows])
+        dist_sym = None if s1.sym is None else solver.from_each(s1.sym[rows])
+        for m in methods:
+            t = time.perf_counter()
+            if m == "pyFM":
+                maps = pyfm_map(s1, s2)
+            else:
+                base = m.removesuffix(" fitted")
+                maps = point_map(prep(a), prep(b), VARIANTS[base], fitted.get(base) if
+                                 m.endswith("fitted") else None)
+            for z, p2p in zip(("fmap", "zoomout"), maps):
+                e, s, f = errors(p2p, s1, s2, rows, dist, dist_sym)
+                for lst, x in zip(acc[m][z], (e, s, f)):
+                    lst.append(x)
+            print(f"{a}<-{b} {m}: {acc[m]['zoomout'][0][-1].mean():.4f} "
+                  f"({time.perf_counter() - t:.1f} s)", flush=True)
+    results = {m: {z: summary(*acc[m][z]) for z in acc[m]} for m in methods}
+    meta = {"test_pairs": test, "train_pairs": train, "points": args.points,
+            "seconds": time.perf_counter() - t_start, "energy": ENERGY._asdict()}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "fmaps.json").write_text(json.dumps({"meta": meta, "results": results}, indent=1))
+    text = table(results, meta)
+    print(text)
+    (args.out / "fmaps.md").write_text(text)
+    plot_curves(results, ROOT / "experiments" / "figures" / "fmaps_curves.png")
+    return 0
+
+
+def table(results, meta) -> str:
+    lines = [f"Test pairs ({len(meta['test_pairs'])}): "
+             + ", ".join(f"{a}-{b}" for a, b in meta["test_pairs"]),
+             f"{meta['points']} ground-truth points per pair; errors in sqrt(area).", "",
+             "| method | map | mean err | within 0.05 | AUC | mirror: mean err | within 0.05 | "
+             "AUC | flipped pairs |", "|---|---|---|---|---|---|---|---|---|"]
+    for m, by in results.items():
+        for z, r in by.items():
+            lines.append(f"| {m} | {z} | {r['mean_err']:.4f} | {r['within_0.05']:.3f} | "
+                         f"{r['auc']:.3f} | {r.get('mean_err_mirror', float('nan')):.4f} | "
+                         f"{r.get('within_0.05_mirror', float('nan')):.3f} | "
+                         f"{r.get('auc_mirror', float('nan')):.3f} | {r.get('flips', '-')} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(results, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    for ax, z in zip(axes, ("fmap", "zoomout")):
+        for m, by in results.items():
+            ax.plot(M.EPSILONS, by[z]["curve"], label=m, lw=2.2 if m == "pyFM" else 1.4,
+                    ls="--" if m == "pyFM" else "-")
+        ax.set_title(f"TOSCA test pairs, {'after ZoomOut' if z == 'zoomout' else 'functional map'}")
+        ax.set_xlabel("geodesic error / sqrt(area)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("fraction of points")
+    axes[1].legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

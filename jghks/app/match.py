@@ -97,10 +97,13 @@ def point_map(p1: Prepared, p2: Prepared, parts, weights=None, energy: fm.Energy
     return p2p, np.asarray(zoomed)
 
 
-def match_meshes(mesh1, mesh2, descriptors=("hks", "ghks"), *, zoomout: bool = True,
+def match_meshes(mesh1, mesh2, descriptors=("hks",), *, zoomout: bool = True,
                  k_eig: int = K_EIG) -> np.ndarray:
     """(v2,) for every vertex of ``mesh2``, the vertex of ``mesh1`` it corresponds to: the
     functional map of ``descriptors`` (families of the module docstring) refined by ZoomOut.
+    The default, the HKS alone, was the most accurate on 12 TOSCA test pairs (mean error 0.021
+    of sqrt(area) after ZoomOut, against 0.032 with HKS+GHKS, 0.022 with fitted WKS+GWKS and
+    0.036 for pyFM: experiments/README.md).
     Meshes of similar size and scale (e.g. both of unit area); their Delta0 and Delta1 spectra
     (``k_eig`` pairs) are solved here."""
     from .pipeline import spectra

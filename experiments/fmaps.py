@@ -155,6 +155,9 @@ def main(argv=None) -> int:
     ap.add_argument("--train-pairs", type=int, default=6)
     ap.add_argument("--points", type=int, default=1000)
     ap.add_argument("--no-pyfm", action="store_true")
+    ap.add_argument("--partial", choices=["hole", "half"], default=None,
+                    help="cut the second shape of every test pair (a geodesic hole of radius "
+                         "0.2, or half of it by a plane), as experiments/matching.py does")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     shapes = load_tosca(args.data, {"cat", "centaur", "dog", "horse", "wolf"})
@@ -181,9 +184,13 @@ def main(argv=None) -> int:
     acc = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in methods}
     geo = jghks.geodesics.default_method()
     rng = np.random.default_rng(0)
-    for a, b in test:
+    for i, (a, b) in enumerate(test):
         s1, s2 = shapes[a], shapes[b]
         rows = np.sort(rng.choice(len(s1.gt), min(args.points, len(s1.gt)), replace=False))
+        if args.partial:
+            s2, b = cut(s2, args.partial, seed=i), f"{b}-{args.partial}"
+            shapes[b] = s2
+            rows = rows[s2.gt[rows] >= 0]  # the ground-truth points the cut kept
         solver = geo.solver(s1.mesh)
         dist = solver.from_each(s1.gt[rows])
         dist_sym = None if s1.sym is None else solver.from_each(s1.sym[rows])
@@ -203,14 +210,31 @@ def main(argv=None) -> int:
                   f"({time.perf_counter() - t:.1f} s)", flush=True)
     results = {m: {z: summary(*acc[m][z]) for z in acc[m]} for m in methods}
     meta = {"test_pairs": test, "train_pairs": train, "points": args.points,
-            "seconds": time.perf_counter() - t_start, "energy": ENERGY._asdict()}
+            "partial": args.partial, "seconds": time.perf_counter() - t_start,
+            "energy": ENERGY._asdict()}
+    stem = "fmaps" if args.partial is None else f"fmaps_{args.partial}"
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "fmaps.json").write_text(json.dumps({"meta": meta, "results": results}, indent=1))
+    (args.out / f"{stem}.json").write_text(json.dumps({"meta": meta, "results": results},
+                                                      indent=1))
     text = table(results, meta)
     print(text)
-    (args.out / "fmaps.md").write_text(text)
-    plot_curves(results, ROOT / "experiments" / "figures" / "fmaps_curves.png")
+    (args.out / f"{stem}.md").write_text(text)
+    plot_curves(results, ROOT / "experiments" / "figures" / f"{stem}_curves.png")
     return 0
+
+
+def cut(shape, how: str, seed: int):
+    """The shape cut by experiments/matching.py's rule, its ground truth renumbered (-1 where
+    the point was cut away)."""
+    import dataclasses
+
+    from matching import cut_shape
+
+    mesh, vmap = cut_shape(shape, how, seed)
+    inverse = np.full(shape.mesh.n_verts, -1)
+    inverse[np.asarray(vmap)] = np.arange(len(vmap))
+    return dataclasses.replace(shape, name=f"{shape.name}-{how}", mesh=mesh,
+                               gt=inverse[shape.gt], sym=None)
 
 
 def table(results, meta) -> str:

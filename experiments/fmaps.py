@@ -188,7 +188,7 @@ def main(argv=None) -> int:
         s1, s2 = shapes[a], shapes[b]
         rows = np.sort(rng.choice(len(s1.gt), min(args.points, len(s1.gt)), replace=False))
         if args.partial:
-            s2, b = cut(s2, args.partial, seed=i), f"{b}-{args.partial}"
+            s2, b = cut(s2, args.partial, seed=i), f"{b}-{args.partial}{i}"  # a cut per pair
             shapes[b] = s2
             rows = rows[s2.gt[rows] >= 0]  # the ground-truth points the cut kept
         solver = geo.solver(s1.mesh)

@@ -219,7 +219,8 @@ def main(argv=None) -> int:
     text = table(results, meta)
     print(text)
     (args.out / f"{stem}.md").write_text(text)
-    plot_curves(results, ROOT / "experiments" / "figures" / f"{stem}_curves.png")
+    what = "TOSCA test pairs" + (f", second shape cut ({args.partial})" if args.partial else "")
+    plot_curves(results, ROOT / "experiments" / "figures" / f"{stem}_curves.png", what)
     return 0
 
 
@@ -252,7 +253,7 @@ def table(results, meta) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_curves(results, path: Path) -> None:
+def plot_curves(results, path: Path, what: str = "TOSCA test pairs") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -263,7 +264,7 @@ def plot_curves(results, path: Path) -> None:
         for m, by in results.items():
             ax.plot(M.EPSILONS, by[z]["curve"], label=m, lw=2.2 if m == "pyFM" else 1.4,
                     ls="--" if m == "pyFM" else "-")
-        ax.set_title(f"TOSCA test pairs, {'after ZoomOut' if z == 'zoomout' else 'functional map'}")
+        ax.set_title(f"{what}, {'after ZoomOut' if z == 'zoomout' else 'functional map'}")
         ax.set_xlabel("geodesic error / sqrt(area)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("fraction of points")

@@ -155,12 +155,17 @@ def main(argv=None) -> int:
     ap.add_argument("--train-pairs", type=int, default=6)
     ap.add_argument("--points", type=int, default=1000)
     ap.add_argument("--no-pyfm", action="store_true")
+    ap.add_argument("--transfer", default=None, metavar="A,B",
+                    help="only draw a texture carried from shape A to shape B through our map "
+                         "(HKS, ZoomOut) and pyFM's, into experiments/figures/fmaps_transfer.png")
     ap.add_argument("--partial", choices=["hole", "half"], default=None,
                     help="cut the second shape of every test pair (a geodesic hole of radius "
                          "0.2, or half of it by a plane), as experiments/matching.py does")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     shapes = load_tosca(args.data, {"cat", "centaur", "dog", "horse", "wolf"})
+    if args.transfer:
+        return transfer_figure(shapes, *args.transfer.split(","))
     test_all = tosca_pairs(args.data, {"dog", "horse", "wolf"})
     test = test_all[:: max(1, len(test_all) // args.pairs)][: args.pairs]
     train_all = tosca_pairs(args.data, {"cat", "centaur"})
@@ -221,6 +226,45 @@ def main(argv=None) -> int:
     (args.out / f"{stem}.md").write_text(text)
     what = "TOSCA test pairs" + (f", second shape cut ({args.partial})" if args.partial else "")
     plot_curves(results, ROOT / "experiments" / "figures" / f"{stem}_curves.png", what)
+    return 0
+
+
+def transfer_figure(shapes, a: str, b: str) -> int:
+    """A checker texture on shape a, carried to b through our map and pyFM's (the way papers
+    show a map: seams, stretch and flips are visible at a glance)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+
+    from jghks.app.figures import draw_surface, face_values, view_basis
+    from jghks.app.pipeline import spectra
+
+    s1, s2 = shapes[a], shapes[b]
+    grids = shared_grids(*spectra(s1.mesh, K_EIG))
+    ours = point_map(prepare(s1, grids), prepare(s2, grids), ("hks",))[1]
+    peer = pyfm_map(s1, s2)[1]
+    x = s1.mesh.verts - s1.mesh.verts.mean(axis=0)
+    texture = np.sin(16 * x[:, 0]) * np.sin(16 * x[:, 1]) * np.sin(16 * x[:, 2])
+    geo = jghks.geodesics.default_method().solver(s1.mesh)
+    rows = np.arange(0, len(s1.gt), 5)
+    dist = geo.from_each(s1.gt[rows])
+    panels = [(s1.mesh, texture, f"{a}: the texture")]
+    for name, p2p in (("jghks (HKS, ZoomOut)", ours), ("pyFM (WKS, ZoomOut)", peer)):
+        err = dist[np.arange(len(rows)), p2p[s2.gt[rows]]].mean()
+        panels.append((s2.mesh, texture[p2p], f"{b} through {name}\nmean error {err:.3f}"))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.4))
+    cmap, norm = matplotlib.colormaps["RdYlBu_r"], Normalize(-1, 1)
+    for ax, (mesh, values, title) in zip(axes, panels):
+        draw_surface(ax, mesh.verts, mesh.faces, face_values(values, mesh.faces), norm, cmap,
+                     view_basis(mesh.verts, elevation=10))
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    path = ROOT / "experiments" / "figures" / "fmaps_transfer.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    print(f"wrote {path}")
     return 0
 
 

@@ -39,7 +39,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)  # this script only (a process of its own)
-from matching import load_tosca, tosca_pairs  # noqa: E402
+from matching import load_sumner, load_tosca, tosca_pairs  # noqa: E402
 
 import jghks  # noqa: E402
 from jghks import fmaps  # noqa: E402
@@ -158,6 +158,9 @@ def main(argv=None) -> int:
     ap.add_argument("--transfer", default=None, metavar="A,B",
                     help="only draw a texture carried from shape A to shape B through our map "
                          "(HKS, ZoomOut) and pyFM's, into experiments/figures/fmaps_transfer.png")
+    ap.add_argument("--sumner", action="store_true",
+                    help="test on Sumner's cat poses (cat-01 against each other pose; ground "
+                         "truth: the shared vertex order, no mirror) instead of TOSCA")
     ap.add_argument("--partial", choices=["hole", "half"], default=None,
                     help="cut the second shape of every test pair (a geodesic hole of radius "
                          "0.2, or half of it by a plane), as experiments/matching.py does")
@@ -168,6 +171,9 @@ def main(argv=None) -> int:
         return transfer_figure(shapes, *args.transfer.split(","))
     test_all = tosca_pairs(args.data, {"dog", "horse", "wolf"})
     test = test_all[:: max(1, len(test_all) // args.pairs)][: args.pairs]
+    if args.sumner:
+        shapes |= load_sumner(args.data)
+        test = [("sumner-cat-01", f"sumner-cat-{i:02d}") for i in range(2, 10)][: args.pairs]
     train_all = tosca_pairs(args.data, {"cat", "centaur"})
     train = train_all[:: max(1, len(train_all) // args.train_pairs)][: args.train_pairs]
     cache: dict[str, Prepared] = {}
@@ -217,14 +223,16 @@ def main(argv=None) -> int:
     meta = {"test_pairs": test, "train_pairs": train, "points": args.points,
             "partial": args.partial, "seconds": time.perf_counter() - t_start,
             "energy": ENERGY._asdict()}
-    stem = "fmaps" if args.partial is None else f"fmaps_{args.partial}"
+    stem = "fmaps" + (f"_{args.partial}" if args.partial else "") + ("_sumner" if args.sumner
+                                                                     else "")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{stem}.json").write_text(json.dumps({"meta": meta, "results": results},
                                                       indent=1))
     text = table(results, meta)
     print(text)
     (args.out / f"{stem}.md").write_text(text)
-    what = "TOSCA test pairs" + (f", second shape cut ({args.partial})" if args.partial else "")
+    what = (("Sumner's cat poses" if args.sumner else "TOSCA test pairs")
+            + (f", second shape cut ({args.partial})" if args.partial else ""))
     plot_curves(results, ROOT / "experiments" / "figures" / f"{stem}_curves.png", what)
     return 0
 

@@ -127,7 +127,7 @@ def pyfm_map(s1, s2):
             return maps["fmap"], maps["zoomout"]
 
 
-def errors(p2p_21, s1, s2, rows, dist, dist_sym):
+def errors(p2p_21, s2, rows, dist, dist_sym):
     pred = p2p_21[s2.gt[rows]]
     err = dist[np.arange(len(rows)), pred]
     sym = None if dist_sym is None else np.minimum(err, dist_sym[np.arange(len(rows)), pred])
@@ -214,7 +214,7 @@ def main(argv=None) -> int:
                 maps = point_map(prep(a), prep(b), VARIANTS[base], fitted.get(base) if
                                  m.endswith("fitted") else None)
             for z, p2p in zip(("fmap", "zoomout"), maps):
-                e, s, f = errors(p2p, s1, s2, rows, dist, dist_sym)
+                e, s, f = errors(p2p, s2, rows, dist, dist_sym)
                 for lst, x in zip(acc[m][z], (e, s, f)):
                     lst.append(x)
             print(f"{a}<-{b} {m}: {acc[m]['zoomout'][0][-1].mean():.4f} "

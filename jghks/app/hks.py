@@ -13,7 +13,7 @@ import numpy as np
 
 from .._jax import x64
 from .._options import DEFAULT_HODGE0
-from ..kernels.signatures import heat_trace, hks, time_scales
+from ..kernels.signatures import hks, hks_scaled, time_scales
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh
 from ..operators.laplacians import free_dofs, resolve_hodge0
@@ -48,14 +48,9 @@ def compute_hks(mesh: Mesh, k: int = 100, ts: int | np.ndarray = 100, *, bc0: st
     with x64():
         evals, evecs = jax.device_put(s0.evals), jax.device_put(s0.evecs)
         hks_ts = time_scales(evals, int(ts)) if np.ndim(ts) == 0 else jax.device_put(ts)
-        # relative to the smallest eigenvalue, as in jghks.all_signatures: no 0/0 at large t
-        lam = evals.min()
-        h_rel = hks(evals - lam, evecs, hks_ts)
-        trace = heat_trace(evals - lam, hks_ts)
-        scaled = h_rel / np.where(trace > 0, trace, 1.0)[:, None]
         out = {"evals0": s0.evals, "hks_ts": np.asarray(hks_ts),
-               "hks": np.asarray(h_rel * np.exp(-lam * hks_ts)[:, None]),
-               "hks_scaled": np.asarray(scaled), **mesh_arrays(mesh)}
+               "hks": np.asarray(hks(evals, evecs, hks_ts)),
+               "hks_scaled": np.asarray(hks_scaled(evals, evecs, hks_ts)), **mesh_arrays(mesh)}
     meta = {**provenance(mesh),
             "parameters": {"k": k, "k0": k0, "bc0": bc0, "hodge0": hodge0,
                            "n_times": int(len(out["hks_ts"])), "hks_only": True},

@@ -193,10 +193,7 @@ def _read_entry(path: Path, keys) -> dict:
         missing = [k for k in wanted if k not in stored and not results.derivable(k, stored)]
         if missing:
             raise ValueError(f"{path}: no array {missing} (has {', '.join(data.files)})")
-        need = {k for k in wanted if k in stored}
-        for k in wanted:
-            if k not in stored:
-                need |= set(results.sources(k, stored))
+        need = set().union(*(results.sources(k, stored) for k in wanted))
         out = results.complete({k: data[k] for k in need}, wanted)
     out = {k: out[k] for k in wanted}
     out["metadata"] = json.loads(str(out["metadata"]))

@@ -35,7 +35,7 @@ import scipy.sparse as sp
 from ..linalg.factor import factorize
 from ..operators.dec import cotan_laplacian, dual_areas
 from ..mesh import Mesh
-from ..mesh.container import as_mesh, takes_mesh
+from ..mesh.container import as_mesh
 
 
 class HeatGeodesics:
@@ -133,11 +133,17 @@ class HeatGeodesics:
         return out
 
     def _ids(self, idx) -> np.ndarray:
-        idx = np.atleast_1d(np.asarray(idx)).ravel()
-        if idx.size and not np.issubdtype(idx.dtype, np.integer):
-            raise ValueError(f"source vertices must be integer ids, got dtype {idx.dtype}")
-        idx = idx.astype(np.int64)
-        if len(idx) and (idx.min() < 0 or idx.max() >= self.mesh.n_verts):
-            raise ValueError(f"source vertex ids must lie in [0, {self.mesh.n_verts}), got "
-                             f"{idx.min()}..{idx.max()}")
-        return idx
+        return source_ids(idx, self.mesh.n_verts)
+
+
+def source_ids(idx, n_verts: int) -> np.ndarray:
+    """Source vertex ids as int64 (flattened), or a ValueError for non-integers or ids outside
+    [0, n_verts)."""
+    idx = np.atleast_1d(np.asarray(idx)).ravel()
+    if idx.size and not np.issubdtype(idx.dtype, np.integer):
+        raise ValueError(f"source vertices must be integer ids, got dtype {idx.dtype}")
+    idx = idx.astype(np.int64)
+    if len(idx) and (idx.min() < 0 or idx.max() >= n_verts):
+        raise ValueError(f"source vertex ids must lie in [0, {n_verts}), got "
+                         f"{idx.min()}..{idx.max()}")
+    return idx

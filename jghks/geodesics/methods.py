@@ -20,7 +20,7 @@ import numpy as np
 
 from ..mesh import Mesh
 from ..mesh.container import as_mesh, takes_mesh
-from .heat import HeatGeodesics
+from .heat import HeatGeodesics, source_ids
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,21 +59,16 @@ class _Potpourri3DSolver:
         self._solver = potpourri3d.MeshHeatMethodDistanceSolver(
             mesh.verts, mesh.faces, t_coef=method.t_coef, use_robust=method.robust)
 
-    def _ids(self, vertices) -> np.ndarray:
-        idx = np.unique(np.asarray(vertices, dtype=np.int64).ravel())
-        if len(idx) == 0 or idx.min() < 0 or idx.max() >= self.mesh.n_verts:
-            raise ValueError(f"source vertex ids must lie in [0, {self.mesh.n_verts})")
-        return idx
-
     def distance(self, sources) -> np.ndarray:
-        idx = self._ids(sources)
+        idx = np.unique(source_ids(sources, self.mesh.n_verts))
+        if len(idx) == 0:
+            raise ValueError("give at least one source vertex")
         if len(idx) == 1:
             return np.asarray(self._solver.compute_distance(int(idx[0])))
         return np.asarray(self._solver.compute_distance_multisource(idx.tolist()))
 
     def from_each(self, vertices) -> np.ndarray:
-        vertices = np.asarray(vertices, dtype=np.int64).ravel()
-        self._ids(vertices)
+        vertices = source_ids(vertices, self.mesh.n_verts)
         return np.stack([self._solver.compute_distance(int(i)) for i in vertices])
 
 

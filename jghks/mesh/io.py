@@ -178,10 +178,9 @@ def _reason(exc: Exception, path: str) -> str:
                 head = fh.read(4096)
         except OSError:
             head = b""
-        if head.startswith(b"\x1f\x8b"):
-            return "it is gzip-compressed; decompress it first (gunzip)."
-        if b"\0" in head or isinstance(exc, UnicodeDecodeError):
-            return "it is not a text file (binary data where text was expected)."
+        why = _not_text(head) or (_NOT_TEXT if isinstance(exc, UnicodeDecodeError) else None)
+        if why:
+            return why
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
@@ -192,8 +191,11 @@ def _not_text(head: bytes) -> str | None:
     if head.startswith(b"\x1f\x8b"):
         return "it is gzip-compressed; decompress it first (gunzip)."
     if b"\0" in head:
-        return "it is not a text file (binary data where text was expected)."
+        return _NOT_TEXT
     return None
+
+
+_NOT_TEXT = "it is not a text file (binary data where text was expected)."
 
 
 def _binary_stl_size(path: str, head: bytes) -> str | None:

@@ -169,7 +169,9 @@ def gemm_bound(t: int, f: int, k: int, repeats: int, dtype=jnp.float32) -> list[
         frames=put(rng.standard_normal((f, 2, 3))), grads=put(rng.standard_normal((f, 3, 2))),
         face_edges=jax.device_put(edges.astype(np.int32)),
         face_signs=put(rng.choice([-1.0, 1.0], (f, 3))), areas=put(np.ones(f)),
-        faces=jax.device_put(np.zeros((f, 3), np.int32)), vertex_areas=put(np.ones(f // 2)))
+        faces=jax.device_put(np.zeros((f, 3), np.int32)), vertex_areas=put(np.ones(f // 2)),
+        slot_faces=jax.device_put(np.zeros((8, f // 2), np.int32)),
+        slot_weights=put(np.zeros((8, f // 2))), slot_owner=jax.device_put(np.zeros(0, np.int32)))
     gemm = jax.jit(jnp.matmul)
     kernels = {
         "ghks_invariants (k, f, 2)": lambda: jghks.ghks_invariants(evals, vec, ts),

@@ -35,6 +35,7 @@ import numpy as np
 from _machine import cpu_model
 
 import jghks
+from jghks.app.multi import bucket_shape
 from jghks.app.pipeline import spectra
 from jghks.mesh import shapes
 
@@ -135,7 +136,7 @@ def main() -> None:
         jghks.signatures_batch([(mesh, s0, s1)], args.times, k=args.k, buckets=buckets)
         t_new = time.perf_counter() - t
         n_new, c_new = compiles.take()
-        shape = buckets.shape(mesh.n_verts, mesh.n_edges, mesh.n_faces)
+        shape = bucket_shape(mesh, buckets)
         programs.add(shape)
         for key, n, c in (("old", n_old, c_old), ("new", n_new, c_new)):
             counts[key][0] += n

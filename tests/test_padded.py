@@ -10,6 +10,7 @@ import pytest
 from helpers import x64
 
 import jghks
+import jghks.app.pipeline  # noqa: F401  (the test uses jghks.app.pipeline by name)
 from jghks.kernels import padded
 from jghks.mesh import shapes
 
@@ -194,3 +195,45 @@ def test_face_major_kernels_equal_the_k_major_ones():
         full = jghks.invariants(jghks.ghks(jnp.asarray(s1.evals), vec, ts, w))
         for a, b in zip(whole, full):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * float(jnp.abs(b).max()))
+
+
+def test_vertex_average_by_slots_equals_the_corner_scatter_with_high_degree_vertices():
+    """The per-vertex average from vertex slots (a gather per slot column; extra rows for
+    vertices of degree > 8) equals face_to_vertex's scatter-add, padded or not, on a mesh with
+    vertices of degree 3 to 40; a vertex whose faces have no area gets weight 0."""
+    n = 40  # a fan of 40 triangles around one vertex, glued to a jittered square
+    ring = np.stack([np.cos(2 * np.pi * np.arange(n) / n), np.sin(2 * np.pi * np.arange(n) / n),
+                     np.zeros(n)], 1)
+    sq = shapes.square(6, jitter=0.2, seed=3)
+    verts = np.concatenate([[[0.0, 0.0, 1.0]], ring, sq.verts + [3.0, 0.0, 0.0]])
+    fan = np.stack([np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n], 1)
+    sq_faces = np.asarray(sq.faces) + n + 1
+    mesh = jghks.Mesh.from_arrays(verts, np.concatenate([fan, sq_faces]))
+    index, weight, owner = jghks.kernels.frames.vertex_slots(mesh.faces, mesh.areas, mesh.n_verts)
+    deg = np.bincount(np.asarray(mesh.faces).reshape(-1), minlength=mesh.n_verts)
+    assert deg.max() == n and len(owner) == jghks.kernels.frames.n_extra_slots(
+        mesh.faces, mesh.n_verts) == 4  # ceil(40 / 8) - 1
+    rng = np.random.default_rng(0)
+    with x64():
+        values = jnp.asarray(rng.standard_normal((3, 5, mesh.n_faces)))
+        g = jghks.face_geometry(mesh, jnp.float64)
+        ref = np.asarray(jghks.face_to_vertex(values, g.faces, g.areas, mesh.n_verts))
+        got = np.asarray(jghks.kernels.signatures.vertex_average(values, g))
+        np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-15)
+        gp = padded.pad_geometry(g, mesh.n_faces + 7, mesh.n_verts + 5, 9)
+        assert gp.slot_faces.shape == (8, mesh.n_verts + 5 + 9)
+        vp = jnp.pad(values, [(0, 0), (0, 0), (0, 7)], constant_values=1e3)  # padded faces
+        pad_out = np.asarray(jghks.kernels.signatures.vertex_average(vp, gp))
+        np.testing.assert_allclose(pad_out[..., :mesh.n_verts], ref, rtol=1e-13, atol=1e-15)
+        assert not pad_out[..., mesh.n_verts:].any()
+        gh = jghks.face_geometry(mesh, jnp.float64, n_faces=mesh.n_faces + 7,
+                                 n_verts=mesh.n_verts + 5, n_extra=9)  # padded on the host
+        for a, b in zip(jax.tree_util.tree_leaves(gh), jax.tree_util.tree_leaves(gp)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    b = jghks.Buckets()
+    plain = b.shape(mesh.n_verts, mesh.n_edges, mesh.n_faces)
+    assert b.shape(mesh.n_verts, mesh.n_edges, mesh.n_faces, b.extra(plain[2]) + 1)[2] > plain[2]
+    with pytest.raises(ValueError, match="extra vertex slots"):
+        padded.pad_geometry(g, mesh.n_faces, mesh.n_verts, 3)
+    _, w0, _ = jghks.kernels.frames.vertex_slots([[0, 1, 2], [1, 2, 3]], [0.0, 2.0], 4)
+    np.testing.assert_array_equal(w0[:, :2], [[0, 0], [0, 1], [0, 1], [1, 0]])  # vertex 0: none

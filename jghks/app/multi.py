@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..kernels import padded
-from ..kernels.frames import FaceGeometry, face_geometry, host_dtype
+from ..kernels.frames import SLOT_WIDTH, FaceGeometry, face_geometry, host_dtype, n_extra_slots
 from ..kernels.padded import Buckets, Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, time_scales
 from ..mesh import Mesh
@@ -43,13 +43,20 @@ def pad_inputs(mesh: Mesh, spec0: Spectrum, spec1: Spectrum, *, k: int | None = 
             f"the spectra ({spec0.evecs.shape[0]} vertex rows, {spec1.evecs.shape[0]} edge rows) "
             f"are not of this mesh ({mesh.n_verts} vertices, {mesh.n_edges} edges)")
     k = max(spec0.k, spec1.k) if k is None else k
-    v, e, f = buckets.shape(mesh.n_verts, mesh.n_edges, mesh.n_faces)
+    v, e, f = bucket_shape(mesh, buckets)
     return Padded(
         spec0=padded.pad_spectrum(spec0, v, k, dtype),
         spec1=padded.pad_spectrum(spec1, e, k, dtype),
-        geometry=face_geometry(mesh, dtype, n_faces=f, n_verts=v),
+        geometry=face_geometry(mesh, dtype, n_faces=f, n_verts=v, n_extra=buckets.extra(f)),
         n_verts=mesh.n_verts, n_faces=mesh.n_faces,
     )
+
+
+def bucket_shape(mesh: Mesh, buckets: Buckets) -> tuple[int, int, int]:
+    """The padded (vertices, edges, faces) of ``mesh`` (:meth:`jghks.Buckets.shape`, counting
+    its extra vertex slots)."""
+    return buckets.shape(mesh.n_verts, mesh.n_edges, mesh.n_faces,
+                         n_extra_slots(mesh.faces, mesh.n_verts))
 
 
 class Warmer:
@@ -67,12 +74,12 @@ class Warmer:
 
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jghks-compile")
         self._futures = {}
-        self._shape = lambda m: buckets.shape(m.n_verts, m.n_edges, m.n_faces)
+        self._shape = lambda m: bucket_shape(m, buckets)
         for mesh in meshes:
             shape = self._shape(mesh)
             if shape not in self._futures:
-                self._futures[shape] = self._pool.submit(_warm, shape, k, n_times, dtype, chunk,
-                                                         x64)
+                self._futures[shape] = self._pool.submit(_warm, shape, buckets.extra(shape[2]),
+                                                         k, n_times, dtype, chunk, x64)
 
     def wait(self, mesh) -> None:
         future = self._futures.get(self._shape(mesh))
@@ -86,7 +93,7 @@ class Warmer:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _warm(shape, k: int, n_times: int, dtype, chunk, use_x64: bool) -> None:
+def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool) -> None:
     from .._jax import x64
 
     with x64(use_x64):
@@ -95,7 +102,9 @@ def _warm(shape, k: int, n_times: int, dtype, chunk, use_x64: bool) -> None:
         zeros = lambda *s_, kind=dt: jax.device_put(np.zeros(s_, kind))  # noqa: E731
         spec = lambda n, degree: Spectrum(zeros(k), zeros(n, k), degree, mask=zeros(k))  # noqa: E731
         geometry = FaceGeometry(zeros(f, 2, 3), zeros(f, 3, 2), zeros(f, 3, kind=np.int32),
-                                zeros(f, 3), zeros(f), zeros(f, 3, kind=np.int32), zeros(v))
+                                zeros(f, 3), zeros(f), zeros(f, 3, kind=np.int32), zeros(v),
+                                zeros(SLOT_WIDTH, v + n_extra, kind=np.int32),
+                                zeros(SLOT_WIDTH, v + n_extra), zeros(n_extra, kind=np.int32))
         ts = time_scales(zeros(k), n_times)  # the rule's program too (shape k)
         jax.block_until_ready(padded.all_signatures(spec(v, 0), spec(e, 1), geometry,
                                                     jnp.ones_like(ts), jnp.ones_like(ts),

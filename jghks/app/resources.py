@@ -56,7 +56,8 @@ def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: in
     and the JAX runtime (:data:`RUNTIME_BYTES`)."""
     spectra = _solve_bytes(n_verts, k) + _solve_bytes(n_edges, k) + _factor_bytes(n_verts)
     v, e, f = buckets.shape(n_verts, n_edges, n_faces)
-    inputs = (v + e) * k * 8.0 + f * 40 * 8.0  # padded spectra and face geometry
+    inputs = (v + e) * k * 8.0 + (f * 40 + (v + buckets.extra(f)) * 17) * 8.0  # padded
+    # spectra, face geometry and vertex slots
     per_face_outputs = 8 * n_times * (f + n_faces) * 8.0  # 4 invariants, raw and normalized
     per_vertex_outputs = 6 * n_times * (v + n_verts) * 8.0  # hks, hks_scaled, 4 averages
     vectors = k * f * 2 * 8.0 * 2  # the Whitney vectors and their gather

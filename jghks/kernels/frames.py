@@ -38,10 +38,17 @@ class FaceGeometry:
         faces: (f, 3) int32 vertex indices (for per-vertex averages).
         vertex_areas: (v,) sum of the areas of each vertex's faces (the denominator of
             :func:`jghks.face_to_vertex`; its length is the number of vertices).
+        slot_faces: (SLOT_WIDTH, v + x) int32 faces around each vertex, in slots of
+            :data:`SLOT_WIDTH` (the transpose of :func:`vertex_slots`' rows): column i < v
+            holds vertex i's first faces, the x columns after them the rest of the faces of
+            vertices of higher degree.
+        slot_weights: (SLOT_WIDTH, v + x) each slot face's area over its vertex's total (0 for
+            an empty place), so that a per-vertex average is a gather and a weighted sum.
+        slot_owner: (x,) int32 the vertex of each extra slot.
 
     Padding (:func:`jghks.pad_geometry`) appends faces with zero gradients, signs and areas
-    (their Whitney vectors, kernels and weights are exactly zero) and vertices with zero
-    ``vertex_areas``.
+    (their Whitney vectors, kernels and weights are exactly zero), vertices with zero
+    ``vertex_areas`` and slots of weight 0.
     """
 
     frames: Any
@@ -51,6 +58,9 @@ class FaceGeometry:
     areas: Any
     faces: Any
     vertex_areas: Any
+    slot_faces: Any
+    slot_weights: Any
+    slot_owner: Any
 
     @property
     def n_faces(self) -> int:
@@ -67,6 +77,47 @@ jax.tree_util.register_pytree_node(
     lambda g: (tuple(getattr(g, name) for name in _GEOMETRY_FIELDS), None),
     lambda _, leaves: FaceGeometry(*leaves),
 )
+
+
+SLOT_WIDTH = 8  # faces per slot: one slot holds a vertex of degree <= 8 (most of any mesh)
+
+
+def vertex_slots(faces: np.ndarray, areas: np.ndarray, n_verts: int,
+                 width: int = SLOT_WIDTH) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The faces around every vertex in rows of ``width`` (host, NumPy): (v + x, width) face
+    indices and weights area_f / sum of the vertex's face areas (0 in empty places and at a
+    vertex whose faces have no area), and the (x,) vertex of each of the x extra rows.
+
+    Row i < v is vertex i's first ``width`` faces; a vertex of degree d > width has
+    ceil(d / width) - 1 extra rows after the v first. An area-weighted per-vertex average is
+    then ``width`` gathers and a weighted sum over the rows, plus a scatter of the few extra
+    rows (:func:`jghks.kernels.signatures.vertex_average`): XLA runs a gather of a row of
+    values several times faster than the scatter-add of every face corner."""
+    faces = np.asarray(faces).reshape(-1, 3)
+    corner_v = faces.reshape(-1)
+    corner_f = np.repeat(np.arange(len(faces)), 3)
+    corner_a = np.repeat(np.asarray(areas, np.float64), 3)
+    order = np.argsort(corner_v, kind="stable")
+    cv, cf, ca = corner_v[order], corner_f[order], corner_a[order]
+    deg = np.bincount(corner_v, minlength=n_verts)
+    den = np.bincount(corner_v, corner_a, minlength=n_verts)
+    pos = np.arange(len(cv)) - np.repeat(np.cumsum(deg) - deg, deg)  # place in its vertex's list
+    extra = np.maximum(-(-deg // width) - 1, 0)  # extra rows of each vertex
+    first_extra = n_verts + np.cumsum(extra) - extra
+    row = np.where(pos < width, cv, first_extra[cv] + pos // width - 1)
+    n_rows = n_verts + int(extra.sum())
+    index = np.zeros((n_rows, width), np.int32)
+    weight = np.zeros((n_rows, width))
+    index[row, pos % width] = cf
+    safe = np.where(den > 0, den, 1.0)
+    weight[row, pos % width] = np.where(den[cv] > 0, ca / safe[cv], 0.0)
+    return index, weight, np.repeat(np.arange(n_verts, dtype=np.int32), extra)
+
+
+def n_extra_slots(faces: np.ndarray, n_verts: int, width: int = SLOT_WIDTH) -> int:
+    """x of :func:`vertex_slots`: the rows beyond one per vertex."""
+    deg = np.bincount(np.asarray(faces).reshape(-1), minlength=n_verts)
+    return int(np.maximum(-(-deg // width) - 1, 0).sum())
 
 
 def host_dtype(dtype=None) -> np.dtype:
@@ -97,13 +148,14 @@ def face_frames(mesh: Mesh) -> np.ndarray:
 
 
 def face_geometry(mesh: Mesh, dtype=None, n_faces: int | None = None,
-                  n_verts: int | None = None) -> FaceGeometry:
+                  n_verts: int | None = None, n_extra: int | None = None) -> FaceGeometry:
     """Frames, local gradients and incidence of every face of ``mesh``, computed in float64 on
     the host and handed over once as JAX arrays on the default device: floats in ``dtype``
     (default: JAX's default float type, float32 unless x64 is on), indices int32.
 
-    ``n_faces`` / ``n_verts``: padded sizes (:func:`jghks.pad_geometry`), padded here on the
-    host so that no device computation, and no compile, depends on the mesh's own sizes."""
+    ``n_faces`` / ``n_verts`` / ``n_extra`` (extra vertex slots, :func:`vertex_slots`): padded
+    sizes (:func:`jghks.pad_geometry`), padded here on the host so that no device computation,
+    and no compile, depends on the mesh's own sizes."""
     require_mesh(mesh, "face_geometry")
     p = mesh.verts[mesh.faces]
     frames = face_frames(mesh)
@@ -124,17 +176,23 @@ def face_geometry(mesh: Mesh, dtype=None, n_faces: int | None = None,
     vertex_areas = np.bincount(faces.reshape(-1), np.repeat(areas, 3), minlength=mesh.n_verts)
     nf = mesh.n_faces if n_faces is None else n_faces
     nv = mesh.n_verts if n_verts is None else n_verts
-    if nf < mesh.n_faces or nv < mesh.n_verts:
-        raise ValueError(f"cannot pad a geometry of {mesh.n_faces} faces and {mesh.n_verts} "
-                         f"vertices to {nf} and {nv}")
+    slot_faces, slot_weights, slot_owner = vertex_slots(faces, areas, mesh.n_verts)
+    x = len(slot_owner)
+    nx = x if n_extra is None else n_extra
+    if nf < mesh.n_faces or nv < mesh.n_verts or nx < x:
+        raise ValueError(f"cannot pad a geometry of {mesh.n_faces} faces, {mesh.n_verts} "
+                         f"vertices and {x} extra vertex slots to {nf}, {nv} and {nx}")
+    slots = lambda a: np.concatenate([a[:mesh.n_verts], np.zeros((nv - mesh.n_verts,) +  # noqa: E731
+                                      a.shape[1:], a.dtype), a[mesh.n_verts:]])
 
     float_type = host_dtype(dtype)
 
-    def put(x, n, kind):  # zero rows appended and the type converted on the host, then one
-        # transfer (a conversion on the device would compile a program per shape)
+    def put(x, n, kind, transpose=False):  # zero rows appended and the type converted on
+        # the host, then one transfer (a conversion on the device would compile a program per
+        # shape)
         out = np.zeros((n,) + x.shape[1:], np.int32 if kind == "i" else float_type)
         out[: len(x)] = x
-        return jax.device_put(out)
+        return jax.device_put(np.ascontiguousarray(out.T) if transpose else out)
 
     return FaceGeometry(
         frames=put(frames, nf, "f"), grads=put(grads, nf, "f"),
@@ -142,4 +200,7 @@ def face_geometry(mesh: Mesh, dtype=None, n_faces: int | None = None,
         face_signs=put(np.asarray(mesh.face_signs, dtype=np.float64), nf, "f"),
         areas=put(areas, nf, "f"), faces=put(faces, nf, "i"),
         vertex_areas=put(vertex_areas, nv, "f"),
+        slot_faces=put(slots(slot_faces), nv + nx, "i", transpose=True),
+        slot_weights=put(slots(slot_weights), nv + nx, "f", transpose=True),
+        slot_owner=put(slot_owner, nx, "i"),
     )

@@ -61,18 +61,25 @@ class Buckets:
         """The bucket of a size n >= 0: the smallest sequence value >= n."""
         return self._sizes(lambda s: s >= n)
 
-    def shape(self, n_verts: int, n_edges: int, n_faces: int) -> tuple[int, int, int]:
+    def shape(self, n_verts: int, n_edges: int, n_faces: int,
+              n_extra: int = 0) -> tuple[int, int, int]:
         """Padded (vertices, edges, faces) of a mesh, all three from one bucket S of faces:
         (S / 2, 3 S / 2, S) plus one ``multiple`` of slack, the proportions of a closed
         surface, so that a data set's meshes fall into one program per face bucket; a mesh
-        with relatively more vertices or edges (boundaries, many components) moves up to the
-        bucket that holds all three."""
+        with relatively more vertices or edges (boundaries, many components), or more extra
+        vertex slots ``n_extra`` (:func:`jghks.kernels.frames.vertex_slots`: vertices of
+        degree above 8) than :meth:`extra` holds, moves up to the bucket that holds them all."""
         def fits(s):
             v, e = self._round(s // 2) + self.multiple, self._round(3 * s // 2) + self.multiple
-            return n_verts <= v and n_edges <= e and n_faces <= s
+            return n_verts <= v and n_edges <= e and n_faces <= s and n_extra <= self.extra(s)
 
         s = self._sizes(fits)
         return self._round(s // 2) + self.multiple, self._round(3 * s // 2) + self.multiple, s
+
+    def extra(self, n_faces: int) -> int:
+        """Extra vertex slots of the bucket of ``n_faces`` (padded) faces: one per 8 faces, room
+        for a quarter of a closed mesh's vertices at degree 9-16."""
+        return self._round(n_faces // 8)
 
     def _round(self, n: int) -> int:
         return -(-n // self.multiple) * self.multiple
@@ -106,22 +113,33 @@ def pad_spectrum(spec, rows: int, k: int | None = None, dtype=None):
     return type(spec)(*jax.device_put((ev, X)), spec.degree, spec.info, jax.device_put(mask))
 
 
-def pad_geometry(geometry: FaceGeometry, n_faces: int, n_verts: int) -> FaceGeometry:
-    """``geometry`` with ``n_faces`` faces and ``n_verts`` vertices: the padded faces have zero
-    frames, gradients, signs and area (they point at vertex and edge 0, with weight 0)."""
+def pad_geometry(geometry: FaceGeometry, n_faces: int, n_verts: int,
+                 n_extra: int | None = None) -> FaceGeometry:
+    """``geometry`` with ``n_faces`` faces, ``n_verts`` vertices and ``n_extra`` extra vertex
+    slots (default: its own): the padded faces have zero frames, gradients, signs and area
+    (they point at vertex and edge 0, with weight 0), the padded slots weight 0."""
     f, v = geometry.n_faces, geometry.n_verts
-    if n_faces < f or n_verts < v:
-        raise ValueError(f"cannot pad a geometry of {f} faces and {v} vertices to {n_faces} "
-                         f"and {n_verts}")
+    x = geometry.slot_owner.shape[0]
+    n_extra = x if n_extra is None else n_extra
+    if n_faces < f or n_verts < v or n_extra < x:
+        raise ValueError(f"cannot pad a geometry of {f} faces, {v} vertices and {x} extra "
+                         f"vertex slots to {n_faces}, {n_verts} and {n_extra}")
 
     def pad(x, n):
         return jnp.pad(x, [(0, n - x.shape[0])] + [(0, 0)] * (x.ndim - 1))
+
+    def slots(a):  # (width, v + x) columns: the vertex columns padded to n_verts, the extra
+        # columns to n_extra
+        return jnp.concatenate([jnp.pad(a[:, :v], [(0, 0), (0, n_verts - v)]),
+                                jnp.pad(a[:, v:], [(0, 0), (0, n_extra - x)])], axis=1)
 
     return FaceGeometry(
         frames=pad(geometry.frames, n_faces), grads=pad(geometry.grads, n_faces),
         face_edges=pad(geometry.face_edges, n_faces), face_signs=pad(geometry.face_signs, n_faces),
         areas=pad(geometry.areas, n_faces), faces=pad(geometry.faces, n_faces),
         vertex_areas=pad(geometry.vertex_areas, n_verts),
+        slot_faces=slots(geometry.slot_faces), slot_weights=slots(geometry.slot_weights),
+        slot_owner=pad(geometry.slot_owner, n_extra),
     )
 
 
@@ -182,7 +200,7 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] 
     norm = sig.Invariants(smaller=rel.smaller / safe, larger=rel.larger / safe,
                           trace=rel.trace / safe, det=rel.det / safe * e1[:, None])
     inv = sig.Invariants(*(x * e1[:, None] for x in rel[:3]), det=rel.det * (e1 * e1)[:, None])
-    per_vertex = sig.face_to_vertex(jnp.stack(norm), geometry.faces, areas, geometry.n_verts)
+    per_vertex = sig.vertex_average(jnp.stack(norm), geometry)
     h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, hks_ts, w0)
     trace0 = sig.heat_trace(spec0.evals - s0, hks_ts, w0)
     scaled = h_rel / jnp.where(trace0 > 0, trace0, 1.0)[:, None]

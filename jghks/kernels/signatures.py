@@ -83,7 +83,8 @@ def whitney_by_face(evecs: Float[Array, "e k"], geometry: FaceGeometry) -> Float
     fastest to build and to read here (a gather of each face's three edge rows of ``evecs``,
     k contiguous values each, and a 3 x 2 product per face; no transpose anywhere)."""
     D = whitney_coefficients(geometry, evecs.dtype)  # (f, 3, 2)
-    rows = evecs[geometry.face_edges]  # (f, 3, k)
+    rows = evecs.at[geometry.face_edges].get(mode="promise_in_bounds")  # (f, 3, k); edge ids
+    # are in bounds by construction (face_geometry), so no clamping code
     return sum(rows[:, j, None, :] * D[:, j, :, None] for j in range(3))
 
 
@@ -273,6 +274,31 @@ def face_to_vertex(values: Float[Array, "... f"], faces, areas: Float[Array, " f
     den = jax.ops.segment_sum(jnp.repeat(w, 3), corner_vertex, n_verts)
     safe = jnp.where(den > 0, den, 1.0)
     return jnp.where(den > 0, jnp.moveaxis(num, 0, -1) / safe, 0.0)
+
+
+@jax.jit
+def vertex_average(values: Float[Array, "... f"], geometry: FaceGeometry) -> Float[Array, "... v"]:
+    """(..., f) per-face values -> (..., v) area-weighted averages over each vertex's faces,
+    :func:`face_to_vertex` computed from the geometry's vertex slots
+    (:func:`jghks.kernels.frames.vertex_slots`): one gather per slot row and a weighted sum,
+    then the few extra slots of vertices of degree > 8 added to their vertex (3-4x faster than
+    the scatter-add of every corner on XLA's CPU backend; padded slots weigh 0).
+
+    The two sets of slots are gathered apart: one gather over all of them, sliced afterwards,
+    made XLA's scatter of the extra ones 7x slower (measured)."""
+    v = geometry.n_verts
+    index, weight = geometry.slot_faces, geometry.slot_weights.astype(values.dtype)
+
+    def rows(i, w):  # (width, n) slots -> (..., n) weighted sums; the indices are in bounds
+        # by construction (no clamping code: faster to compile and to run)
+        return sum(values.at[..., i[j]].get(mode="promise_in_bounds") * w[j]
+                   for j in range(i.shape[0]))
+
+    out = rows(index[:, :v], weight[:, :v])
+    if geometry.slot_owner.shape[0]:
+        out = out.at[..., geometry.slot_owner].add(rows(index[:, v:], weight[:, v:]),
+                                                   mode="promise_in_bounds")
+    return out
 
 
 # ---------------------------------------------------------------------- from a mesh

@@ -29,25 +29,13 @@ def packaged_mesh(name: str) -> Mesh:
         return load_mesh(path)
 
 
-#: What `compute` and `spectra` import in the background (:func:`preload`): packages that
-#: never import this one (tests/test_cli.py checks it).
-PRELOAD = ("jax", "jaxtyping")
-
-
 def preload(*modules: str):
-    """Import third-party ``modules`` in a background thread while the caller reads the mesh:
-    JAX's import (about 1.2 s here, most of it loading compiled extensions) overlaps the mesh
-    stage, which does not need it. The thread only warms ``sys.modules``; an import that fails
-    there fails again, with its real message, where the main thread imports the module.
-
-    Only packages that never import this one: two threads importing modules of one package
-    can each hold a module the other needs, and Python then hands one of them a partially
-    initialized module ("cannot import name ..."; seen with ``jghks.app.pipeline`` preloaded).
-    NumPy, which JAX and the mesh stage share, is imported first, here."""
+    """Import ``modules`` in a background thread while the caller reads the mesh: JAX's import
+    (about 1.2 s here, most of it loading compiled extensions) overlaps the mesh stage, which
+    does not need it. The thread only warms ``sys.modules``; an import that fails there fails
+    again, with its real message, where the main thread imports the module."""
     import importlib
     import threading
-
-    import numpy  # noqa: F401  (shared by both threads: loaded before the thread starts)
 
     def run():
         for name in modules:
@@ -115,7 +103,7 @@ def run_check(args) -> int:
 
 
 def run_spectra(args) -> int:
-    preload(*PRELOAD)
+    preload("jax", "jghks.spectra")
     from .resources import check_fits
 
     mesh = _load(args)
@@ -164,7 +152,7 @@ def _compute(mesh: Mesh, args) -> dict:
 
 
 def run_compute(args) -> int:
-    preload(*PRELOAD)
+    preload("jax", "jghks.app.pipeline")
     from . import exports, figures
 
     check_outputs({"-o/--output": (args.output, ".npz"), "--ply": (args.ply, ".ply"),

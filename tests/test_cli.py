@@ -195,18 +195,3 @@ def test_too_few_eigenpairs_for_the_time_scale_rule(tmp_path):
     res = run_cli("compute", str(DATA / "torus.obj"), "-o", str(tmp_path / "t.npz"), "-k", "2")
     assert res.returncode == 2 and "all 2 Delta1 eigenvalues are zero" in res.stderr
     assert not (tmp_path / "t.npz").exists()
-
-
-def test_preload_imports_in_the_background_and_leaves_failures_to_the_main_thread():
-    """`compute` and `spectra` import JAX in a thread while the mesh is read (1.3 s of 8 on
-    spot); a module that fails to import there is left for the main thread to report."""
-    import sys
-
-    from jghks.app.commands import preload
-
-    thread = preload("jghks_no_such_module", "json")
-    thread.join(10)
-    assert not thread.is_alive() and "jghks_no_such_module" not in sys.modules
-    thread = preload("json", "jghks.mesh.shapes")
-    thread.join(30)
-    assert "jghks.mesh.shapes" in sys.modules

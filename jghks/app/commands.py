@@ -29,26 +29,6 @@ def packaged_mesh(name: str) -> Mesh:
         return load_mesh(path)
 
 
-def preload(*modules: str):
-    """Import ``modules`` in a background thread while the caller reads the mesh: JAX's import
-    (about 1.2 s here, most of it loading compiled extensions) overlaps the mesh stage, which
-    does not need it. The thread only warms ``sys.modules``; an import that fails there fails
-    again, with its real message, where the main thread imports the module."""
-    import importlib
-    import threading
-
-    def run():
-        for name in modules:
-            try:
-                importlib.import_module(name)
-            except Exception:  # noqa: BLE001  (reported by the main thread's own import)
-                return
-
-    thread = threading.Thread(target=run, name="jghks-preload", daemon=True)
-    thread.start()
-    return thread
-
-
 def progress(msg: str) -> None:
     print(f"[jghks] {msg}", file=sys.stderr, flush=True)
 
@@ -103,7 +83,6 @@ def run_check(args) -> int:
 
 
 def run_spectra(args) -> int:
-    preload("jax", "jghks.spectra")
     from .resources import check_fits
 
     mesh = _load(args)
@@ -152,7 +131,6 @@ def _compute(mesh: Mesh, args) -> dict:
 
 
 def run_compute(args) -> int:
-    preload("jax", "jghks.app.pipeline")
     from . import exports, figures
 
     check_outputs({"-o/--output": (args.output, ".npz"), "--ply": (args.ply, ".ply"),

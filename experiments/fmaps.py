@@ -20,6 +20,13 @@ when the map is closer to the mirror than to the truth on average. Prints tables
 OUT/fmaps.md, OUT/fmaps.json and figures into experiments/figures/.
 
     python experiments/fmaps.py [--data ../shared/meshes] [--pairs 12] [--points 1000]
+
+All 67 TOSCA test pairs in two processes, each saving every pair as it finishes (a re-run skips
+the pairs already saved), then the tables from the saved pairs:
+
+    python experiments/fmaps.py --pairs 67 --pair-dir DIR --shard 0/2 &
+    python experiments/fmaps.py --pairs 67 --pair-dir DIR --shard 1/2
+    python experiments/fmaps.py --pairs 67 --pair-dir DIR --merge --name fmaps_all
 """
 
 from __future__ import annotations
@@ -136,6 +143,30 @@ def errors(p2p_21, s2, rows, dist, dist_sym):
     return err, sym, flip
 
 
+def save_pair(path: Path, acc) -> None:
+    """The last pair's errors of every method (written to a temporary name, then renamed)."""
+    data = {}
+    for m, by in acc.items():
+        for z, (e, s, f) in by.items():
+            data[f"{m}|{z}|err"] = e[-1]
+            if s[-1] is not None:
+                data[f"{m}|{z}|sym"], data[f"{m}|{z}|flip"] = s[-1], np.array(f[-1])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez(tmp, **data)
+    tmp.replace(path)
+
+
+def load_pair(path: Path, acc) -> None:
+    with np.load(path) as data:
+        for m, by in acc.items():
+            for z, (e, s, f) in by.items():
+                e.append(data[f"{m}|{z}|err"])
+                has = f"{m}|{z}|sym" in data.files
+                s.append(data[f"{m}|{z}|sym"] if has else None)
+                f.append(bool(data[f"{m}|{z}|flip"]) if has else None)
+
+
 def summary(errs, syms, flips):
     e = np.concatenate(errs)
     out = {"mean_err": float(e.mean()), "within_0.05": float((e < 0.05).mean()),
@@ -161,6 +192,14 @@ def main(argv=None) -> int:
     ap.add_argument("--sumner", action="store_true",
                     help="test on Sumner's cat poses (cat-01 against each other pose; ground "
                          "truth: the shared vertex order, no mirror) instead of TOSCA")
+    ap.add_argument("--pair-dir", type=Path, default=None,
+                    help="save each pair's errors here as it finishes (and skip pairs saved)")
+    ap.add_argument("--shard", default=None, metavar="I/N",
+                    help="only the test pairs i with i %% N == I (with --pair-dir)")
+    ap.add_argument("--name", default="fmaps",
+                    help="stem of the tables and figures (default fmaps)")
+    ap.add_argument("--merge", action="store_true",
+                    help="no computation: the tables and figures from --pair-dir's pairs")
     ap.add_argument("--partial", choices=["hole", "half"], default=None,
                     help="cut the second shape of every test pair (a geodesic hole of radius "
                          "0.2, or half of it by a plane), as experiments/matching.py does")
@@ -186,17 +225,28 @@ def main(argv=None) -> int:
             cache[name] = prepare(shapes[name], shared)
         return cache[name]
 
+    shard = (0, 1) if args.shard is None else tuple(int(x) for x in args.shard.split("/"))
+    if (args.shard or args.merge) and args.pair_dir is None:
+        ap.error("--shard and --merge need --pair-dir")
     fitted = {}
-    for name in FITTED:
+    for name in FITTED if not args.merge else ():
         w, before, after = fit_weights([(prep(a), prep(b)) for a, b in train], VARIANTS[name])
         fitted[name] = w
         print(f"fitted {name}: loss {before:.4g} -> {after:.4g}", flush=True)
     methods = [*VARIANTS, *(f"{n} fitted" for n in FITTED)] + ([] if args.no_pyfm else ["pyFM"])
     acc = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in methods}
     geo = jghks.geodesics.default_method()
-    rng = np.random.default_rng(0)
+    done = []
     for i, (a, b) in enumerate(test):
+        saved = args.pair_dir / f"{i:03d}-{a}-{b}.npz" if args.pair_dir else None
+        if saved is not None and saved.exists():
+            load_pair(saved, acc)
+            done.append((a, b))
+            continue
+        if args.merge or i % shard[1] != shard[0]:
+            continue
         s1, s2 = shapes[a], shapes[b]
+        rng = np.random.default_rng([0, i])  # the pair's own points, whatever else runs
         rows = np.sort(rng.choice(len(s1.gt), min(args.points, len(s1.gt)), replace=False))
         if args.partial:
             s2, b = cut(s2, args.partial, seed=i), f"{b}-{args.partial}{i}"  # a cut per pair
@@ -219,11 +269,18 @@ def main(argv=None) -> int:
                     lst.append(x)
             print(f"{a}<-{b} {m}: {acc[m]['zoomout'][0][-1].mean():.4f} "
                   f"({time.perf_counter() - t:.1f} s)", flush=True)
+        if saved is not None:
+            save_pair(saved, acc)
+        done.append((a, b))
+    if args.shard and not args.merge:
+        print(f"shard {args.shard}: pairs saved in {args.pair_dir}; --merge makes the tables")
+        return 0
+    test = done  # the pairs whose errors are in acc, in the list's order
     results = {m: {z: summary(*acc[m][z]) for z in acc[m]} for m in methods}
     meta = {"test_pairs": test, "train_pairs": train, "points": args.points,
             "partial": args.partial, "seconds": time.perf_counter() - t_start,
             "energy": ENERGY._asdict()}
-    stem = "fmaps" + (f"_{args.partial}" if args.partial else "") + ("_sumner" if args.sumner
+    stem = args.name + (f"_{args.partial}" if args.partial else "") + ("_sumner" if args.sumner
                                                                      else "")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{stem}.json").write_text(json.dumps({"meta": meta, "results": results},

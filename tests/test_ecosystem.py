@@ -231,9 +231,12 @@ def test_the_docstrings_cite_the_project_s_own_docs():
     assert cited and cited <= sections, (cited, sections)
 
 
-def test_view_shows_every_signature_with_a_slider_over_t(tmp_path):
-    """Item 10: `jghks view OUT.npz` (polyscope), here with its mock backend (headless)."""
+def test_view_shows_every_signature_with_a_slider_over_t(tmp_path, monkeypatch):
+    """Item 10: `jghks view OUT.npz` (polyscope), here with its mock backend (headless). Run in
+    a temporary folder: ImGui writes its imgui.ini into the working directory (one had been
+    committed from the repository root)."""
     pytest.importorskip("polyscope")
+    monkeypatch.chdir(tmp_path)
     from helpers import DATA, run_cli
 
     from jghks.app import results, viewer

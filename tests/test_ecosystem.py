@@ -256,3 +256,6 @@ def test_view_shows_every_signature_with_a_slider_over_t(tmp_path, monkeypatch):
     np.testing.assert_allclose(v.current()["ghks_det"][1], r["ghks_det_vertex"][4], rtol=1e-6)
     np.testing.assert_allclose(v.current()["hks"][1], r["hks_scaled"][4], rtol=1e-6)
     assert run_cli("view", tmp_path / "missing.npz").returncode == 2
+    import polyscope
+
+    polyscope.shutdown()  # ImGui writes imgui.ini here, in the temporary folder, not at exit

@@ -115,3 +115,33 @@ def test_claim_e_correlation_in_range_and_split_by_boundary():
     assert -1 <= spot["all_small_t"] <= 1 and "far_small_t" not in spot
     assert sq["near_n"] > 0 and sq["far_n"] > 0 and sq["near_n"] + sq["far_n"] == 144
     assert "| sq |" in claims.table_e(rows)
+
+
+def test_fmaps_pairs_saved_one_by_one_merge_into_the_same_accumulators(tmp_path):
+    """experiments/fmaps.py --pair-dir: each finished pair is saved (atomically) and a re-run
+    or --merge reads it back into the same per-method lists, mirror errors and flips included
+    (pyFM-style methods without a mirror keep None)."""
+    import fmaps
+
+    rng = np.random.default_rng(0)
+    acc = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in ("HKS", "Sumner")}
+    for i in range(2):
+        for z in ("fmap", "zoomout"):
+            e = rng.random(5)
+            acc["HKS"][z][0].append(e)
+            acc["HKS"][z][1].append(e / 2)
+            acc["HKS"][z][2].append(bool(i))
+            for lst, x in zip(acc["Sumner"][z], (rng.random(4), None, None)):
+                lst.append(x)
+        fmaps.save_pair(tmp_path / f"{i:03d}.npz", acc)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["000.npz", "001.npz"]  # no temporary
+    back = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in acc}
+    for i in range(2):
+        fmaps.load_pair(tmp_path / f"{i:03d}.npz", back)
+    for m in acc:
+        for z in acc[m]:
+            for a, b in zip(acc[m][z], back[m][z]):
+                assert len(a) == len(b) == 2
+                for x, y in zip(a, b):
+                    assert (x is None and y is None) or np.array_equal(x, y)
+    assert fmaps.summary(*back["HKS"]["zoomout"])["flips"] == 1

@@ -197,7 +197,7 @@ def test_face_major_kernels_equal_the_k_major_ones():
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * float(jnp.abs(b).max()))
 
 
-def test_vertex_average_by_slots_equals_the_corner_scatter_with_high_degree_vertices():
+def test_face_to_vertex_by_slots_equals_the_corner_scatter_with_high_degree_vertices():
     """The per-vertex average from vertex slots (a gather per slot column; extra rows for
     vertices of degree > 8) equals face_to_vertex's scatter-add, padded or not, on a mesh with
     vertices of degree 3 to 40; a vertex whose faces have no area gets weight 0."""
@@ -218,12 +218,12 @@ def test_vertex_average_by_slots_equals_the_corner_scatter_with_high_degree_vert
         values = jnp.asarray(rng.standard_normal((3, 5, mesh.n_faces)))
         g = jghks.face_geometry(mesh, jnp.float64)
         ref = np.asarray(jghks.face_to_vertex(values, g.faces, g.areas, mesh.n_verts))
-        got = np.asarray(jghks.kernels.signatures.vertex_average(values, g))
+        got = np.asarray(jghks.face_to_vertex(values, g))
         np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-15)
         gp = padded.pad_geometry(g, mesh.n_faces + 7, mesh.n_verts + 5, 9)
         assert gp.slot_faces.shape == (8, mesh.n_verts + 5 + 9)
         vp = jnp.pad(values, [(0, 0), (0, 0), (0, 7)], constant_values=1e3)  # padded faces
-        pad_out = np.asarray(jghks.kernels.signatures.vertex_average(vp, gp))
+        pad_out = np.asarray(jghks.face_to_vertex(vp, gp))
         np.testing.assert_allclose(pad_out[..., :mesh.n_verts], ref, rtol=1e-13, atol=1e-15)
         assert not pad_out[..., mesh.n_verts:].any()
         gh = jghks.face_geometry(mesh, jnp.float64, n_faces=mesh.n_faces + 7,
@@ -233,6 +233,10 @@ def test_vertex_average_by_slots_equals_the_corner_scatter_with_high_degree_vert
     b = jghks.Buckets()
     plain = b.shape(mesh.n_verts, mesh.n_edges, mesh.n_faces)
     assert b.shape(mesh.n_verts, mesh.n_edges, mesh.n_faces, b.extra(plain[2]) + 1)[2] > plain[2]
+    with pytest.raises(TypeError, match="no areas"):
+        jghks.face_to_vertex(values, g, g.areas)
+    with pytest.raises(TypeError, match="give areas"):
+        jghks.face_to_vertex(values, g.faces)
     with pytest.raises(ValueError, match="extra vertex slots"):
         padded.pad_geometry(g, mesh.n_faces, mesh.n_verts, 3)
     _, w0, _ = jghks.kernels.frames.vertex_slots([[0, 1, 2], [1, 2, 3]], [0.0, 2.0], 4)

@@ -53,7 +53,7 @@ class Prepared:
         areas = jnp.asarray(mesh.areas)
         ts0, ts1, (en0, sg0), (en1, sg1) = grids
         gw = wave.gwks_invariants(ev1, vec, en1, sg1)
-        gwks = sig.face_to_vertex(jnp.concatenate(list(gw)), g.faces, areas, mesh.n_verts).T
+        gwks = sig.face_to_vertex(jnp.concatenate(list(gw)), g).T
         self.families = {
             "wks": wave.wks(self.evals0, self.evecs0, en0, sg0).T,
             "hks": dsc.log_transform(dsc.hks_descriptor(self.evals0, self.evecs0, ts0)),

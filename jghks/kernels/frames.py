@@ -91,7 +91,7 @@ def vertex_slots(faces: np.ndarray, areas: np.ndarray, n_verts: int,
     Row i < v is vertex i's first ``width`` faces; a vertex of degree d > width has
     ceil(d / width) - 1 extra rows after the v first. An area-weighted per-vertex average is
     then ``width`` gathers and a weighted sum over the rows, plus a scatter of the few extra
-    rows (:func:`jghks.kernels.signatures.vertex_average`): XLA runs a gather of a row of
+    rows (:func:`jghks.face_to_vertex` of a geometry): XLA runs a gather of a row of
     values several times faster than the scatter-add of every face corner."""
     faces = np.asarray(faces).reshape(-1, 3)
     corner_v = faces.reshape(-1)

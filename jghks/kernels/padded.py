@@ -200,7 +200,7 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] 
     norm = sig.Invariants(smaller=rel.smaller / safe, larger=rel.larger / safe,
                           trace=rel.trace / safe, det=rel.det / safe * e1[:, None])
     inv = sig.Invariants(*(x * e1[:, None] for x in rel[:3]), det=rel.det * (e1 * e1)[:, None])
-    per_vertex = sig.vertex_average(jnp.stack(norm), geometry)
+    per_vertex = sig.face_to_vertex(jnp.stack(norm), geometry)
     h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, hks_ts, w0)
     trace0 = sig.heat_trace(spec0.evals - s0, hks_ts, w0)
     scaled = h_rel / jnp.where(trace0 > 0, trace0, 1.0)[:, None]

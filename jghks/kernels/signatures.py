@@ -262,11 +262,29 @@ def normalize_by_trace(invariants_: Invariants, areas: Float[Array, " f"]) -> In
     return Invariants(*(x / total for x in invariants_))
 
 
-@partial(jax.jit, static_argnames=("n_verts",))
-def face_to_vertex(values: Float[Array, "... f"], faces, areas: Float[Array, " f"],
-                   n_verts: int) -> Float[Array, "... v"]:
+def face_to_vertex(values: Float[Array, "... f"], faces_or_geometry,
+                   areas: Float[Array, " f"] | None = None,
+                   n_verts: int | None = None) -> Float[Array, "... v"]:
     """(..., f) per-face values -> (..., v) area-weighted averages over each vertex's faces
-    (0 at a vertex with no face of positive area, such as a padded one)."""
+    (0 at a vertex with no face of positive area, such as a padded one).
+
+    ``face_to_vertex(values, geometry)`` with a :class:`jghks.FaceGeometry` reads its vertex
+    slots (:func:`jghks.kernels.frames.vertex_slots`): a gather per slot row, 4x faster on
+    XLA's CPU backend than ``face_to_vertex(values, faces, areas, n_verts)``, the scatter-add
+    of every face corner (for faces and areas without a geometry). Same numbers, to round-off."""
+    if isinstance(faces_or_geometry, FaceGeometry):
+        if areas is not None or n_verts is not None:
+            raise TypeError("face_to_vertex(values, geometry) takes no areas or n_verts")
+        return _slot_average(values, faces_or_geometry)
+    if areas is None or n_verts is None:
+        raise TypeError("face_to_vertex(values, faces, areas, n_verts): give areas and n_verts "
+                        "(or a FaceGeometry in place of the faces)")
+    return _corner_average(values, faces_or_geometry, areas, n_verts)
+
+
+@partial(jax.jit, static_argnames=("n_verts",))
+def _corner_average(values, faces, areas, n_verts: int):
+    """:func:`face_to_vertex` by a scatter-add of every face corner."""
     w = areas.astype(values.dtype)
     corner_vertex = faces.reshape(-1)
     weighted = jnp.repeat(values * w, 3, axis=-1)  # each face counted at its three corners
@@ -277,12 +295,11 @@ def face_to_vertex(values: Float[Array, "... f"], faces, areas: Float[Array, " f
 
 
 @jax.jit
-def vertex_average(values: Float[Array, "... f"], geometry: FaceGeometry) -> Float[Array, "... v"]:
-    """(..., f) per-face values -> (..., v) area-weighted averages over each vertex's faces,
-    :func:`face_to_vertex` computed from the geometry's vertex slots
-    (:func:`jghks.kernels.frames.vertex_slots`): one gather per slot row and a weighted sum,
-    then the few extra slots of vertices of degree > 8 added to their vertex (3-4x faster than
-    the scatter-add of every corner on XLA's CPU backend; padded slots weigh 0).
+def _slot_average(values, geometry: FaceGeometry):
+    """:func:`face_to_vertex` from the geometry's vertex slots: one gather per slot row and a
+    weighted sum, then the few extra slots of vertices of degree > 8 added to their vertex
+    (3-4x faster than the scatter-add of every corner on XLA's CPU backend; padded slots
+    weigh 0).
 
     The two sets of slots are gathered apart: one gather over all of them, sliced afterwards,
     made XLA's scatter of the extra ones 7x slower (measured)."""

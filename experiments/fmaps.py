@@ -218,11 +218,14 @@ def main(argv=None) -> int:
     cache: dict[str, Prepared] = {}
     from jghks.app.pipeline import spectra
 
-    shared = shared_grids(*spectra(shapes[train[0][0]].mesh, K_EIG))
+    grids: list = []  # the shared grids, from the first training shape, when first needed
+    # (a --merge computes nothing)
 
     def prep(name):
+        if not grids:
+            grids.append(shared_grids(*spectra(shapes[train[0][0]].mesh, K_EIG)))
         if name not in cache:
-            cache[name] = prepare(shapes[name], shared)
+            cache[name] = prepare(shapes[name], grids[0])
         return cache[name]
 
     shard = (0, 1) if args.shard is None else tuple(int(x) for x in args.shard.split("/"))
@@ -241,7 +244,7 @@ def main(argv=None) -> int:
         saved = args.pair_dir / f"{i:03d}-{a}-{b}.npz" if args.pair_dir else None
         if saved is not None and saved.exists():
             load_pair(saved, acc)
-            done.append((a, b))
+            done.append(test[i])
             continue
         if args.merge or i % shard[1] != shard[0]:
             continue
@@ -271,7 +274,7 @@ def main(argv=None) -> int:
                   f"({time.perf_counter() - t:.1f} s)", flush=True)
         if saved is not None:
             save_pair(saved, acc)
-        done.append((a, b))
+        done.append(test[i])  # the pair's name as listed (b may be renamed by a cut)
     if args.shard and not args.merge:
         print(f"shard {args.shard}: pairs saved in {args.pair_dir}; --merge makes the tables")
         return 0

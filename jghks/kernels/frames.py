@@ -82,6 +82,11 @@ jax.tree_util.register_pytree_node(
 SLOT_WIDTH = 8  # faces per slot: one slot holds a vertex of degree <= 8 (most of any mesh)
 
 
+def _extra_rows(deg: np.ndarray, width: int) -> np.ndarray:
+    """Rows beyond the first of each vertex of degree ``deg``: ceil(d / width) - 1, at least 0."""
+    return np.maximum(-(-deg // width) - 1, 0)
+
+
 def vertex_slots(faces: np.ndarray, areas: np.ndarray, n_verts: int,
                  width: int = SLOT_WIDTH) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The faces around every vertex in rows of ``width`` (host, NumPy): (v + x, width) face
@@ -102,7 +107,7 @@ def vertex_slots(faces: np.ndarray, areas: np.ndarray, n_verts: int,
     deg = np.bincount(corner_v, minlength=n_verts)
     den = np.bincount(corner_v, corner_a, minlength=n_verts)
     pos = np.arange(len(cv)) - np.repeat(np.cumsum(deg) - deg, deg)  # place in its vertex's list
-    extra = np.maximum(-(-deg // width) - 1, 0)  # extra rows of each vertex
+    extra = _extra_rows(deg, width)
     first_extra = n_verts + np.cumsum(extra) - extra
     row = np.where(pos < width, cv, first_extra[cv] + pos // width - 1)
     n_rows = n_verts + int(extra.sum())
@@ -117,7 +122,7 @@ def vertex_slots(faces: np.ndarray, areas: np.ndarray, n_verts: int,
 def n_extra_slots(faces: np.ndarray, n_verts: int, width: int = SLOT_WIDTH) -> int:
     """x of :func:`vertex_slots`: the rows beyond one per vertex."""
     deg = np.bincount(np.asarray(faces).reshape(-1), minlength=n_verts)
-    return int(np.maximum(-(-deg // width) - 1, 0).sum())
+    return int(_extra_rows(deg, width).sum())
 
 
 def host_dtype(dtype=None) -> np.dtype:

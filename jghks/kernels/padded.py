@@ -119,10 +119,10 @@ def pad_geometry(geometry: FaceGeometry, n_faces: int, n_verts: int,
     slots (default: its own): the padded faces have zero frames, gradients, signs and area
     (they point at vertex and edge 0, with weight 0), the padded slots weight 0."""
     f, v = geometry.n_faces, geometry.n_verts
-    x = geometry.slot_owner.shape[0]
-    n_extra = x if n_extra is None else n_extra
-    if n_faces < f or n_verts < v or n_extra < x:
-        raise ValueError(f"cannot pad a geometry of {f} faces, {v} vertices and {x} extra "
+    nx = geometry.slot_owner.shape[0]
+    n_extra = nx if n_extra is None else n_extra
+    if n_faces < f or n_verts < v or n_extra < nx:
+        raise ValueError(f"cannot pad a geometry of {f} faces, {v} vertices and {nx} extra "
                          f"vertex slots to {n_faces}, {n_verts} and {n_extra}")
 
     def pad(x, n):
@@ -131,7 +131,7 @@ def pad_geometry(geometry: FaceGeometry, n_faces: int, n_verts: int,
     def slots(a):  # (width, v + x) columns: the vertex columns padded to n_verts, the extra
         # columns to n_extra
         return jnp.concatenate([jnp.pad(a[:, :v], [(0, 0), (0, n_verts - v)]),
-                                jnp.pad(a[:, v:], [(0, 0), (0, n_extra - x)])], axis=1)
+                                jnp.pad(a[:, v:], [(0, 0), (0, n_extra - nx)])], axis=1)
 
     return FaceGeometry(
         frames=pad(geometry.frames, n_faces), grads=pad(geometry.grads, n_faces),

@@ -7,7 +7,11 @@ solve, write: what a user waits for), with the default k = 100 and 100 time scal
 - ``baseline``: the checkout given by ``--baseline`` (e.g. a ``git worktree`` of the commit
   before the change): every key in float64, ``savez_compressed``;
 - ``default``: this checkout: the primary keys (jghks.app.results), float32, uncompressed;
-- ``--float64``, ``--keys all`` and ``--hks-only`` of this checkout.
+- ``--float64``, ``--keys all`` and ``--hks-only`` of this checkout;
+- ``default, cold``: the default with JAX's compile cache off (``JGHKS_COMPILE_CACHE=off``), i.e.
+  a first run; every other variant of this checkout uses a compile cache in a temporary folder,
+  filled by one untimed run of each variant before the timed ones (what any later run, or a
+  mesh of an already seen size bucket, finds; jghks/app/compile_cache.py).
 
 Runs alternate between the variants, ``--repeats`` times; the table gives medians and the
 ratios to the baseline, and the largest difference of every key of the baseline file against
@@ -36,12 +40,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from experiments._machine import cpu_model  # noqa: E402
 
-VARIANTS = {"baseline": [], "default": [], "float64": ["--float64"], "keys all": ["--keys", "all"],
-            "hks-only": ["--hks-only"]}
+VARIANTS = {"baseline": [], "default": [], "default, cold": [], "float64": ["--float64"],
+            "keys all": ["--keys", "all"], "hks-only": ["--hks-only"]}
 
 
-def run(code: Path, mesh: Path, out: Path, extra: list[str]) -> float:
-    env = {**os.environ, "PYTHONPATH": str(code)}
+def run(code: Path, mesh: Path, out: Path, extra: list[str], cache: str = "off") -> float:
+    env = {**os.environ, "PYTHONPATH": str(code), "JGHKS_COMPILE_CACHE": cache}
     t = time.perf_counter()
     # cwd outside both checkouts: `python -m` puts the cwd first on the path
     subprocess.run([sys.executable, "-m", "jghks", "compute", str(mesh), "-o", str(out), *extra],
@@ -87,11 +91,16 @@ def main() -> None:
 
 def measure(args, mesh: Path, work: Path) -> str:
     seconds: dict[str, list[float]] = {name: [] for name in VARIANTS}
-    files = {name: work / f"{name.replace(' ', '_')}.npz" for name in VARIANTS}
+    files = {name: work / f"{name.replace(' ', '_').replace(',', '')}.npz" for name in VARIANTS}
+    caches = {name: "off" if name in ("baseline", "default, cold") else str(work / "jax-cache")
+              for name in VARIANTS}
+    for name, extra in VARIANTS.items():  # untimed: fills the compile cache
+        if caches[name] != "off":
+            run(ROOT, mesh, files[name], extra, caches[name])
     for _ in range(args.repeats):
         for name, extra in VARIANTS.items():
             code = args.baseline if name == "baseline" else ROOT
-            seconds[name].append(run(code, mesh, files[name], extra))
+            seconds[name].append(run(code, mesh, files[name], extra, caches[name]))
     # the baseline put the HKS on Delta1's grid; compare its numbers with --shared-times
     shared = work / "shared_times.npz"
     run(ROOT, mesh, shared, ["--shared-times"])

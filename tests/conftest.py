@@ -7,7 +7,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # No global x64 switch: the tests run JAX in its default float32, as users get it, and a test
 # that needs float64 asks for it in a `with helpers.x64():` block (jghks._jax.x64).
 
+import os  # noqa: E402
+import tempfile  # noqa: E402
+
 import pytest  # noqa: E402
+
+
+def pytest_configure(config):
+    """The `jghks` processes that tests start keep JAX's compiled programs in one folder of this
+    run (jghks.app.compile_cache), not in the user's ~/.cache; a test that needs its own sets
+    JGHKS_COMPILE_CACHE itself."""
+    if "JGHKS_COMPILE_CACHE" not in os.environ:
+        os.environ["JGHKS_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="jghks-test-jax-cache-")
 
 
 @pytest.fixture(scope="module")

@@ -195,3 +195,50 @@ def test_too_few_eigenpairs_for_the_time_scale_rule(tmp_path):
     res = run_cli("compute", str(DATA / "torus.obj"), "-o", str(tmp_path / "t.npz"), "-k", "2")
     assert res.returncode == 2 and "all 2 Delta1 eigenvalues are zero" in res.stderr
     assert not (tmp_path / "t.npz").exists()
+
+
+def test_the_program_keeps_compiled_programs_in_its_cache_and_survives_a_damaged_one(
+        tmp_path, monkeypatch):
+    """`jghks compute` compiled the bucket's programs in every fresh process (0.5-3 s). Run as
+    the program it now keeps them in JGHKS_COMPILE_CACHE (default ~/.cache/jghks/jax-cache):
+    a second run adds no entry and gives the same file, a damaged entry costs a compile and
+    never a wrong number, `off` writes nothing, and `cli.main([...])` called from Python leaves
+    the calling process's JAX configuration alone."""
+    import jax
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("JGHKS_COMPILE_CACHE", str(cache))
+    args = ["compute", SPHERE, "-k", "12", "--times", "6"]
+
+    def entries():
+        return sorted(p.name for p in cache.iterdir() if p.name.endswith("-cache"))
+
+    def arrays(path):
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files if k != "metadata"}
+
+    first = run_cli_process(*args, "-o", tmp_path / "a.npz")
+    assert first.returncode == 0, first.stderr
+    made = entries()
+    assert any(name.startswith("jit_all_signatures") for name in made), made
+    second = run_cli_process(*args, "-o", tmp_path / "b.npz")
+    assert second.returncode == 0 and entries() == made
+    want = arrays(tmp_path / "a.npz")
+    for key, value in arrays(tmp_path / "b.npz").items():
+        np.testing.assert_array_equal(value, want[key])
+    for name in made:  # damaged entries: a miss and a fresh compile, the same numbers
+        (cache / name).write_bytes(b"not a compiled program")
+    third = run_cli_process(*args, "-o", tmp_path / "c.npz")
+    assert third.returncode == 0, third.stderr
+    for key, value in arrays(tmp_path / "c.npz").items():
+        np.testing.assert_array_equal(value, want[key])
+    off = tmp_path / "off"
+    monkeypatch.setenv("JGHKS_COMPILE_CACHE", "off")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(off))
+    assert run_cli_process(*args, "-o", tmp_path / "d.npz").returncode == 0
+    assert not off.exists()
+    before = jax.config.jax_compilation_cache_dir
+    monkeypatch.setenv("JGHKS_COMPILE_CACHE", str(tmp_path / "in-process"))
+    assert run_cli(*args, "-o", tmp_path / "e.npz").returncode == 0
+    assert jax.config.jax_compilation_cache_dir == before
+    assert not (tmp_path / "in-process").exists()

@@ -241,3 +241,25 @@ def test_face_to_vertex_by_slots_equals_the_corner_scatter_with_high_degree_vert
         padded.pad_geometry(g, mesh.n_faces, mesh.n_verts, 3)
     _, w0, _ = jghks.kernels.frames.vertex_slots([[0, 1, 2], [1, 2, 3]], [0.0, 2.0], 4)
     np.testing.assert_array_equal(w0[:, :2], [[0, 0], [0, 1], [0, 1], [1, 0]])  # vertex 0: none
+
+
+def test_the_warmer_compiles_without_running_and_the_real_call_compiles_nothing():
+    """The Warmer compiled each bucket's program by running it on zeros, which took the core
+    that the eigensolve shares for 0.3 s on spot's bucket; it now compiles ahead of time from
+    the shapes, and the program's real call must reuse that compile."""
+    from jghks.app.multi import Warmer, pad_inputs, signatures_padded
+
+    compiles = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, secs, **kw: compiles.append(event) if "backend_compile" in event else None)
+    mesh = shapes.square(7, jitter=0.1, seed=3)
+    buckets = jghks.Buckets(ratio=1.7, minimum=160)  # a bucket no other test compiles
+    with Warmer([mesh], k=9, n_times=4, buckets=buckets, chunk=None) as warmer:
+        warmer.wait(mesh)
+    warmed = len(compiles)
+    assert warmed >= 2  # the time-scale rule and the signature program
+    s0, s1 = jghks.app.pipeline.spectra(mesh, 9)
+    inputs = pad_inputs(mesh, s0, s1, k=9, buckets=buckets)
+    res = signatures_padded(inputs, n_times=4, chunk=None)
+    assert len(compiles) == warmed, compiles[warmed:]
+    assert res.hks.shape == (4, mesh.n_verts) and np.all(np.isfinite(np.asarray(res.ghks.trace)))

@@ -80,7 +80,7 @@ def test_outputs_that_would_destroy_or_fail_are_refused_before_solving(tmp_path,
     fig.txt` wrote a PNG under any name; an unwritable -o was found after the whole solve."""
     import shutil
 
-    from jghks.app import cli, pipeline
+    from jghks.app import pipeline
 
     mesh = tmp_path / "in.obj"
     shutil.copy(SPHERE, mesh)

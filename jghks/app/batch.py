@@ -159,7 +159,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
     ``KeyboardInterrupt`` carrying the report); a re-run resumes.
 
     ``compile_cache``: the workers keep JAX's compiled programs in ``STORE/jax-cache``
-    (:func:`jghks.app.workers.use_compile_cache`), so that meshes of one size bucket compile
+    (:func:`jghks.app.compile_cache.use`), so that meshes of one size bucket compile
     once for the whole store, across workers and re-runs. Not with ``workers=0``, which
     leaves this process's JAX configuration alone.
     """

@@ -19,7 +19,7 @@ import warnings
 # and JAX (0.2: 2.4 s); each command imports the stages it runs.
 from .._options import DEFAULT_HODGE0
 from .._version import __version__
-from . import commands
+from . import commands, compile_cache
 from .exits import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED
 from .keys import OUTPUT_KEYS
 from .words import cli_words
@@ -202,7 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``jghks`` program. Run as the program (``argv`` None: the console script, ``python -m
+    jghks``), it keeps JAX's compiled programs in a user cache folder
+    (:mod:`jghks.app.compile_cache`; ``JGHKS_COMPILE_CACHE=off`` turns that off); called with
+    ``argv`` from Python, it leaves the calling process's JAX configuration alone."""
     args = build_parser().parse_args(argv)
+    if argv is None and not getattr(args, "no_compile_cache", False):
+        compile_cache.configure_environment()
     if getattr(args, "k", 1) < 1:
         print("jghks: error: -k must be at least 1", file=sys.stderr)
         return 2

@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..kernels import padded
@@ -63,10 +62,10 @@ class Warmer:
     """Compiles the programs of the coming buckets in a background thread while the host
     solves the spectra (the eigensolve runs its BLAS on one thread, so the second core is
     free): a mesh's program is then ready, or nearly, when its spectra are. The bucket of a
-    mesh is known from its sizes before anything is solved. Each program is compiled by
-    running it once on zeros of its shapes (which fills JAX's own cache, so the real call is a
-    hit); :meth:`wait` blocks until a mesh's program is compiled. A ``with`` block: leaving it
-    waits for the thread (no compile outlives the call)."""
+    mesh is known from its sizes before anything is solved. Each program is compiled ahead
+    of time from its input shapes, without running it (JAX's jit reuses that compile, so the
+    real call is a hit); :meth:`wait` blocks until a mesh's program is compiled. A ``with``
+    block: leaving it waits for the thread (no compile outlives the call)."""
 
     def __init__(self, meshes, *, k: int, n_times: int, buckets: Buckets, dtype=None,
                  chunk: int | None = DEFAULT_CHUNK, x64: bool = False):
@@ -94,21 +93,24 @@ class Warmer:
 
 
 def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool) -> None:
+    """Compile (never run) the bucket's programs from their input shapes: JAX's jit reuses
+    an ahead-of-time compile for a later call with arrays of those shapes, so nothing is
+    computed here on the core that the eigensolve shares."""
     from .._jax import x64
 
     with x64(use_x64):
         dt = host_dtype(dtype)
         v, e, f = shape
-        zeros = lambda *s_, kind=dt: jax.device_put(np.zeros(s_, kind))  # noqa: E731
-        spec = lambda n, degree: Spectrum(zeros(k), zeros(n, k), degree, mask=zeros(k))  # noqa: E731
-        geometry = FaceGeometry(zeros(f, 2, 3), zeros(f, 3, 2), zeros(f, 3, kind=np.int32),
-                                zeros(f, 3), zeros(f), zeros(f, 3, kind=np.int32), zeros(v),
-                                zeros(SLOT_WIDTH, v + n_extra, kind=np.int32),
-                                zeros(SLOT_WIDTH, v + n_extra), zeros(n_extra, kind=np.int32))
-        ts = time_scales(zeros(k), n_times)  # the rule's program too (shape k)
-        jax.block_until_ready(padded.all_signatures(spec(v, 0), spec(e, 1), geometry,
-                                                    jnp.ones_like(ts), jnp.ones_like(ts),
-                                                    chunk=chunk))
+        like = lambda *s_, kind=dt: jax.ShapeDtypeStruct(s_, kind)  # noqa: E731
+        spec = lambda n, degree: Spectrum(like(k), like(n, k), degree, mask=like(k))  # noqa: E731
+        geometry = FaceGeometry(like(f, 2, 3), like(f, 3, 2), like(f, 3, kind=np.int32),
+                                like(f, 3), like(f), like(f, 3, kind=np.int32), like(v),
+                                like(SLOT_WIDTH, v + n_extra, kind=np.int32),
+                                like(SLOT_WIDTH, v + n_extra), like(n_extra, kind=np.int32))
+        time_scales.lower(like(k), n_times).compile()  # the rule's program too (shape k)
+        ts = like(n_times)
+        padded.all_signatures.lower(spec(v, 0), spec(e, 1), geometry, ts, ts,
+                                    chunk=chunk).compile()
 
 
 def signatures_padded(item: Padded, ts=None, *, n_times: int | None = None,

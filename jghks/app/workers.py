@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._version import __version__
-from . import results
+from . import compile_cache, results
 from . import store as st
 
 #: XLA flag that keeps XLA's CPU kernels (the signature products) on one thread.
@@ -106,25 +106,7 @@ class Job:
 
 
 #: Folder of the store that holds JAX's persistent compilation cache (``jghks batch``).
-COMPILE_CACHE = "jax-cache"
-
-
-def use_compile_cache(folder: str | None) -> None:
-    """Point this worker process's JAX at a persistent compilation cache in ``folder``, keeping
-    every program however quick to compile: a second worker, or a re-run, then loads the
-    programs of the size buckets seen before instead of compiling them again. JAX keys each
-    entry by the program, the jax version and the device, so one folder serves every version
-    and machine that share the store. Called in worker processes only (spawned ones, Dask
-    workers), never in a user's own process (``workers=0``), whose configuration stays its
-    own."""
-    if folder is None:
-        return
-    import jax
-
-    if jax.config.jax_compilation_cache_dir != folder:
-        jax.config.update("jax_compilation_cache_dir", folder)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+COMPILE_CACHE = compile_cache.STORE_FOLDER
 
 
 def run_job(job: Job) -> dict:
@@ -152,7 +134,7 @@ def run_job(job: Job) -> dict:
             record.update(key=key, mesh_sha256=mesh_sha, n_verts=mesh.n_verts,
                           n_faces=mesh.n_faces)
             path = st.entry_path(job.store, job.name)
-            use_compile_cache(job.compile_cache)
+            compile_cache.use(job.compile_cache)
             if st.entry_key(path) == key:  # same content under a new file, or index lost
                 return {**record, "status": "skipped", "seconds": 0.0,
                         "entry_sha256": st.file_sha256(path)}

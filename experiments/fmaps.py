@@ -44,8 +44,6 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "experiments"))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)  # this script only (a process of its own)
 from matching import load_sumner, load_tosca, tosca_pairs  # noqa: E402
 
 import jghks  # noqa: E402
@@ -179,6 +177,9 @@ def summary(errs, syms, flips):
 
 
 def main(argv=None) -> int:
+    # the script's own process only: at import time (the tests import this module) it switched
+    # every later test of the suite to float64
+    jax.config.update("jax_enable_x64", True)
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "meshes")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results")

@@ -30,3 +30,15 @@ def float64():
 
     with x64():
         yield
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _no_global_x64_left_by_an_earlier_module(request):
+    """JAX's float64 switch must never be left on globally: importing experiments/fmaps.py
+    switched it on at import, and every later test module then ran in float64, so that the
+    float32 paths users get went untested (and the Warmer's float32 programs were compiled
+    again in float64)."""
+    jax = sys.modules.get("jax")
+    if jax is not None and jax.config.jax_enable_x64:
+        pytest.fail(f"jax_enable_x64 is on globally before {request.module.__name__}: an "
+                    "earlier module switched it on (use jghks._jax.x64() locally)")

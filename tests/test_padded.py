@@ -249,9 +249,10 @@ def test_the_warmer_compiles_without_running_and_the_real_call_compiles_nothing(
     the shapes, and the program's real call must reuse that compile."""
     from jghks.app.multi import Warmer, pad_inputs, signatures_padded
 
-    compiles = []
+    compiles = []  # (event, {"fun_name": ...})
     jax.monitoring.register_event_duration_secs_listener(
-        lambda event, secs, **kw: compiles.append(event) if "backend_compile" in event else None)
+        lambda event, secs, **kw: compiles.append((event, kw)) if "backend_compile" in event
+        else None)
     mesh = shapes.square(7, jitter=0.1, seed=3)
     buckets = jghks.Buckets(ratio=1.7, minimum=160)  # a bucket no other test compiles
     with Warmer([mesh], k=9, n_times=4, buckets=buckets, chunk=None) as warmer:

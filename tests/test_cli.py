@@ -170,6 +170,9 @@ def test_subcommands_run_as_processes(tmp_path):
     assert res.returncode == 0 and npz.exists(), res.stderr
     res = run_cli_process("render", npz, "-o", tmp_path / "c.png", "--panels", "2")
     assert res.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000, res.stderr
+    # the program ends itself (cli._exit, no interpreter teardown): codes and output intact
+    res = run_cli_process("compute", tmp_path / "missing.obj", "-o", tmp_path / "m.npz")
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no such file" in res.stderr
 
 
 def test_version():

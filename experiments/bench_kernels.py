@@ -187,10 +187,25 @@ def gemm_bound(t: int, f: int, k: int, repeats: int, dtype=jnp.float32) -> list[
         jax.block_until_ready(fn())  # compile
         return statistics.median(_time_calls(fn, repeats))
 
+    # what memory costs here: the same elementwise op on the (f, 2, k) array, into a fresh
+    # output (XLA allocates one per call; on Linux every page of it is faulted in on first
+    # touch) and in place (the input donated: the pages are already mapped)
+    double = jax.jit(lambda x: x * 2.0)
+    in_place = jax.jit(lambda x: x * 2.0, donate_argnums=0)
+    state = {"x": by_face + 0}
+
+    def donated():
+        state["x"] = in_place(state["x"])
+        return state["x"]
+
+    kernels["x * 2 on (f, 2, k), fresh output"] = lambda: double(by_face)
+    kernels["x * 2 on (f, 2, k), in place (donated)"] = donated
     g0 = median(lambda: gemm(A, B))
     rows = [(name, median(fn)) for name, fn in kernels.items()]
     g = min(g0, median(lambda: gemm(A, B)))
-    out = [f"GEMM bound: t = {t}, f = {f}, k = {k}, {np.dtype(dtype).name}; equivalent GEMM "
+    tunables = os.environ.get("GLIBC_TUNABLES", "not set")
+    out = [f"GLIBC_TUNABLES: {tunables}.", "",
+           f"GEMM bound: t = {t}, f = {f}, k = {k}, {np.dtype(dtype).name}; equivalent GEMM "
            f"(t, k) @ (k, 3f) {g:.4f} s ({2 * t * k * 3 * f / g / 1e9:.0f} GFLOP/s), median of "
            f"{repeats}; ratio = kernel / GEMM.", "",
            "| kernel | median s | ratio to the GEMM |", "|---|---|---|"]

@@ -151,6 +151,11 @@ def worker(args) -> None:
     kind = lap.resolve_hodge0(mesh, opts.pop("hodge0", lap.DEFAULT_HODGE0))
     joint = opts.pop("joint", False)
     laplacian = jghks.laplacian0 if args.problem == "delta0" else jghks.laplacian1
+    # Imports are not timed, for any row: the peers import before their timers (solve_peer),
+    # and a jghks Spectrum holds JAX arrays, so its first call imported JAX inside the timed
+    # call (0.4-0.5 s here, a third of the Delta0 time on spot before 2026-12-21)
+    import jax.numpy  # noqa: F401
+
     # timed: what a user calls; the baseline assembles its matrices, jghks's calls do so inside
     t = time.perf_counter()
     if "peer" in opts:  # times itself (its mesh object's construction excluded)

@@ -33,12 +33,16 @@ def float64():
 
 
 @pytest.fixture(autouse=True, scope="module")
-def _no_global_x64_left_by_an_earlier_module(request):
-    """JAX's float64 switch must never be left on globally: importing experiments/fmaps.py
-    switched it on at import, and every later test module then ran in float64, so that the
-    float32 paths users get went untested (and the Warmer's float32 programs were compiled
-    again in float64)."""
+def _no_global_x64_left_on(request):
+    """JAX's float64 switch must never be left on globally by a test module: importing
+    experiments/fmaps.py switched it on at import, and the README example that
+    test_signatures runs switches it on as users may; every later module then ran in float64,
+    so the float32 paths users get went untested. Checked when the module ends (after its own
+    ``float64`` context has closed): the module is named, and the switch turned off again so
+    that no later module inherits it."""
+    yield
     jax = sys.modules.get("jax")
     if jax is not None and jax.config.jax_enable_x64:
-        pytest.fail(f"jax_enable_x64 is on globally before {request.module.__name__}: an "
-                    "earlier module switched it on (use jghks._jax.x64() locally)")
+        jax.config.update("jax_enable_x64", False)
+        pytest.fail(f"{request.module.__name__} left jax_enable_x64 on globally (use "
+                    "jghks._jax.x64() for a local switch)")

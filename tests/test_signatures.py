@@ -358,6 +358,11 @@ def test_readme_jax_example_runs():
     mesh = shapes.icosphere(2)
     ns = {"jghks": jghks, "mesh": mesh, "spec0": jghks.spectrum0(mesh, 20),
           "spec1": jghks.spectrum1(mesh, 20)}
-    exec(block, ns)
+    import jax
+
+    try:
+        exec(block, ns)
+    finally:  # the example switches float64 on globally, as a user may; the suite must not
+        jax.config.update("jax_enable_x64", False)
     assert ns["g"].shape == (20,) and np.all(np.isfinite(ns["g"]))
     assert ns["inv"].trace.shape == (100, mesh.n_faces)

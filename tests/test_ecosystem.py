@@ -256,6 +256,46 @@ def test_view_shows_every_signature_with_a_slider_over_t(tmp_path, monkeypatch):
     np.testing.assert_allclose(v.current()["ghks_det"][1], r["ghks_det_vertex"][4], rtol=1e-6)
     np.testing.assert_allclose(v.current()["hks"][1], r["hks_scaled"][4], rtol=1e-6)
     assert run_cli("view", tmp_path / "missing.npz").returncode == 2
+    # a per-vertex file (--keys ..._vertex, the smallest file with GHKS at every vertex): the
+    # viewer shows the vertex invariants it holds or implies (it showed the HKS alone)
+    small = tmp_path / "v.npz"
+    assert run_cli("compute", DATA / "torus.obj", "-o", small, "-k", "10", "--times", "5",
+                   "--keys", VERTEX_KEYS).returncode == 0
+    with np.load(small) as data:
+        per_vertex = viewer.view({k: data[k] for k in data.files}, backend="openGL_mock",
+                                 frames=1)
+    assert set(per_vertex.current()) == {"hks", "ghks_smaller", "ghks_larger", "ghks_trace"}
+    np.testing.assert_allclose(per_vertex.current()["ghks_trace"][1],
+                               r["ghks_trace_vertex"][per_vertex.index], rtol=1e-6)
     import polyscope
 
     polyscope.shutdown()  # ImGui writes imgui.ini here, in the temporary folder, not at exit
+
+
+VERTEX_KEYS = "evals0,evals1,ts,hks_ts,hks_scaled,ghks_smaller_vertex,ghks_larger_vertex,verts,faces"
+
+
+def test_a_per_vertex_file_renders_and_derives_its_trace(tmp_path):
+    """`--keys` with the vertex averages gives a file a third the default's size (14.7 MB
+    against 24.4 MB on spot): `jghks render` refused its GHKS rows (it wanted the per-face
+    arrays) and its trace could not be derived. The average over a vertex's faces is linear, so
+    trace = smaller + larger holds for the vertex averages too; det does not, and says so."""
+    from helpers import DATA, run_cli
+
+    from jghks.app import results
+
+    full, small = tmp_path / "full.npz", tmp_path / "v.npz"
+    args = ["compute", DATA / "torus.obj", "-k", "10", "--times", "5"]
+    assert run_cli(*args, "-o", full).returncode == 0
+    assert run_cli(*args, "-o", small, "--keys", VERTEX_KEYS).returncode == 0
+    assert small.stat().st_size < 0.8 * full.stat().st_size
+    with np.load(full) as f, np.load(small) as v:
+        want = results.complete({k: f[k] for k in f.files}, ["ghks_trace_vertex"])
+        got = results.complete({k: v[k] for k in v.files}, ["ghks_trace_vertex"])
+        np.testing.assert_allclose(got["ghks_trace_vertex"], want["ghks_trace_vertex"],
+                                   rtol=1e-5, atol=1e-6 * np.abs(want["ghks_trace_vertex"]).max())
+    res = run_cli("render", small, "-o", tmp_path / "v.png", "--rows", "trace,smaller,hks")
+    assert res.returncode == 0 and (tmp_path / "v.png").stat().st_size > 1000, res.stderr
+    res = run_cli("render", small, "-o", tmp_path / "d.png", "--rows", "det")
+    assert res.returncode == 2 and "recompute with the keys wanted" in res.stderr
+    assert not (tmp_path / "d.png").exists()

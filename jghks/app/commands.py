@@ -197,12 +197,24 @@ def run_render(args) -> int:
         if row not in ("trace", "det", "smaller", "larger", "hks"):
             raise ValueError(f"--rows: unknown signature {row!r} (use trace, det, smaller, "
                              "larger, hks)")
-    result = results.complete(result, [
-        "hks_scaled" if row == "hks" else f"ghks_{row}_normalized" for row in rows])
+    result = results.complete(result, [_render_key(row, result) for row in rows])
     figures.render(result, args.output, rows=rows, n_panels=args.panels, scale=args.scale,
                azimuth=args.azimuth, elevation=args.elevation, title=args.title)
     progress(f"wrote {args.output}")
     return 0
+
+
+def _render_key(row: str, result: dict) -> str:
+    """The array a `render` row draws: the HKS, a GHKS invariant per face (normalized), or, in
+    a per-vertex file (``--keys ..._vertex``), its vertex average."""
+    from . import results
+
+    if row == "hks":
+        return "hks_scaled"
+    face, vertex = f"ghks_{row}_normalized", f"ghks_{row}_vertex"
+    if results.derivable(face, result) or not results.derivable(vertex, result):
+        return face  # complete() names what is missing when neither is there
+    return vertex
 
 
 DEMO_ROWS = {

@@ -134,7 +134,9 @@ def render(
         figsize=(panel_w * len(cols) + 1.4, panel_w * min(max(aspect, 0.5), 1.6) * len(rows) + 0.8),
     )
     for r, key in enumerate(rows):
-        data = result["hks_scaled"] if key == "hks" else result[f"ghks_{key}_normalized"]
+        face = f"ghks_{key}_normalized"  # or its vertex average, in a per-vertex file
+        data = (result["hks_scaled"] if key == "hks"
+                else result[face] if face in result else result[f"ghks_{key}_vertex"])
         vals = face_values(np.asarray(data)[cols], faces)
         ranges = np.array([np.percentile(v, [1, 99]) for v in vals])
         spans = ranges[:, 1] - ranges[:, 0]

@@ -83,6 +83,8 @@ def complete(data: dict, keys) -> dict:
 
 def derivable(key: str, stored) -> bool:
     """Whether ``key`` follows from the arrays ``stored`` (names)."""
+    if key in VERTEX_SUMS and all(k in stored for k in VERTEX_SUMS[key]):
+        return True
     try:
         return key in stored or all(derivable(k, stored) for k in _needs(key))
     except ValueError:
@@ -93,10 +95,20 @@ def sources(key: str, stored) -> set[str]:
     """The stored arrays that ``key`` is computed from (itself where stored)."""
     if key in stored:
         return {key}
+    if key in VERTEX_SUMS and all(k in stored for k in VERTEX_SUMS[key]):
+        return set(VERTEX_SUMS[key])
     return set().union(*(sources(k, stored) for k in _needs(key)))
 
 
+#: Per-vertex keys that follow from other per-vertex ones (the average is linear, so the
+#: trace's average is the sum of the eigenvalues' averages; det's is not their product).
+VERTEX_SUMS = {"ghks_trace_vertex": ("ghks_smaller_vertex", "ghks_larger_vertex")}
+
+
 def _derive(data: dict, key: str) -> np.ndarray:
+    parts = VERTEX_SUMS.get(key, ())
+    if parts and all(k in data for k in parts):  # a per-vertex file (--keys ..._vertex)
+        return _like(sum(np.asarray(data[k], np.float64) for k in parts), data[parts[0]])
     need = _needs(key)
     missing = [k for k in need if k not in data]
     if missing:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels.signatures import GHKS_INVARIANTS
-from .results import complete
+from .results import complete, derivable
 
 
 class Viewer:
@@ -21,9 +21,11 @@ class Viewer:
         import polyscope
 
         self.ps = polyscope
-        ghks = "ghks_smaller_normalized" in result or "ghks_trace_normalized" in result
-        keys = ["hks_scaled"] + ([f"ghks_{inv}_{kind}" for inv in GHKS_INVARIANTS
-                                   for kind in ("vertex", "normalized")] if ghks else [])
+        # every invariant the file holds or implies, per vertex and per face (a file written
+        # with --keys ..._vertex has the vertex ones only)
+        keys = ["hks_scaled"] + [f"ghks_{inv}_{kind}" for inv in GHKS_INVARIANTS
+                                 for kind in ("vertex", "normalized")
+                                 if derivable(f"ghks_{inv}_{kind}", result)]
         self.data = {k: np.asarray(v) for k, v in complete(result, keys).items() if k in keys}
         self.hks_ts = np.asarray(result.get("hks_ts", result.get("ts")))
         self.ts = np.asarray(result.get("ts", self.hks_ts))
@@ -38,6 +40,7 @@ class Viewer:
         for inv in GHKS_INVARIANTS:
             if f"ghks_{inv}_vertex" in self.data:
                 out[f"ghks_{inv}"] = ("vertices", self.data[f"ghks_{inv}_vertex"][self.index])
+            if f"ghks_{inv}_normalized" in self.data:
                 out[f"ghks_{inv} (faces)"] = ("faces",
                                               self.data[f"ghks_{inv}_normalized"][self.index])
         return out

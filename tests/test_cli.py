@@ -245,3 +245,30 @@ def test_the_program_keeps_compiled_programs_in_its_cache_and_survives_a_damaged
     assert run_cli(*args, "-o", tmp_path / "e.npz").returncode == 0
     assert jax.config.jax_compilation_cache_dir == before
     assert not (tmp_path / "in-process").exists()
+
+
+def test_the_compile_cache_steps_aside_when_it_cannot_be_used(tmp_path, monkeypatch):
+    """`off`, a folder that cannot be created, a read-only folder (JAX would have warned at
+    every compile): no cache and nothing set for JAX; a user's own JAX_COMPILATION_CACHE_DIR
+    wins, and XDG_CACHE_HOME is where the default lives."""
+    from jghks.app import compile_cache
+
+    assert compile_cache.configure_environment({"JGHKS_COMPILE_CACHE": "off"}) is None
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    env = {"JGHKS_COMPILE_CACHE": str(blocker / "cache")}  # under a file: cannot be made
+    assert compile_cache.configure_environment(env) is None and len(env) == 1
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(locked)
+                        else real_access(p, mode))  # read-only even for root (CI runs as root)
+    env = {"JGHKS_COMPILE_CACHE": str(locked)}
+    assert compile_cache.configure_environment(env) is None and len(env) == 1
+    env = {"JGHKS_COMPILE_CACHE": str(tmp_path / "c"), "JAX_COMPILATION_CACHE_DIR": "/mine"}
+    assert compile_cache.configure_environment(env) == "/mine"
+    env = {"XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    assert compile_cache.configure_environment(env) == str(tmp_path / "xdg" / "jghks" /
+                                                           "jax-cache")
+    assert env["JAX_COMPILATION_CACHE_DIR"] == str(tmp_path / "xdg" / "jghks" / "jax-cache")
+    assert env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] == "0"

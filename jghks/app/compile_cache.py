@@ -36,7 +36,12 @@ def user_folder(environ=os.environ) -> str | None:
     value = environ.get(ENV)
     if value is not None:
         return None if value.strip().lower() in ("", "0", "off", "no", "false") else value
-    base = environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    base = environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = str(Path.home() / ".cache")
+        except (RuntimeError, KeyError):  # no home folder (HOME unset, no passwd entry)
+            return None
     return str(Path(base) / "jghks" / STORE_FOLDER)
 
 
@@ -64,14 +69,17 @@ def use(folder: str | None) -> str | None:
 def configure_environment(environ=os.environ) -> str | None:
     """The ``jghks`` program's cache, set up before JAX is imported (so that ``--help`` and
     commands without JAX import nothing): JAX's own ``JAX_COMPILATION_CACHE_DIR`` and friends in
-    ``environ``, where the user has not set them. Returns the folder, or None (off, or the
-    folder cannot be created)."""
+    ``environ``, where the user has not set them. Returns the folder, or None (off, no home
+    folder, or a folder that cannot be created or written: the programs then compile as
+    without a cache)."""
     folder = user_folder(environ)
     if folder is None or "JAX_COMPILATION_CACHE_DIR" in environ:
         return environ.get("JAX_COMPILATION_CACHE_DIR") if folder else None
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError:
+        return None
+    if not os.access(folder, os.W_OK | os.X_OK):  # read-only: JAX would warn at every compile
         return None
     environ["JAX_COMPILATION_CACHE_DIR"] = folder
     environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")

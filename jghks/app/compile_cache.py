@@ -45,44 +45,54 @@ def user_folder(environ=os.environ) -> str | None:
     return str(Path(base) / "jghks" / STORE_FOLDER)
 
 
-def use(folder: str | None) -> str | None:
-    """Point this process's JAX at a persistent compilation cache in ``folder`` (created here),
-    keeping every program however quick to compile. Returns the folder in use, or None when
-    ``folder`` is None or cannot be created (then nothing changes: the programs compile as
-    without a cache)."""
-    if folder is None:
-        return None
+#: JAX's settings of a cache (besides its folder): keep every program, however quick to compile
+#: or small, and bound the folder. Set with ``jax.config.update`` (:func:`use`) or, before JAX
+#: is imported, as the environment variables of the same names in capitals
+#: (:func:`configure_environment`).
+SETTINGS = {"jax_persistent_cache_min_compile_time_secs": 0,
+            "jax_persistent_cache_min_entry_size_bytes": 0,
+            "jax_compilation_cache_max_size": MAX_BYTES}
+
+
+def _usable(folder: str) -> bool:
+    """Whether ``folder`` exists (created here) and can be written: JAX would warn at every
+    compile in a folder it cannot write."""
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError:
+        return False
+    return os.access(folder, os.W_OK | os.X_OK)
+
+
+def use(folder: str | None) -> str | None:
+    """Point this process's JAX at a persistent compilation cache in ``folder``. Returns the
+    folder in use, or None when ``folder`` is None or not usable (then nothing changes: the
+    programs compile as without a cache)."""
+    if folder is None or not _usable(folder):
         return None
     import jax
 
     if jax.config.jax_compilation_cache_dir != folder:
         jax.config.update("jax_compilation_cache_dir", folder)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-        jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
+        for name, value in SETTINGS.items():
+            jax.config.update(name, value)
     return folder
 
 
 def configure_environment(environ=os.environ) -> str | None:
     """The ``jghks`` program's cache, set up before JAX is imported (so that ``--help`` and
-    commands without JAX import nothing): JAX's own ``JAX_COMPILATION_CACHE_DIR`` and friends in
-    ``environ``, where the user has not set them. Returns the folder, or None (off, no home
-    folder, or a folder that cannot be created or written: the programs then compile as
-    without a cache)."""
+    commands without JAX import nothing): JAX's own ``JAX_COMPILATION_CACHE_DIR`` and the
+    :data:`SETTINGS` in ``environ``, where the user has not set them. Returns the folder in use,
+    or None (off, no home folder, or a folder that cannot be created or written: the programs
+    then compile as without a cache)."""
     folder = user_folder(environ)
-    if folder is None or "JAX_COMPILATION_CACHE_DIR" in environ:
-        return environ.get("JAX_COMPILATION_CACHE_DIR") if folder else None
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError:
+    if folder is None:
         return None
-    if not os.access(folder, os.W_OK | os.X_OK):  # read-only: JAX would warn at every compile
+    if "JAX_COMPILATION_CACHE_DIR" in environ:  # the user's own JAX setting wins
+        return environ["JAX_COMPILATION_CACHE_DIR"]
+    if not _usable(folder):
         return None
     environ["JAX_COMPILATION_CACHE_DIR"] = folder
-    environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
-    environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
-    environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(MAX_BYTES))
+    for name, value in SETTINGS.items():
+        environ.setdefault(name.upper(), str(value))
     return folder

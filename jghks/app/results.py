@@ -42,6 +42,17 @@ ALL = tuple(k for k in OUTPUT_KEYS if "<inv>" not in k) + tuple(
 SMALL = {"evals0", "evals1", "ts", "hks_ts", "ghks_integrated_trace", "verts", "areas"}
 
 
+#: Per-vertex keys that follow from other per-vertex ones (the average is linear, so the
+#: trace's average is the sum of the eigenvalues' averages; det's is not their product).
+VERTEX_SUMS = {"ghks_trace_vertex": ("ghks_smaller_vertex", "ghks_larger_vertex")}
+
+
+def _summands(key: str, stored) -> tuple[str, ...]:
+    """The stored per-vertex keys that ``key`` is the sum of (:data:`VERTEX_SUMS`), or ()."""
+    parts = VERTEX_SUMS.get(key, ())
+    return parts if parts and all(k in stored for k in parts) else ()
+
+
 def parse_keys(text: str | None, hks_only: bool = False) -> tuple[str, ...]:
     """``--keys``: None -> the primary keys, ``"all"`` -> every key, else a comma-separated list
     (checked; ``metadata`` is always added)."""
@@ -83,7 +94,7 @@ def complete(data: dict, keys) -> dict:
 
 def derivable(key: str, stored) -> bool:
     """Whether ``key`` follows from the arrays ``stored`` (names)."""
-    if key in VERTEX_SUMS and all(k in stored for k in VERTEX_SUMS[key]):
+    if _summands(key, stored):
         return True
     try:
         return key in stored or all(derivable(k, stored) for k in _needs(key))
@@ -95,19 +106,14 @@ def sources(key: str, stored) -> set[str]:
     """The stored arrays that ``key`` is computed from (itself where stored)."""
     if key in stored:
         return {key}
-    if key in VERTEX_SUMS and all(k in stored for k in VERTEX_SUMS[key]):
-        return set(VERTEX_SUMS[key])
+    if _summands(key, stored):
+        return set(_summands(key, stored))
     return set().union(*(sources(k, stored) for k in _needs(key)))
 
 
-#: Per-vertex keys that follow from other per-vertex ones (the average is linear, so the
-#: trace's average is the sum of the eigenvalues' averages; det's is not their product).
-VERTEX_SUMS = {"ghks_trace_vertex": ("ghks_smaller_vertex", "ghks_larger_vertex")}
-
-
 def _derive(data: dict, key: str) -> np.ndarray:
-    parts = VERTEX_SUMS.get(key, ())
-    if parts and all(k in data for k in parts):  # a per-vertex file (--keys ..._vertex)
+    parts = _summands(key, data)
+    if parts:  # a per-vertex file (--keys ..._vertex)
         return _like(sum(np.asarray(data[k], np.float64) for k in parts), data[parts[0]])
     need = _needs(key)
     missing = [k for k in need if k not in data]

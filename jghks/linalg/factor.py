@@ -89,7 +89,9 @@ def symmetric_lu(A: sp.spmatrix, ordering: str = "RCM+MMD") -> SymmetricLU:
 def factorize(A: sp.spmatrix, backend: str = "auto") -> tuple[Callable, str]:
     """Factor a symmetric positive definite ``A`` once; return ``(solve, backend_used)``.
 
-    ``solve(b)`` accepts a vector (n,) or a block (n, m) of right-hand sides.
+    ``solve(b, out=None)`` accepts a vector (n,) or a block (n, m) of right-hand sides; ``out``
+    (CHOLMOD only, else ignored): a C-contiguous float64 array of b's shape to write into, so
+    that an iteration can reuse its memory (fresh pages are slow on some VMs).
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -106,12 +108,12 @@ def factorize(A: sp.spmatrix, backend: str = "auto") -> tuple[Callable, str]:
         except (ValueError, RuntimeError) as exc:
             raise FactorizationError(f"CHOLMOD: {exc} (is the matrix positive definite?)") from exc
 
-        def solve(b: np.ndarray) -> np.ndarray:
+        def solve(b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
             b = np.ascontiguousarray(b, dtype=np.float64)
-            x = np.zeros_like(b)
+            x = np.empty_like(b) if out is None else out
             chol.solve(b, x)
             return x
 
         return solve, "cholmod"
     lu = symmetric_lu(A)
-    return lu.solve, "superlu"
+    return (lambda b, out=None: lu.solve(b)), "superlu"

@@ -60,7 +60,7 @@ def _m_orthonormalize(W, MW, G, out_W, out_MW):
     """Cholesky QR in the M inner product, repeated once unless already orthonormal: writes
     Q = W R^-1 (Q^T M Q = I) into ``out_W`` and M Q into ``out_MW`` (``None`` when M is the
     identity); ``G = W^T M W`` is given. Returns R, or None when W is (numerically) rank
-    deficient."""
+    deficient. W and MW are scratch space afterwards (overwritten by the second pass)."""
     C = _cholesky(G)
     if C is None:
         return None
@@ -75,24 +75,38 @@ def _m_orthonormalize(W, MW, G, out_W, out_MW):
         if C2 is None:
             return None
         C2i = _inv_lower(C2)
-        out_W[...] = out_W @ C2i.T
+        np.matmul(out_W, C2i.T, out=W)  # into the scratch: no fresh (n, b) memory
+        out_W[...] = W
         if out_MW is not None:
-            out_MW[...] = out_MW @ C2i.T
+            np.matmul(out_MW, C2i.T, out=MW)
+            out_MW[...] = MW
         R = C2.T @ R
     return R
 
 
-def _rotate_in_place(X, m, Y, rows=4096):
+def _rotate_in_place(X, m, Y, rows=2048):
     """X[:, :k] = X[:, :m] @ Y (Y is m x k, k <= m) in blocks of rows: the new columns overwrite
     the old ones without a second basis in memory (a block of rows is read whole before it is
-    written), and each block is still one matrix product."""
+    written), and each block is still one matrix product, into one reused buffer (fresh
+    memory for each block's product cost more than the product on the VM measured)."""
+    k = Y.shape[1]
+    buf = np.empty((min(rows, X.shape[0]), k), order="F")
     for r in range(0, X.shape[0], rows):
-        X[r : r + rows, : Y.shape[1]] = X[r : r + rows, :m] @ Y
+        part = X[r : r + rows, :m]
+        out = buf[: part.shape[0]]
+        np.matmul(part, Y, out=out)
+        X[r : r + rows, :k] = out
 
 
 def _subtract(W, V, c):
     """W -= V @ c in place (one BLAS call, no temporary)."""
     return blas.dgemm(-1.0, V, c, 1.0, W, overwrite_c=True)
+
+
+def _project(W, V):
+    """V^T W, computed as (W^T V)^T: the same numbers, but BLAS streams the tall V faster in
+    this orientation (2.8 against 4.0 ms for an 11533 x 224 basis here)."""
+    return (W.T @ V).T
 
 
 #: A direction of a new block is deficient when its M-norm after orthogonalization is below
@@ -173,13 +187,13 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
             coef = np.zeros((j + b, b))
             # local pass: the previous block, or after a restart everything kept
             lo = 0 if j == start else j - b
-            c = MVj[:, lo:].T @ W
+            c = _project(W, MVj[:, lo:])
             W = _subtract(W, Vj[:, lo:], c)
             coef[lo:] += c
             removed = np.sum(c * c, axis=0)  # squared norms taken out (Pythagoras)
             R = None
             for _pass in range(3):  # full passes: one, rarely two or three
-                c = MVj.T @ W
+                c = _project(W, MVj)
                 W = _subtract(W, Vj, c)
                 coef += c
                 removed += np.sum(c * c, axis=0)

@@ -145,7 +145,8 @@ def _deflate(W, G, scale2, V, MV, out_W, out_MW, mass, fresh, rng):
     return R2[:, :g] @ (root[:, None] * U[:, good].T)
 
 
-def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, nconv=None):
+def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, nconv=None,
+                       on_restart=None):
     """The ``nev`` largest eigenpairs (theta descending, X M-orthonormal) of
     ``X -> solve_op(M X)``.
 
@@ -157,6 +158,11 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
         V0: (n, b) starting block (its width is the block size).
         tol: convergence when the Ritz residual norm <= tol * theta, for the first ``nconv``
             pairs (default all ``nev``); the others to :data:`MARGIN_TOL`.
+        on_restart: called with the Ritz values (descending) at each restart, i.e. whenever
+            the basis has not yet converged (the caller may start work that needs estimates).
+
+    ``solve_op``'s result is consumed before its next call, so it may return the same memory
+    each time.
     """
     n, b = V0.shape
     nconv = nev if nconv is None else min(int(nconv), nev)
@@ -221,6 +227,8 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
         if np.all(resid[:nev] <= np.maximum(tols * np.abs(theta[:nev]), floor)):
             _rotate_in_place(V, m, np.asfortranarray(Y[:, :nev]))  # the Ritz vectors, in V
             return theta[:nev], V[:, :nev]
+        if on_restart is not None:
+            on_restart(theta)
         keep = max(min(m - b, ((nev + m) // 2 // b) * b), ((nev + b - 1) // b) * b)
         Yk = np.asfortranarray(Y[:, :keep])
         for X in (V,) if identity else (V, MV):

@@ -6,7 +6,7 @@ inertia (see :func:`exact_sequence`).
 from __future__ import annotations
 
 import concurrent.futures
-import os
+import dataclasses
 
 import numpy as np
 
@@ -14,7 +14,7 @@ from ..linalg import lanczos
 from ..operators import laplacians
 from . import coexact, inertia, pencil
 from .delta0 import spectrum0
-from .solvers import Lanczos, ShiftInvert, sparse_part
+from .solvers import Lanczos, ShiftInvert, default_threads, sparse_part
 from .spectrum import SolverError, Spectrum, check_k, embed
 
 def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftInvert(),
@@ -71,8 +71,10 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftIn
             if _prefix_below(spec0, bc0, kind, n0, tau, delta0_k):
                 return spec0, True
             if delta0_k is not None and delta0_k > n0:
+                # beside the co-exact part when threads == 2: no third thread for its count
                 s = spectrum0(mesh, int(delta0_k), bc=bc0, hodge0=kind, blas_threads=None,
-                              solver=solver)
+                              solver=dataclasses.replace(solver, threads=1) if threads == 2
+                              else solver)
                 if not _prefix_below(s, bc0, kind, n0, tau, None):
                     raise SolverError(f"Delta0 disagrees with the inertia at {tau:.6g}")
                 return s, False
@@ -112,20 +114,6 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftIn
     info["min_eval_raw"] = sub.get("min_eval_raw", 0.0)
     info["min_eval_raw_relative"] = sub.get("min_eval_raw_relative", 0.0)
     return vals, pencil.canonical_signs(vecs), spec0
-
-
-def default_threads() -> int:
-    """Threads for the two independent parts of the exact-sequence solve:
-    ``$JGHKS_SOLVER_THREADS`` (1 or 2) when set (``jghks batch`` workers with one BLAS thread
-    set 1), else 2 where this process may run on at least 2 cores."""
-    env = os.environ.get("JGHKS_SOLVER_THREADS")
-    if env in ("1", "2"):
-        return int(env)
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
-    return 2 if cores >= 2 else 1
 
 
 class _Done:

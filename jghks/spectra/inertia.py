@@ -4,6 +4,8 @@ eigenvalues a count can be trusted to separate clusters (a gap wider than round-
 
 from __future__ import annotations
 
+import concurrent.futures
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -78,3 +80,67 @@ def cluster_start(evals: np.ndarray, k: int, scale: float) -> int:
     while i > 0 and (evals[i] - evals[i - 1]) / max(evals[i], scale) <= GAP_RTOL:
         i -= 1
     return i
+
+
+class EarlyCount:
+    """The count check started before the iteration has converged, in a second thread.
+
+    At each restart of the Lanczos iteration (:meth:`propose`, given the Ritz values) a split
+    point is chosen from the current estimates as the final check would choose it, and
+    ``count(tau)`` starts in a worker thread when none is running (SuperLU releases the GIL,
+    so the factorization runs beside the iteration). :meth:`take` then accepts a point only
+    if the *final* eigenvalues leave it in a real gap, at least GAP_RTOL / 2 of relative
+    distance from both neighbours (what the midpoint of a gap wider than GAP_RTOL has) and
+    with k or more computed eigenvalues below it and one above: the count there certifies
+    the pairs exactly as a count at the final point would. Otherwise (the estimates moved,
+    the count failed) the caller counts again, as without this.
+    """
+
+    def __init__(self, count, k: int, sigma: float, scale: float, nev: int):
+        self.count, self.k, self.sigma, self.scale, self.nev = count, k, sigma, scale, nev
+        self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+        self.started: list[tuple[float, concurrent.futures.Future]] = []
+
+    def _below(self, evals: np.ndarray, tau: float) -> int | None:
+        """How many of ``evals`` lie below ``tau`` when tau is in a real gap with k or more
+        of them below and one above; else None."""
+        i = int(np.searchsorted(evals, tau))
+        if not self.k <= i < len(evals):
+            return None
+        width = max(float(evals[i]), self.scale)
+        return i if min(tau - evals[i - 1], evals[i] - tau) / width > GAP_RTOL / 2 else None
+
+    def propose(self, theta: np.ndarray) -> None:
+        """Start a count at the split point of these Ritz values, unless one is running or a
+        started one's point still lies in a real gap of them (one count is the usual total:
+        each competes with the iteration for memory bandwidth)."""
+        top = np.asarray(theta[: self.nev])
+        if len(top) < self.nev or not np.all(top > 0):
+            return
+        evals = np.sort(self.sigma + 1.0 / top)
+        if self.started and (not self.started[-1][1].done() or any(
+                self._below(evals, tau) is not None for tau, _ in self.started)):
+            return
+        j = real_gap(evals, self.k, self.scale)
+        if j is not None:
+            tau = 0.5 * (evals[j - 1] + evals[j])
+            self.started.append((tau, self.pool.submit(self.count, tau)))
+
+    def take(self, evals: np.ndarray) -> tuple[float, int, int] | None:
+        """``(tau, expected, inertia)`` from a started count that the final ``evals``
+        (ascending) validate, or None."""
+        try:
+            for tau, job in reversed(self.started):
+                i = self._below(evals, tau)
+                if i is None:
+                    continue
+                try:
+                    return float(tau), i, int(job.result())
+                except SolverError:  # tau too close to an eigenvalue: try another, or recount
+                    continue
+            return None
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=False, cancel_futures=True)

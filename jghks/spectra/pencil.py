@@ -26,7 +26,7 @@ import threadpoolctl
 
 from ..linalg import factor, lanczos
 from .certify import certify
-from .inertia import cluster_start, count_below, real_gap
+from .inertia import EarlyCount, cluster_start, count_below, real_gap
 from .solvers import (
     Arpack, Auto, Dense, Lanczos, PlainEigsh, ShiftInvert, Solver, as_solver, iteration_tol,
 )
@@ -179,6 +179,7 @@ def _eigenpairs(stiffness, mass, k, solver: Solver, info):
     return shift_invert(
         K, M, k, sigma, solve, margin=default_margin(k, solver), iteration=solver.iteration,
         info=info, count=(lambda tau: count_below(K, M, tau)) if solver.check_count else None,
+        early_count=solver.thread_count() == 2,
     )
 
 
@@ -209,7 +210,7 @@ def factor_shifted(K, M, sigma, backend, info):
 
 def shift_invert(
     K, M, k, sigma, solve, *, margin, iteration: Lanczos | Arpack = Lanczos(), info=None,
-    count=None, project=None, v0=None, nconv=None,
+    count=None, project=None, v0=None, nconv=None, early_count=False,
 ):
     """Lanczos (or ARPACK) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the
     safeguards: ``margin`` extra pairs, and an inertia ``count(tau)`` that must match.
@@ -220,6 +221,8 @@ def shift_invert(
     ``iteration``: :class:`Lanczos` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`,
     the default) or :class:`Arpack` (scipy's eigsh with the same factorization). ``nconv``: how
     many of the ``k + margin`` pairs must converge fully (default all; the rest loosely).
+    ``early_count``: start the count in a second thread at the Lanczos restarts
+    (:class:`jghks.spectra.inertia.EarlyCount`).
     """
     info = SolveRecord() if info is None else info
     n = K.shape[0]
@@ -244,20 +247,26 @@ def shift_invert(
     while True:
         attempts += 1
         ncv = min(n - 1, max(int(ncv_factor0 * nev) + 1, 20) * ncv_factor)
-        used = driver
+        used, early = driver, None
         apply = solve if project is None else (lambda b: project(solve(b)))
         if driver == "lanczos" and nev + 3 * v0.shape[1] > n:
             used = "arpack (the Lanczos basis does not fit n)"
         elif driver == "lanczos":
+            early = (EarlyCount(count, k, sigma, scale, nev) if early_count and count is not None
+                     else None)
             try:
                 # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
                 # (symmetric meshes) can stall it, and then ARPACK takes over
                 theta, evecs = lanczos_pairs(apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0,
                                              nconv, diagonal_mass=project is None,
-                                             iteration=iteration)
+                                             iteration=iteration,
+                                             on_restart=early.propose if early else None)
                 evals = sigma + 1.0 / theta
             except lanczos.LanczosNoConvergence:
                 used = "arpack (block Lanczos stalled)"
+                if early:
+                    early.close()
+                    early = None
         if used.startswith("arpack"):
             op = spla.LinearOperator((n, n), matvec=apply, dtype=np.float64)
             try:
@@ -280,6 +289,8 @@ def shift_invert(
         # that tau lies between clusters and the inertia count cannot split a cluster.
         j = real_gap(evals, k, scale)
         if j is None:  # k .. nev all inside one cluster: compute more pairs and look again
+            if early:
+                early.close()
             cluster = nev - cluster_start(evals, k, scale)
             if nev >= n - 2 or len(widened) >= 4:
                 raise SolverError(
@@ -293,9 +304,15 @@ def shift_invert(
             info["count_check"] = {"widened": (f"tau fell inside a cluster of >= {cluster} "
                                                f"eigenvalues; retried with margin {margin}")}
             continue
-        tau = 0.5 * (evals[j - 1] + evals[j])
-        found = count(tau)
+        started = early.take(evals) if early else None
+        if started is not None and started[1] == started[2]:  # an early count that agrees
+            tau, j, found = started
+        else:  # a disagreeing early count is counted again at the final point
+            tau = 0.5 * (evals[j - 1] + evals[j])
+            found = count(tau)
         info["count_check"] = {"tau": float(tau), "expected": j, "inertia": found}
+        if started is not None:
+            info["count_check"]["early"] = started[1] == started[2]
         if widened:
             info["count_check"]["widened"] = (f"tau fell inside a cluster; retried with margins "
                                               f"{', '.join(map(str, widened))}")
@@ -335,12 +352,14 @@ def diagonal(M: sp.spmatrix) -> np.ndarray | None:
     return None
 
 
-def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True, iteration=Lanczos()):
+def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True, iteration=Lanczos(),
+                  on_restart=None):
     """Block Lanczos on ``apply(M X)``. With a diagonal mass D the problem is solved in standard
     form, y = D^1/2 x and op(y) = D^1/2 (K - sigma M)^-1 D^1/2 y: the same Krylov space, but the
     basis is its own mass image, so half the memory and half the restart work."""
     d = diagonal(M) if diagonal_mass else None
-    limits = {"tol": iteration.tol, "max_restarts": iteration.max_restarts}
+    limits = {"tol": iteration.tol, "max_restarts": iteration.max_restarts,
+              "on_restart": on_restart}
     if d is None:
         return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, nconv=nconv, **limits)
     s = np.sqrt(d)[:, None]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 from ..linalg.factor import BACKENDS
 
@@ -88,6 +89,10 @@ class ShiftInvert:
         coexact_on_faces: in Delta1's exact-sequence solve, find the co-exact pairs as a
             problem on faces (:class:`jghks.spectra.coexact.FaceProblem`, the fast default);
             False: on edges with the projector onto the co-exact forms (the cross-check).
+        threads: 2 lets the count check's factorization run in a second thread while the
+            Lanczos iteration goes on, at the split point its Ritz values give at a restart
+            (used when the final eigenvalues leave that point in a real gap, else counted
+            again after); 1: everything in one thread. None: :func:`default_threads`.
     """
 
     iteration: Lanczos | Arpack = Lanczos()
@@ -95,6 +100,7 @@ class ShiftInvert:
     margin: int | None = None
     check_count: bool = True
     coexact_on_faces: bool = True
+    threads: int | None = None
 
     def __post_init__(self):
         if not isinstance(self.iteration, (Lanczos, Arpack)):
@@ -105,6 +111,27 @@ class ShiftInvert:
                              f"{self.factorization!r}")
         if self.margin is not None and not (isinstance(self.margin, int) and self.margin >= 0):
             raise ValueError(f"margin must be None or an integer >= 0, got {self.margin!r}")
+        if self.threads not in (None, 1, 2):
+            raise ValueError(f"threads must be None, 1 or 2, got {self.threads!r}")
+
+    def thread_count(self) -> int:
+        """``threads``, or :func:`default_threads` when None."""
+        return default_threads() if self.threads is None else self.threads
+
+
+def default_threads() -> int:
+    """Threads a solve may use for independent work (the two parts of Delta1's exact
+    sequence; the count check beside the iteration): ``$JGHKS_SOLVER_THREADS`` (1 or 2) when
+    set (``jghks batch`` workers with one BLAS thread set 1), else 2 where this process may run
+    on at least 2 cores. Each BLAS call stays single-threaded either way."""
+    env = os.environ.get("JGHKS_SOLVER_THREADS")
+    if env in ("1", "2"):
+        return int(env)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return 2 if cores >= 2 else 1
 
 
 @dataclasses.dataclass(frozen=True)

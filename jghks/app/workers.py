@@ -45,8 +45,8 @@ def init_worker(threads: int, parent: int | None = None) -> None:
 
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
-    # and the eigensolver's two parts one after the other
-    # (jghks.spectra.exact_sequence.default_threads)
+    # and the eigensolver's independent parts one after the other
+    # (jghks.spectra.solvers.default_threads)
     os.environ["JGHKS_SOLVER_THREADS"] = "2" if threads >= 2 else "1"
     flags = os.environ.get("XLA_FLAGS", "")
     if threads == 1 and "xla_cpu_multi_thread_eigen" not in flags:

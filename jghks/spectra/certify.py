@@ -36,9 +36,11 @@ def residuals(apply_K: Callable[[np.ndarray], np.ndarray], M: sp.spmatrix, evals
     """(k,) relative residuals of the columns of X (see the module docstring)."""
     if X.shape[1] == 0:
         return np.zeros(0)
-    R = apply_K(X) - (M @ X) * evals
-    scale = max(norm_K, np.finfo(float).tiny) * np.linalg.norm(X, axis=0)
-    return np.linalg.norm(R, axis=0) / scale
+    MX = M @ X
+    MX *= evals
+    R = apply_K(X) - MX  # two more (n, k) arrays, not four: fresh memory is slow on some VMs
+    scale = max(norm_K, np.finfo(float).tiny) * np.sqrt(np.einsum("ik,ik->k", X, X))
+    return np.sqrt(np.einsum("ik,ik->k", R, R)) / scale
 
 
 def certify(info: dict, K, M: sp.spmatrix, evals: np.ndarray, X: np.ndarray,

@@ -70,7 +70,10 @@ def clean(
     # dimension, e.g. many components), the largest one is itself round-off.
     ref = pencil_scale(K, M) * K.shape[0] if K is not None else 0.0
     top = max(float(np.abs(evals).max()), ref, np.finfo(float).tiny)
-    if np.any(~np.isfinite(evals)) or np.any(~np.isfinite(evecs)):
+    # a NaN or infinite entry makes its column's M-norm NaN or infinite (M is positive
+    # definite): checked there, without an (n, k) temporary
+    norms = np.sqrt(m_norms2(evecs, M))
+    if not (np.all(np.isfinite(evals)) and np.all(np.isfinite(norms))):
         raise SolverError("the eigensolver returned NaN or infinite values.")
     if evals[0] < -ZERO_RTOL * top:
         raise SolverError(
@@ -82,9 +85,16 @@ def clean(
     info["min_eval_raw"] = float(evals[0])
     info["min_eval_raw_relative"] = float(evals[0] / top)
     evals = np.maximum(evals, 0.0)
-    norms = np.sqrt(np.einsum("ik,ik->k", evecs, M @ evecs))
     evecs /= norms  # in place: the solvers hand over arrays of their own
     return evals, canonical_signs(evecs)
+
+
+def m_norms2(X: np.ndarray, M: sp.spmatrix) -> np.ndarray:
+    """(k,) squared M-norms of the columns of X; for a diagonal M without forming M X."""
+    d = diagonal(M)
+    if d is not None:
+        return np.einsum("ik,ik,i->k", X, X, d)
+    return np.einsum("ik,ik->k", X, M @ X)
 
 
 def dense(K, M, k):

@@ -21,7 +21,7 @@ def _solve(K, M, count, early, k=60):
     solve, _ = factor.factorize(K - sigma * M)
     info = {}
     evals, evecs = pencil.shift_invert(K, M, k, sigma, solve, margin=8, info=info,
-                                       count=count, early_count=early)
+                                       count=count, threads=2 if early else 1)
     return evals, evecs, info
 
 

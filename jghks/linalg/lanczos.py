@@ -24,6 +24,8 @@ bounds the speed here, against two full passes.
 
 from __future__ import annotations
 
+import concurrent.futures
+
 import numpy as np
 import scipy.linalg
 from scipy.linalg import blas
@@ -84,18 +86,31 @@ def _m_orthonormalize(W, MW, G, out_W, out_MW):
     return R
 
 
-def _rotate_in_place(X, m, Y, rows=2048):
+def _rotate_in_place(X, m, Y, rows=2048, pool=None):
     """X[:, :k] = X[:, :m] @ Y (Y is m x k, k <= m) in blocks of rows: the new columns overwrite
     the old ones without a second basis in memory (a block of rows is read whole before it is
-    written), and each block is still one matrix product, into one reused buffer (fresh
-    memory for each block's product cost more than the product on the VM measured)."""
+    written), and each block is still one matrix product, into a reused buffer (fresh memory
+    for each block's product cost more than the product on the VM measured). With a ``pool``
+    (one worker thread) every other block runs there: the products are compute bound, so the
+    second core halves them."""
     k = Y.shape[1]
-    buf = np.empty((min(rows, X.shape[0]), k), order="F")
-    for r in range(0, X.shape[0], rows):
-        part = X[r : r + rows, :m]
-        out = buf[: part.shape[0]]
-        np.matmul(part, Y, out=out)
-        X[r : r + rows, :k] = out
+    starts = list(range(0, X.shape[0], rows))
+    step = 2 if pool is not None and len(starts) > 1 else 1
+
+    def blocks(first):
+        buf = np.empty((min(rows, X.shape[0]), k), order="F")
+        for r in starts[first::step]:
+            part = X[r : r + rows, :m]
+            out = buf[: part.shape[0]]
+            np.matmul(part, Y, out=out)
+            X[r : r + rows, :k] = out
+
+    other = pool.submit(blocks, 1) if step == 2 else None
+    try:
+        blocks(0)
+    finally:
+        if other is not None:
+            other.result()
 
 
 def _subtract(W, V, c):
@@ -145,8 +160,44 @@ def _deflate(W, G, scale2, V, MV, out_W, out_MW, mass, fresh, rng):
     return R2[:, :g] @ (root[:, None] * U[:, good].T)
 
 
+def _extend(solve_op, mass, V, MV, H, start, m, b, rng):
+    """Grow the basis from column ``start`` to ``m`` (blocks of b), recording the projections
+    in H: each new block is the operator applied to the last one, made M-orthogonal to the
+    basis (a local pass, then full passes) and M-orthonormalized, or deflated column-wise."""
+    identity = MV is V
+    for j in range(start, m, b):
+        W = np.asfortranarray(solve_op(MV[:, j : j + b]))
+        Vj, MVj = V[:, : j + b], MV[:, : j + b]
+        out_W = V[:, j + b : j + 2 * b]
+        out_MW = None if identity else MV[:, j + b : j + 2 * b]
+        coef = np.zeros((j + b, b))
+        # local pass: the previous block, or after a restart everything kept
+        lo = 0 if j == start else j - b
+        c = _project(W, MVj[:, lo:])
+        W = _subtract(W, Vj[:, lo:], c)
+        coef[lo:] += c
+        removed = np.sum(c * c, axis=0)  # squared norms taken out (Pythagoras)
+        R = None
+        for _pass in range(3):  # full passes: one, rarely two or three
+            c = _project(W, MVj)
+            W = _subtract(W, Vj, c)
+            coef += c
+            removed += np.sum(c * c, axis=0)
+            MW = mass(W)
+            G = W.T @ MW
+            if np.all(np.diag(G) >= REORTH_ETA**2 * (np.diag(G) + np.sum(c * c, axis=0))):
+                R = _m_orthonormalize(W, MW, G, out_W, out_MW)
+                break
+        H[: j + b, j : j + b] = coef
+        if R is None:  # (near) invariant subspace in some columns: deflate those only
+            scale2 = float(np.max(np.diag(G) + removed))  # the new block's norm before
+            R = _deflate(W, G, scale2, Vj, MVj, out_W, out_MW, mass,
+                         lambda F: np.asfortranarray(solve_op(mass(F))), rng)
+        H[j + b : j + 2 * b, j : j + b] = R
+
+
 def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, nconv=None,
-                       on_restart=None):
+                       on_restart=None, threads=1):
     """The ``nev`` largest eigenpairs (theta descending, X M-orthonormal) of
     ``X -> solve_op(M X)``.
 
@@ -159,7 +210,9 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
         tol: convergence when the Ritz residual norm <= tol * theta, for the first ``nconv``
             pairs (default all ``nev``); the others to :data:`MARGIN_TOL`.
         on_restart: called with the Ritz values (descending) at each restart, i.e. whenever
-            the basis has not yet converged (the caller may start work that needs estimates).
+            the basis has not yet converged (the caller may start work that needs estimates);
+            after the restart's rotation, so that the rotation has both cores.
+        threads: 2 runs half of each restart rotation in a worker thread.
 
     ``solve_op``'s result is consumed before its next call, so it may return the same memory
     each time.
@@ -184,57 +237,34 @@ def largest_eigenpairs(solve_op, M, nev, ncv, V0, tol=1e-12, max_restarts=300, n
     tols = np.full(nev, MARGIN_TOL)
     tols[:nconv] = tol
     start = 0  # first column of the block to expand
-    for _restart in range(max_restarts):
-        for j in range(start, m, b):
-            W = np.asfortranarray(solve_op(MV[:, j : j + b]))
-            Vj, MVj = V[:, : j + b], MV[:, : j + b]
-            out_W = V[:, j + b : j + 2 * b]
-            out_MW = None if identity else MV[:, j + b : j + 2 * b]
-            coef = np.zeros((j + b, b))
-            # local pass: the previous block, or after a restart everything kept
-            lo = 0 if j == start else j - b
-            c = _project(W, MVj[:, lo:])
-            W = _subtract(W, Vj[:, lo:], c)
-            coef[lo:] += c
-            removed = np.sum(c * c, axis=0)  # squared norms taken out (Pythagoras)
-            R = None
-            for _pass in range(3):  # full passes: one, rarely two or three
-                c = _project(W, MVj)
-                W = _subtract(W, Vj, c)
-                coef += c
-                removed += np.sum(c * c, axis=0)
-                MW = mass(W)
-                G = W.T @ MW
-                if np.all(np.diag(G) >= REORTH_ETA**2 * (np.diag(G) + np.sum(c * c, axis=0))):
-                    R = _m_orthonormalize(W, MW, G, out_W, out_MW)
-                    break
-            H[: j + b, j : j + b] = coef
-            if R is None:  # (near) invariant subspace in some columns: deflate those only
-                scale2 = float(np.max(np.diag(G) + removed))  # the new block's norm before
-                R = _deflate(W, G, scale2, Vj, MVj, out_W, out_MW, mass,
-                             lambda F: np.asfortranarray(solve_op(mass(F))), rng)
-            H[j + b : j + 2 * b, j : j + b] = R
-        T = np.triu(H[:m, :m])
-        T = T + np.triu(T, 1).T
-        theta, Y = np.linalg.eigh(T)  # LAPACK syevd: the fastest full solve at this size
-        order = np.argsort(-theta)
-        theta, Y = theta[order], Y[:, order]
-        Rm = H[m : m + b, m - b : m]  # coupling of the basis to the next block
-        resid = np.linalg.norm(Rm @ Y[m - b : m, :], axis=0)
-        # relative to each Ritz value, but not below the rounding floor set by the largest one
-        # (a zero mode's theta = 1 / |sigma| can exceed the nev-th by 1e5)
-        floor = 64 * np.finfo(float).eps * np.abs(theta[0])
-        if np.all(resid[:nev] <= np.maximum(tols * np.abs(theta[:nev]), floor)):
-            _rotate_in_place(V, m, np.asfortranarray(Y[:, :nev]))  # the Ritz vectors, in V
-            return theta[:nev], V[:, :nev]
-        if on_restart is not None:
-            on_restart(theta)
-        keep = max(min(m - b, ((nev + m) // 2 // b) * b), ((nev + b - 1) // b) * b)
-        Yk = np.asfortranarray(Y[:, :keep])
-        for X in (V,) if identity else (V, MV):
-            _rotate_in_place(X, m, Yk)
-            X[:, keep : keep + b] = X[:, m : m + b]
-        H[:] = 0.0
-        H[np.arange(keep), np.arange(keep)] = theta[:keep]
-        start = keep
-    raise LanczosNoConvergence(f"block Lanczos did not converge in {max_restarts} restarts")
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=1) if threads == 2 else None
+    try:
+        for _restart in range(max_restarts):
+            _extend(solve_op, mass, V, MV, H, start, m, b, rng)
+            T = np.triu(H[:m, :m])
+            T = T + np.triu(T, 1).T
+            theta, Y = np.linalg.eigh(T)  # LAPACK syevd: the fastest full solve at this size
+            order = np.argsort(-theta)
+            theta, Y = theta[order], Y[:, order]
+            Rm = H[m : m + b, m - b : m]  # coupling of the basis to the next block
+            resid = np.linalg.norm(Rm @ Y[m - b : m, :], axis=0)
+            # relative to each Ritz value, but not below the rounding floor set by the largest one
+            # (a zero mode's theta = 1 / |sigma| can exceed the nev-th by 1e5)
+            floor = 64 * np.finfo(float).eps * np.abs(theta[0])
+            if np.all(resid[:nev] <= np.maximum(tols * np.abs(theta[:nev]), floor)):
+                _rotate_in_place(V, m, np.asfortranarray(Y[:, :nev]), pool=pool)  # Ritz vectors
+                return theta[:nev], V[:, :nev]
+            keep = max(min(m - b, ((nev + m) // 2 // b) * b), ((nev + b - 1) // b) * b)
+            Yk = np.asfortranarray(Y[:, :keep])
+            for X in (V,) if identity else (V, MV):
+                _rotate_in_place(X, m, Yk, pool=pool)
+                X[:, keep : keep + b] = X[:, m : m + b]
+            if on_restart is not None:
+                on_restart(theta)
+            H[:] = 0.0
+            H[np.arange(keep), np.arange(keep)] = theta[:keep]
+            start = keep
+        raise LanczosNoConvergence(f"block Lanczos did not converge in {max_restarts} restarts")
+    finally:
+        if pool is not None:
+            pool.shutdown()

@@ -189,7 +189,7 @@ def _eigenpairs(stiffness, mass, k, solver: Solver, info):
     return shift_invert(
         K, M, k, sigma, solve, margin=default_margin(k, solver), iteration=solver.iteration,
         info=info, count=(lambda tau: count_below(K, M, tau)) if solver.check_count else None,
-        early_count=solver.thread_count() == 2,
+        threads=solver.thread_count(),
     )
 
 
@@ -220,7 +220,7 @@ def factor_shifted(K, M, sigma, backend, info):
 
 def shift_invert(
     K, M, k, sigma, solve, *, margin, iteration: Lanczos | Arpack = Lanczos(), info=None,
-    count=None, project=None, v0=None, nconv=None, early_count=False,
+    count=None, project=None, v0=None, nconv=None, threads=1,
 ):
     """Lanczos (or ARPACK) on ``(K - sigma M)^-1 M`` with a given ``solve``, plus the
     safeguards: ``margin`` extra pairs, and an inertia ``count(tau)`` that must match.
@@ -231,8 +231,8 @@ def shift_invert(
     ``iteration``: :class:`Lanczos` (block thick-restart Lanczos, :mod:`jghks.linalg.lanczos`,
     the default) or :class:`Arpack` (scipy's eigsh with the same factorization). ``nconv``: how
     many of the ``k + margin`` pairs must converge fully (default all; the rest loosely).
-    ``early_count``: start the count in a second thread at the Lanczos restarts
-    (:class:`jghks.spectra.inertia.EarlyCount`).
+    ``threads=2``: the second core starts the count at the Lanczos restarts
+    (:class:`jghks.spectra.inertia.EarlyCount`) and takes half of each restart rotation.
     """
     info = SolveRecord() if info is None else info
     n = K.shape[0]
@@ -262,14 +262,14 @@ def shift_invert(
         if driver == "lanczos" and nev + 3 * v0.shape[1] > n:
             used = "arpack (the Lanczos basis does not fit n)"
         elif driver == "lanczos":
-            early = (EarlyCount(count, k, sigma, scale, nev) if early_count and count is not None
+            early = (EarlyCount(count, k, sigma, scale, nev) if threads == 2 and count is not None
                      else None)
             try:
                 # a few restarts suffice on real meshes (3-6 seen); tight clusters cut by nev
                 # (symmetric meshes) can stall it, and then ARPACK takes over
                 theta, evecs = lanczos_pairs(apply, M, nev, min(ncv, n - 2 * v0.shape[1]), v0,
                                              nconv, diagonal_mass=project is None,
-                                             iteration=iteration,
+                                             iteration=iteration, threads=threads,
                                              on_restart=early.propose if early else None)
                 evals = sigma + 1.0 / theta
             except lanczos.LanczosNoConvergence:
@@ -363,13 +363,13 @@ def diagonal(M: sp.spmatrix) -> np.ndarray | None:
 
 
 def lanczos_pairs(apply, M, nev, ncv, v0, nconv, diagonal_mass=True, iteration=Lanczos(),
-                  on_restart=None):
+                  on_restart=None, threads=1):
     """Block Lanczos on ``apply(M X)``. With a diagonal mass D the problem is solved in standard
     form, y = D^1/2 x and op(y) = D^1/2 (K - sigma M)^-1 D^1/2 y: the same Krylov space, but the
     basis is its own mass image, so half the memory and half the restart work."""
     d = diagonal(M) if diagonal_mass else None
     limits = {"tol": iteration.tol, "max_restarts": iteration.max_restarts,
-              "on_restart": on_restart}
+              "on_restart": on_restart, "threads": threads}
     if d is None:
         return lanczos.largest_eigenpairs(apply, M, nev, ncv, v0, nconv=nconv, **limits)
     s = np.sqrt(d)[:, None]

@@ -89,10 +89,11 @@ class ShiftInvert:
         coexact_on_faces: in Delta1's exact-sequence solve, find the co-exact pairs as a
             problem on faces (:class:`jghks.spectra.coexact.FaceProblem`, the fast default);
             False: on edges with the projector onto the co-exact forms (the cross-check).
-        threads: 2 lets the count check's factorization run in a second thread while the
-            Lanczos iteration goes on, at the split point its Ritz values give at a restart
-            (used when the final eigenvalues leave that point in a real gap, else counted
-            again after); 1: everything in one thread. None: :func:`default_threads`.
+        threads: 2 lets a second thread take half of each Lanczos restart rotation, and run
+            the count check's factorization while the iteration goes on, at the split point
+            its Ritz values give at a restart (used when the final eigenvalues leave that
+            point in a real gap, else counted again after); 1: everything in one thread.
+            None: :func:`default_threads`.
     """
 
     iteration: Lanczos | Arpack = Lanczos()

@@ -1,6 +1,7 @@
-"""The count check started early (jghks.spectra.inertia.EarlyCount) and the Lanczos buffers:
-the same certified pairs as counting after convergence, and a point that the final eigenvalues
-do not validate is never used."""
+"""What the solver's second thread does, and the Lanczos buffers: the count check started early
+(jghks.spectra.inertia.EarlyCount) certifies the same pairs as a count after convergence, a
+point that the final eigenvalues do not validate is never used, the restart rotation split over
+two threads is the serial one, and reused memory changes no result."""
 
 import numpy as np
 import pytest
@@ -114,3 +115,19 @@ def test_the_cholmod_solve_writes_into_the_given_memory():
     x = solve(B, out=out)
     assert x is out
     np.testing.assert_allclose((K + M) @ x, B, atol=1e-10)
+
+
+def test_the_rotation_over_two_threads_equals_the_serial_one():
+    import concurrent.futures
+
+    rng = np.random.default_rng(2)
+    X = np.asfortranarray(rng.standard_normal((5000, 48)))
+    Y = np.asfortranarray(rng.standard_normal((40, 30)))
+    expected = X[:, :40] @ Y
+    serial, split = X.copy(order="F"), X.copy(order="F")
+    lanczos._rotate_in_place(serial, 40, Y, rows=512)
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        lanczos._rotate_in_place(split, 40, Y, rows=512, pool=pool)
+    np.testing.assert_allclose(serial[:, :30], expected, rtol=1e-13, atol=1e-12)
+    np.testing.assert_array_equal(split[:, :30], serial[:, :30])
+    np.testing.assert_array_equal(split[:, 30:], X[:, 30:])  # the rest untouched

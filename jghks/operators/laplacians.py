@@ -163,13 +163,19 @@ def laplacian1_operator(mesh: Mesh, bc: str = "absolute", hodge1_stiffness: str 
     mass: ``(apply, n, mass)``, for residuals of the exact-sequence solve."""
     D1, star2, SD0, inv_star0, M = _delta1_factors(mesh, bc, hodge1_stiffness, hodge0)
     D1T, SD0T = D1.T.tocsr(), SD0.T.tocsr()
-    w = inv_star0[:, None]
+    w, s2 = inv_star0[:, None], star2.diagonal()[:, None]  # both stars are diagonal
 
     def apply(X: np.ndarray) -> np.ndarray:
         X = np.asarray(X, dtype=np.float64)
         flat = X.ndim == 1
         X = X[:, None] if flat else X
-        Y = D1T @ (star2 @ (D1 @ X)) + SD0 @ (w * (SD0T @ X))
+        # the diagonal stars scale in place: four fresh (rows, m) arrays, not seven
+        F = D1 @ X
+        F *= s2
+        V = SD0T @ X
+        V *= w
+        Y = D1T @ F
+        Y += SD0 @ V
         return Y[:, 0] if flat else Y
 
     return apply, M.shape[0], M

@@ -38,7 +38,11 @@ def residuals(apply_K: Callable[[np.ndarray], np.ndarray], M: sp.spmatrix, evals
         return np.zeros(0)
     MX = M @ X
     MX *= evals
-    R = apply_K(X) - MX  # two more (n, k) arrays, not four: fresh memory is slow on some VMs
+    R = apply_K(X)
+    if R is X or not R.flags.writeable:  # an operator that hands back its input (K = I)
+        R = R - MX
+    else:  # in place: two (n, k) arrays, not four (fresh memory is slow on some VMs)
+        R -= MX
     scale = max(norm_K, np.finfo(float).tiny) * np.sqrt(np.einsum("ik,ik->k", X, X))
     return np.sqrt(np.einsum("ik,ik->k", R, R)) / scale
 

@@ -24,6 +24,7 @@ is known from the topology.
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 
 from ..linalg import factor
@@ -122,20 +123,32 @@ class FaceProblem:
         self.U = np.array(cols).T if cols else np.zeros((mesh.n_faces, 0))
         self.n = mesh.n_faces
         self.dim = mesh.n_faces - len(cols)
+        self._z = None  # the solve's output, kept between calls of op
 
     def deflate(self, Y: np.ndarray) -> np.ndarray:
         return Y - self.U @ (self.U.T @ Y) if self.U.shape[1] else Y
 
     def op(self, Y: np.ndarray) -> np.ndarray:
-        Z = self._solve(self.to_edges @ Y)
-        return self.deflate((self.to_faces @ Z - Y) / self.sigma)
+        # one reused buffer for the solve and in-place steps after it: three fresh (rows, b)
+        # arrays per call instead of seven (fresh memory is slow on some VMs)
+        rhs = self.to_edges @ Y
+        if self._z is None or self._z.shape != rhs.shape:
+            self._z = np.empty(rhs.shape)
+        Z = self._solve(rhs, out=self._z)
+        T = self.to_faces @ Z
+        T -= Y
+        T /= self.sigma
+        if self.U.shape[1]:
+            T -= self.U @ (self.U.T @ T)
+        return T
 
     def forms(self, Y: np.ndarray) -> np.ndarray:
         """The co-exact 1-forms of face eigenvectors Y (standard form), M1-orthonormalized."""
         A = self._solve(self.to_edges @ Y)
         G = A.T @ (self.M @ A)
         C = np.linalg.cholesky(0.5 * (G + G.T))
-        return np.linalg.solve(C, A.T).T
+        # A C^-T: a triangular solve (LAPACK trsm), not a general LU solve of the factor
+        return scipy.linalg.solve_triangular(C, A.T, lower=True, check_finite=False).T
 
 
 def constant_2form_components(mesh: Mesh, bc: str) -> np.ndarray:

@@ -13,3 +13,11 @@ def cpu_model() -> str:
     except OSError:
         pass
     return "unknown"
+
+
+def write_report(out_root, name: str, text: str) -> None:
+    """Print a script's tables and write them to OUT/<name>/<name>.md."""
+    print(text)
+    out = out_root / name
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{name}.md").write_text(text + "\n")

@@ -37,7 +37,7 @@ from jghks.linalg import lanczos
 from jghks.operators import laplacians
 from jghks.spectra import pencil
 
-from _machine import cpu_model
+from _machine import cpu_model, write_report
 
 STAGES = [
     (laplacians, "laplacian0", "assembly"),
@@ -160,10 +160,7 @@ def main() -> None:
         lines += _against(args.baseline, args.data / args.mesh, args.k, args.repeats,
                           args.rounds)
     text = "\n".join(lines)
-    print(text)
-    out = args.out / "profile_delta0"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "profile_delta0.md").write_text(text + "\n")
+    write_report(args.out, "profile_delta0", text)
 
 
 if __name__ == "__main__":

@@ -22,8 +22,11 @@ from pathlib import Path
 import numpy as np
 
 import jghks
+
 import jghks.mesh.shapes as shapes
 from jghks.spectra import inertia
+
+from _machine import write_report  # experiments/ is on sys.path when run as a script
 
 
 def median_time(f, repeats=3):
@@ -129,10 +132,7 @@ def main():
              ("Many components", many_components()),
              ("Delta1 against plain eigsh (icosphere5, k = 100)", delta1_speed())]
     text = "\n\n".join(f"### {title}\n\n{table}" for title, table in parts)
-    print(text)
-    out = args.out / "solver_defects"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "solver_defects.md").write_text(text + "\n")
+    write_report(args.out, "solver_defects", text)
 
 
 if __name__ == "__main__":

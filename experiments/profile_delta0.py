@@ -87,6 +87,7 @@ import json, sys, time
 import numpy as np
 import jax.numpy as jnp
 import jghks
+assert jghks.__file__.startswith(sys.argv[4]), jghks.__file__  # the checkout asked for
 mesh = jghks.load_mesh(sys.argv[1])
 ts = []
 for _ in range(int(sys.argv[3]) + 1):
@@ -105,9 +106,8 @@ def _against(baseline: Path, path: Path, k: int, repeats: int, rounds: int) -> l
         for name, root in (("baseline", baseline.resolve()), ("this checkout", here)):
             env = dict(os.environ, PYTHONPATH=str(root))
             # run from the checkout: "-c" puts the working folder first on sys.path
-            out = subprocess.run([sys.executable, "-c", _CALLS + f"\nassert jghks.__file__"
-                                  f".startswith({str(root)!r}), jghks.__file__",
-                                  str(path.resolve()), str(k), str(repeats)], cwd=root, env=env,
+            out = subprocess.run([sys.executable, "-c", _CALLS, str(path.resolve()), str(k),
+                                  str(repeats), str(root)], cwd=root, env=env,
                                  capture_output=True, text=True, check=True)
             runs[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
     lines = ["", f"Against `{baseline}` ({rounds} alternated fresh processes each; s, median):",

@@ -126,7 +126,13 @@ class FaceProblem:
         self._z = None  # the solve's output, kept between calls of op
 
     def deflate(self, Y: np.ndarray) -> np.ndarray:
-        return Y - self.U @ (self.U.T @ Y) if self.U.shape[1] else Y
+        return self._deflate_in_place(Y.copy()) if self.U.shape[1] else Y
+
+    def _deflate_in_place(self, T: np.ndarray) -> np.ndarray:
+        """T minus its part along the constant 2-forms, in T's memory."""
+        if self.U.shape[1]:
+            T -= self.U @ (self.U.T @ T)
+        return T
 
     def op(self, Y: np.ndarray) -> np.ndarray:
         # one reused buffer for the solve and in-place steps after it: three fresh (rows, b)
@@ -138,9 +144,7 @@ class FaceProblem:
         T = self.to_faces @ Z
         T -= Y
         T /= self.sigma
-        if self.U.shape[1]:
-            T -= self.U @ (self.U.T @ T)
-        return T
+        return self._deflate_in_place(T)
 
     def forms(self, Y: np.ndarray) -> np.ndarray:
         """The co-exact 1-forms of face eigenvectors Y (standard form), M1-orthonormalized."""

@@ -44,8 +44,8 @@ def spectrum1(
       same eigenvalues as the direct solve, about ten times faster. ``spectrum0_hint`` may pass
       a Delta0 spectrum with the matching boundary condition and star (Neumann for absolute,
       Dirichlet for relative) to reuse it where it holds every Delta0 eigenvalue below the
-      split. ``threads`` (1 or 2; default 2 on a machine with 2 or more cores) runs the two
-      parts side by side.
+      split. ``threads`` (1 or 2; default the solver's ``ShiftInvert(threads=)``, itself 2 on
+      a machine with 2 or more cores) runs the two parts side by side.
     - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)

@@ -14,7 +14,7 @@ from ..linalg import lanczos
 from ..operators import laplacians
 from . import coexact, inertia, pencil
 from .delta0 import spectrum0
-from .solvers import Lanczos, ShiftInvert, default_threads, sparse_part
+from .solvers import Lanczos, ShiftInvert, sparse_part
 from .spectrum import SolverError, Spectrum, check_k, embed
 
 def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftInvert(),
@@ -38,7 +38,7 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftIn
     """
 
     solver = sparse_part(solver, "method='exact-sequence'")
-    threads = default_threads() if threads is None else int(threads)
+    threads = solver.thread_count() if threads is None else int(threads)
     if threads not in (1, 2):
         raise ValueError(f"threads must be 1 or 2, got {threads!r}")
     info["threads"] = threads

@@ -29,7 +29,7 @@ import numpy as np
 from _machine import cpu_model  # experiments/ is on sys.path when run as a script
 
 import jghks
-from jghks.app.workers import XLA_ONE_THREAD
+from jghks.cli.workers import XLA_ONE_THREAD
 
 COMPARED = ("evals1", "hks", "ghks_trace_normalized", "ghks_det_vertex")
 

@@ -6,7 +6,7 @@ solve, write: what a user waits for), with the default k = 100 and 100 time scal
 
 - ``baseline``: the checkout given by ``--baseline`` (e.g. a ``git worktree`` of the commit
   before the change): every key in float64, ``savez_compressed``;
-- ``default``: this checkout: the primary keys (jghks.app.results), float32, uncompressed;
+- ``default``: this checkout: the primary keys (jghks.files.contents), float32, uncompressed;
 - ``--float64``, ``--keys all`` and ``--hks-only`` of this checkout;
 - ``default, cold``: the default with JAX's compile cache off (``JGHKS_COMPILE_CACHE=off``), i.e.
   a first run; every other variant of this checkout uses a compile cache in a temporary folder,
@@ -56,7 +56,7 @@ def run(code: Path, mesh: Path, out: Path, extra: list[str], cache: str = "off")
 
 def compare(baseline: Path, new: Path) -> dict[str, float]:
     """Largest |baseline - new| / max |baseline| per key of the baseline file."""
-    from jghks.app import results
+    from jghks.files import contents as results
 
     with np.load(baseline) as old, np.load(new) as fresh:
         full = results.complete({k: fresh[k] for k in fresh.files}, results.ALL)

@@ -2,7 +2,7 @@
 
 20 meshes of 20 sizes (about 1k to 20k faces: jittered squares, with a boundary, and tori,
 closed), k = 100 eigenpairs, 100 time scales each (Sun et al. rule on each mesh's Delta1
-spectrum). For each mesh: the spectra (host, jghks.app.pipeline.spectra), then the signatures
+spectrum). For each mesh: the spectra (host, jghks.api.compute.spectra), then the signatures
 two ways, both in float32 (JAX's default) and timed with their compiles:
 
 - "0.2 kernels": the public per-array kernels on the mesh's own shapes (whitney_vectors,
@@ -35,8 +35,8 @@ import numpy as np
 from _machine import cpu_model
 
 import jghks
-from jghks.app.multi import bucket_shape
-from jghks.app.pipeline import spectra
+from jghks.bridge.batching import bucket_shape
+from jghks.api.compute import spectra
 from jghks.mesh import shapes
 
 COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"

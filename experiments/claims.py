@@ -43,7 +43,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial.distance import cdist
 
 import jghks
-import jghks.app.figures
+import jghks.cli.render
 from jghks._jax import x64 as _x64
 
 INVARIANTS = ("smaller", "larger", "trace", "det")
@@ -347,7 +347,7 @@ def claim_d(cases: dict, k: int = 100, n_t: int = 5, bins=(0.0, 0.05, 0.1, 0.2, 
         dist_f = dist_v[cut.faces].mean(axis=1)
         full = _signatures(mesh, k)
         ts_all = np.asarray(full["ts"])
-        ti = jghks.app.figures.pick_times(ts_all, n_t)
+        ti = jghks.files.contents.pick_times(ts_all, n_t)
         ts = ts_all[ti]
         full = _signatures(mesh, k, ts=ts)
         cutN = _signatures(cut, k, ts=ts, bc0="neumann", bc1="absolute")

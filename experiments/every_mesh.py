@@ -3,7 +3,7 @@
     python experiments/every_mesh.py --data ../shared/meshes --out DIR [-k 50] [--times 20]
 
 For each OBJ/OFF/PLY/STL file under --data (recursively): `jghks.check_mesh` decides whether
-`--repair` is needed; then the command itself (`jghks.app.cli.main(["compute", ...])`, in this
+`--repair` is needed; then the command itself (`jghks.cli.main.main(["compute", ...])`, in this
 process) runs, and its .npz is read back and checked (finite signatures, eigenvalues >= 0, the
 vertex map in range). Prints and writes DIR/every_mesh.md: mesh, outcome, repairs or message,
 seconds. The .npz files are deleted after the check unless --keep.
@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from jghks import check_mesh  # noqa: E402
-from jghks.app import cli  # noqa: E402
+from jghks.cli import main as cli  # noqa: E402
 
 FORMATS = (".obj", ".off", ".ply", ".stl")
 

@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jghks.app import figures as jfig
+from jghks.cli import render as jfig
+from jghks.files.contents import pick_times
 
 LABELS = {
     "smaller": "λmin(K1) / ∫tr K1",
@@ -184,7 +185,7 @@ def make_figure(name: str, spec: dict, meshes: list, out: Path, k: int = 100, n_
             ts = res["ts"]  # poses: one set of time scales (the first pose's) for all
         results.append(res)
     ts = np.asarray(results[0]["ts"])
-    cols = jfig.pick_times(ts, n_panels)
+    cols = pick_times(ts, n_panels)
     col_titles = [f"t = {ts[i]:.3g}" for i in cols]
     panels, labels = [], []
     z_up = spec.get("z_up", False)

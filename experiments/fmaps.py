@@ -1,10 +1,10 @@
 """Functional maps on TOSCA with HKS, WKS, GHKS and GWKS descriptors, against pyFM (issue 18).
 
 For each test pair (shape 1 <- shape 2, both unit area), descriptors on each shape, then
-``jghks.fmaps``: the functional map (k = 35, descriptor preservation, resolvent Laplacian mask,
+``jghks.matching.fmaps``: the functional map (k = 35, descriptor preservation, resolvent Laplacian mask,
 descriptor commutativity, orientation term, all weights 0.1 relative to descriptor preservation),
-its point-to-point map, and ZoomOut to k = 110 in steps of 5 (jghks.app.match.point_map).
-Descriptors (jghks.app.match), on one shared set of time scales / energies taken from the first
+its point-to-point map, and ZoomOut to k = 110 in steps of 5 (jghks.matching.match.point_map).
+Descriptors (jghks.matching.match), on one shared set of time scales / energies taken from the first
 training shape's spectra: WKS (50 energies, pyFM's rule), HKS (16 t, log), GWKS and GHKS (four
 invariants x 16 energies / t, averaged to vertices, log). ``fitted``: one weight per descriptor channel, fitted with optimistix (BFGS on log weights)
 through the functional-map solve (descriptor and Laplacian terms: the closed form) to the
@@ -47,9 +47,9 @@ import jax.numpy as jnp  # noqa: E402
 from matching import load_sumner, load_tosca, tosca_pairs  # noqa: E402
 
 import jghks  # noqa: E402
-from jghks import fmaps  # noqa: E402
+from jghks.matching import fmaps  # noqa: E402
 from jghks import matching as M  # noqa: E402
-from jghks.app.match import (  # noqa: E402
+from jghks.matching.match import (
     ENERGY,
     K_EIG,
     K_FIT,
@@ -65,7 +65,7 @@ FITTED = ("WKS+GWKS", "HKS+GHKS")
 
 
 def prepare(shape, grids):
-    from jghks.app.pipeline import spectra
+    from jghks.api.compute import spectra
 
     s0, s1 = spectra(shape.mesh, K_EIG)
     p = Prepared(shape.mesh, s0, s1, grids)
@@ -217,7 +217,7 @@ def main(argv=None) -> int:
     train_all = tosca_pairs(args.data, {"cat", "centaur"})
     train = train_all[:: max(1, len(train_all) // args.train_pairs)][: args.train_pairs]
     cache: dict[str, Prepared] = {}
-    from jghks.app.pipeline import spectra
+    from jghks.api.compute import spectra
 
     grids: list = []  # the shared grids, from the first training shape, when first needed
     # (a --merge computes nothing)
@@ -307,8 +307,8 @@ def transfer_figure(shapes, a: str, b: str) -> int:
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
 
-    from jghks.app.figures import draw_surface, face_values, view_basis
-    from jghks.app.pipeline import spectra
+    from jghks.cli.render import draw_surface, face_values, view_basis
+    from jghks.api.compute import spectra
 
     s1, s2 = shapes[a], shapes[b]
     grids = shared_grids(*spectra(s1.mesh, K_EIG))

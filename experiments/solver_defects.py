@@ -116,7 +116,7 @@ def delta1_speed():
         spec = jghks.spectrum1(mesh, 100)
         ours = time.perf_counter() - t
         t = time.perf_counter()
-        delta1.certify_delta1(mesh, "absolute", spec.info["hodge0"], spec.evals, spec.evecs, {})
+        delta1.certify_delta1(jghks.laplacian1(mesh), spec.evals, spec.evecs, jghks.SolveRecord())
         check = time.perf_counter() - t
         rows.append(f"| {run} | {base:.2f} | {ours:.2f} | {base / ours:.1f}x | {check:.3f} |")
     return "\n".join(rows)

@@ -2,30 +2,30 @@
 
 The package is a pipeline of stages; each imports only the stages before it:
 
-    linalg -> mesh -> operators -> (geodesics, spectra) -> kernels -> fmaps -> matching -> app
+    linalg, mesh -> operators -> (geodesics, spectra) -> kernels -> bridge -> api
+    -> matching -> files -> cli
 
 Host side (numpy/scipy, float64): meshes, DEC operators, Laplacians, spectra.
 JAX side (pure, jit/vmap/grad-friendly): Whitney vectors, GHKS, HKS, invariants, normalizations.
-Application: the compute pipeline, batches, the result store, figures, the ``jghks`` command.
-Importing jghks changes no global JAX configuration and loads no plotting, Dask or tqdm.
+``api`` is the Python pipeline a user calls, ``files`` what it writes, ``cli`` the ``jghks``
+command. Importing jghks changes no global JAX configuration and loads no plotting, Dask or tqdm.
 """
 
 from __future__ import annotations
 
 import importlib
 
-from . import _deprecation
 from ._version import __version__ as __version__
 
 #: public name -> the module that defines it (imported on first use: `import jghks` is cheap,
 #: so `jghks --help` and user code that needs one function do not pay for JAX and scipy).
 _PUBLIC = {
-    "jghks.app.batch": ("run_batch",),
-    "jghks.app.hks": ("compute_hks",),
-    "jghks.app.match": ("match_meshes",),
-    "jghks.app.multi": ("pad_inputs",),
-    "jghks.app.pipeline": ("compute_signatures", "signatures_batch"),
-    "jghks.app.store": ("list_signatures", "load_signatures"),
+    "jghks.api.compute": ("compute_signatures", "signatures_batch"),
+    "jghks.api.compute_hks": ("compute_hks",),
+    "jghks.bridge.batching": ("pad_inputs",),
+    "jghks.cli.batch": ("run_batch",),
+    "jghks.files.store": ("list_signatures", "load_signatures"),
+    "jghks.matching.match": ("match_meshes",),
     "jghks.geodesics": ("geodesic_distance", "HeatGeodesics", "keep_halfspace", "remove_disc",
         "submesh"),
     "jghks.kernels": ("all_signatures", "Buckets", "face_frames", "face_geometry",
@@ -43,24 +43,24 @@ _PUBLIC = {
 }
 
 #: the stages, reachable as attributes (``jghks.kernels.padded``) once imported or on first use
-_STAGES = ("app", "fmaps", "geodesics", "kernels", "linalg", "matching", "mesh", "operators",
-           "spectra")
+_STAGES = ("api", "bridge", "cli", "files", "geodesics", "kernels", "linalg", "matching", "mesh",
+           "operators", "options", "spectra")
+#: modules reachable as attributes under a short name: ``jghks.fmaps`` is the functional-map
+#: module of the matching stage
+_MODULES = {"fmaps": "jghks.matching.fmaps"}
 _WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
-__all__ = sorted([*_WHERE, *_STAGES, "__version__"], key=str.lower)
-
-_deprecation.install_module_aliases()
+__all__ = sorted([*_WHERE, *_STAGES, *_MODULES, "__version__"], key=str.lower)
 
 
 def __getattr__(name: str):
-    """A public name, imported from its module on first use (and kept: later lookups are plain
-    attribute reads); ``jghks.<module of the 0.1 layout>`` (``jghks.viz``, ``jghks.pipeline``,
-    ...): the module at its new place, with a DeprecationWarning."""
+    """A public name or stage, imported from its module on first use (and kept: later lookups
+    are plain attribute reads)."""
     if name in _WHERE:
         value = getattr(importlib.import_module(_WHERE[name]), name)
     elif name in _STAGES:
         value = importlib.import_module(f"jghks.{name}")
-    elif f"jghks.{name}" in _deprecation.MOVED_MODULES:
-        return _deprecation.moved_module(f"jghks.{name}")
+    elif name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
     else:
         raise AttributeError(f"module 'jghks' has no attribute {name!r}")
     globals()[name] = value

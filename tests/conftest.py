@@ -15,7 +15,7 @@ import pytest  # noqa: E402
 
 def pytest_configure(config):
     """The `jghks` processes that tests start keep JAX's compiled programs in one folder of this
-    run (jghks.app.compile_cache), not in the user's ~/.cache; a test that needs its own sets
+    run (jghks.cli.compile_cache), not in the user's ~/.cache; a test that needs its own sets
     JGHKS_COMPILE_CACHE itself."""
     if "JGHKS_COMPILE_CACHE" not in os.environ:
         os.environ["JGHKS_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="jghks-test-jax-cache-")

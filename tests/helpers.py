@@ -85,7 +85,7 @@ class CliResult:
 def run_cli(*args, cwd=None) -> CliResult:
     """``jghks ARGS`` in this process (``cli.main``), output captured: what a subprocess would
     see, without a fresh interpreter, JAX start-up and compiles per call."""
-    from jghks.app import cli
+    from jghks.cli import main as cli
 
     out, err = io.StringIO(), io.StringIO()
     old = os.getcwd()

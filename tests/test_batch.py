@@ -16,9 +16,9 @@ import pytest
 import trimesh
 
 import jghks
-from jghks.app import batch, cli, exits, workers
+from jghks.cli import batch, main as cli, exits, workers
 from jghks.mesh import shapes
-from jghks.app import store as st
+from jghks.files import store as st
 from helpers import children as _children, gone as _gone
 
 ROOT = Path(__file__).resolve().parents[1]

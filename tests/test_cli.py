@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import jghks
-from jghks.app.keys import OUTPUT_KEYS
-from jghks.app import cli, figures
+from jghks.options import OUTPUT_KEYS
+from jghks.cli import main as cli, render as figures
 from helpers import DATA, run_cli, run_cli_process
 
 SPHERE = str(DATA / "sphere.obj")
@@ -26,9 +26,9 @@ def computed(tmp_path_factory):
 
 def test_compute_writes_every_documented_key(computed, tmp_path):
     """The file holds the primary arrays (issue 17 item 2: float32 big arrays, no derived ones);
-    every documented key follows from them (jghks.app.results.complete), and `--keys all`
+    every documented key follows from them (jghks.files.contents.complete), and `--keys all`
     writes them all."""
-    from jghks.app import results
+    from jghks.files import contents as results
 
     npz, _, _ = computed
     mesh = jghks.load_mesh(SPHERE)
@@ -43,7 +43,7 @@ def test_compute_writes_every_documented_key(computed, tmp_path):
     assert full["ghks_trace"].shape == (12, mesh.n_faces)
     assert full["ghks_det_vertex"].shape == (12, mesh.n_verts)
     meta = json.loads(str(full["metadata"]))
-    assert meta["mesh"]["sha256"] == jghks.app.pipeline.mesh_hash(mesh)
+    assert meta["mesh"]["sha256"] == jghks.api.compute.mesh_hash(mesh)
     assert meta["parameters"]["k"] == 30 and meta["spectrum1"]["hodge0"] == "mixed"
     assert {"numpy", "scipy", "jax", "jghks"} <= set(meta)
     assert np.all(np.isfinite(full["hks"])) and full["evals1"].min() > 0
@@ -191,7 +191,7 @@ def test_spectra_command_reports_beta1():
 
 def test_console_script_entry_point_is_declared():
     text = (DATA.parents[1] / "pyproject.toml").read_text()
-    assert 'jghks = "jghks.app.cli:main"' in text
+    assert 'jghks = "jghks.cli.main:main"' in text
 
 
 def test_too_few_eigenpairs_for_the_time_scale_rule(tmp_path):
@@ -251,7 +251,7 @@ def test_the_compile_cache_steps_aside_when_it_cannot_be_used(tmp_path, monkeypa
     """`off`, a folder that cannot be created, a read-only folder (JAX would have warned at
     every compile): no cache and nothing set for JAX; a user's own JAX_COMPILATION_CACHE_DIR
     wins, and XDG_CACHE_HOME is where the default lives."""
-    from jghks.app import compile_cache
+    from jghks.cli import compile_cache
 
     assert compile_cache.configure_environment({"JGHKS_COMPILE_CACHE": "off"}) is None
     blocker = tmp_path / "a-file"

@@ -62,7 +62,7 @@ def test_help_imports_neither_jax_nor_scipy():
 
     code = ("import sys, contextlib, io\n"
             "import jghks\n"
-            "from jghks.app import cli\n"
+            "from jghks.cli import main as cli\n"
             "for argv in (['--help'], ['compute', '--help'], ['batch', '--help']):\n"
             "    with contextlib.redirect_stdout(io.StringIO()):\n"
             "        try:\n"
@@ -108,7 +108,7 @@ def test_the_command_line_speaks_in_its_own_options(tmp_path):
 def test_batch_repairs_and_keeps_the_largest_component_on_request(tmp_path, capsys):
     """Item 6: `jghks batch` had no --repair / --largest-component, so every defective mesh of
     a data set failed, with a message that pointed to trimesh."""
-    from jghks.app import cli
+    from jghks.cli import main as cli
     from jghks.mesh import shapes
 
     folder = tmp_path / "in"
@@ -149,7 +149,7 @@ def test_viewers_and_peers_read_the_signatures_with_their_own_readers(tmp_path):
     pymeshlab = pytest.importorskip("pymeshlab")
     from helpers import DATA, run_cli
 
-    from jghks.app import results
+    from jghks.files import contents as results
 
     out = tmp_path / "r.npz"
     res = run_cli("compute", DATA / "torus.obj", "-o", out, "-k", "12", "--times", "6",
@@ -239,7 +239,8 @@ def test_view_shows_every_signature_with_a_slider_over_t(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     from helpers import DATA, run_cli
 
-    from jghks.app import results, viewer
+    from jghks.files import contents as results
+    from jghks.cli import viewer
 
     out = tmp_path / "r.npz"
     assert run_cli("compute", DATA / "torus.obj", "-o", out, "-k", "10", "--times", "5"
@@ -282,7 +283,7 @@ def test_a_per_vertex_file_renders_and_derives_its_trace(tmp_path):
     trace = smaller + larger holds for the vertex averages too; det does not, and says so."""
     from helpers import DATA, run_cli
 
-    from jghks.app import results
+    from jghks.files import contents as results
 
     full, small = tmp_path / "full.npz", tmp_path / "v.npz"
     args = ["compute", DATA / "torus.obj", "-k", "10", "--times", "5"]

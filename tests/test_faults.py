@@ -27,8 +27,8 @@ import trimesh
 from helpers import alive, children, gone
 
 import jghks
-from jghks.app import cli
-from jghks.app import store as st
+from jghks.cli import main as cli
+from jghks.files import store as st
 from jghks.mesh import shapes
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Issue 18: functional maps (jghks.fmaps), ZoomOut, and the wave kernel signatures."""
+"""Issue 18: functional maps (jghks.matching.fmaps), ZoomOut, and the wave kernel signatures."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from helpers import DATA
 
 import jghks
-from jghks import fmaps
+from jghks.matching import fmaps
 from jghks.kernels import wave
 
 pytestmark = pytest.mark.usefixtures("float64")
@@ -29,7 +29,7 @@ def _wks(s0, n=40):
 @pytest.fixture(scope="module")
 def pair():
     """The shipped cow (no symmetry) and a relabelled copy: vertex i of the copy is perm[i]."""
-    from jghks.app.commands import packaged_mesh
+    from jghks.cli.commands import packaged_mesh
 
     a = packaged_mesh("spot_low_resolution.obj")
     perm = np.random.default_rng(0).permutation(a.n_verts)

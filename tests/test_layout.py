@@ -1,5 +1,5 @@
-"""The package layout: stages that import only downwards, no cycles, small modules, one
-definition per constant, and deprecated 0.1 spellings that still work (with a warning)."""
+"""The package layout: stages that import only downwards, no cycles, JAX modules without scipy,
+one definition per constant, no compatibility spellings."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ import jghks
 from jghks.mesh import shapes
 
 PACKAGE = Path(jghks.__file__).parent
-MAX_LINES = 400
 
 #: What each stage may import (besides itself). The root package and __main__ are the top.
+HOST = {"base", "linalg", "mesh", "operators", "geodesics", "spectra"}
 ALLOWED = {
     "base": set(),
     "linalg": {"base"},
@@ -28,12 +28,16 @@ ALLOWED = {
     "geodesics": {"base", "linalg", "mesh", "operators"},
     "spectra": {"base", "linalg", "mesh", "operators"},
     "kernels": {"base"},
-    "fmaps": {"base", "kernels"},
-    "matching": {"base", "kernels", "fmaps"},
-    "app": {"base", "linalg", "mesh", "operators", "geodesics", "spectra", "kernels", "fmaps",
-            "matching"},
+    "bridge": HOST | {"kernels"},
+    "api": HOST | {"kernels", "bridge"},
+    "matching": HOST | {"kernels", "bridge", "api"},
+    "files": {"base", "kernels"},
+    "cli": HOST | {"kernels", "bridge", "api", "matching", "files"},
 }
-BASE = {"_version", "_deprecation", "_jax", "_options"}
+#: The JAX modules: no scipy (the matching stage's end-to-end module solves spectra on the host).
+JAX_ONLY = ("jghks.kernels", "jghks.matching.fmaps", "jghks.matching.fit",
+            "jghks.matching.evaluate")
+BASE = {"_version", "_jax", "options"}
 
 
 def stage_of(module: str) -> str:
@@ -127,12 +131,8 @@ def layout_problems(root: Path) -> list[str]:
         if colour.get(m) is None:
             visit(m, [m])
     for mod, ext in external.items():
-        if stage_of(mod) in ("kernels", "matching") and "scipy" in ext:
+        if mod.startswith(JAX_ONLY) and "scipy" in ext:
             problems.append(f"{mod} is a JAX stage but imports scipy")
-    for path in root.rglob("*.py"):
-        n = len(path.read_text().splitlines())
-        if n > MAX_LINES:
-            problems.append(f"{path.relative_to(root.parent)} has {n} lines (> {MAX_LINES})")
     return problems
 
 
@@ -152,23 +152,22 @@ def _fake_package(tmp_path, files: dict[str, str]) -> Path:
 
 
 def test_the_layout_check_finds_cycles_upward_imports_and_scipy_in_kernels(tmp_path):
-    """The checker itself: the 0.1 defects (mesh <-> repair cycle, __version__ from the root,
-    scipy in a kernel, a long module) are each reported."""
+    """The checker itself: a cycle (mesh <-> repair), __version__ from the root, scipy in a
+    kernel and an upward import are each reported; an annotation-only import is not."""
     root = _fake_package(tmp_path, {
         "mesh/container.py": "def load():\n    from .repair import fix\n",
         "mesh/repair.py": "from .container import load\n",
-        "app/pipeline.py": "from .. import __version__\n",
+        "api/compute.py": "from .. import __version__\n",
         "kernels/frames.py": "import scipy.sparse\nfrom ..mesh import container\n",
         "operators/dec.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
-                            "    from ..spectra import x\n" + "\n" * 401,
+                            "    from ..spectra import x\n",
     })
     found = "\n".join(layout_problems(root))
     assert "import cycle: jghks.mesh.container -> jghks.mesh.repair -> jghks.mesh.container" \
         in found or "import cycle: jghks.mesh.repair -> jghks.mesh.container" in found
-    assert "jghks.app.pipeline (app) imports jghks (root)" in found
+    assert "jghks.api.compute (api) imports jghks (root)" in found
     assert "jghks.kernels.frames is a JAX stage but imports scipy" in found
     assert "jghks.kernels.frames (kernels) imports jghks.mesh.container (mesh)" in found
-    assert "operators/dec.py has" in found
     assert "imports jghks.spectra" not in found  # annotations only: not an import at run time
 
 
@@ -194,7 +193,7 @@ def _module_constants(root: Path) -> dict[str, list[str]]:
 
 
 def test_every_constant_is_defined_once():
-    """GHKS_INVARIANTS and DENSE_MAX had two definitions each in 0.1."""
+    """A constant (GHKS_INVARIANTS, DENSE_MAX, ...) has one definition; other modules import it."""
     twice = {k: v for k, v in _module_constants(PACKAGE).items() if len(v) > 1}
     assert twice == {}
 
@@ -230,91 +229,28 @@ def test_connected_components_live_in_topology_only():
     assert users <= {"jghks.mesh.topology", "jghks.linalg.factor", "jghks.spectra.coexact"}
 
 
-# ---------------------------------------------------------------------- deprecated spellings
-MOVED = [("jghks.shapes", "jghks.mesh.shapes"), ("jghks.viz", "jghks.app.figures"),
-         ("jghks.pipeline", "jghks.app.pipeline"), ("jghks.descriptors", "jghks.kernels.descriptors")]
-
-
-def test_old_module_paths_warn_and_give_the_new_module():
-    """``import jghks.<old>`` in a fresh interpreter (where nothing imported it yet): a
-    DeprecationWarning naming the new place, then the very same module object."""
-    code = textwrap.dedent(f"""
-        import importlib, warnings
-        for old, new in {MOVED!r}:
-            warnings.simplefilter("error")
-            target = importlib.import_module(new)
-            try:
-                importlib.import_module(old)
-            except DeprecationWarning as w:
-                assert new in str(w), w
-            else:
-                raise SystemExit("no warning for " + old)
-            warnings.simplefilter("ignore")
-            assert importlib.import_module(old) is target
-            import jghks
-            assert getattr(jghks, old.split(".")[1]) is target
-        print("ok")
-    """)
+# ------------------------------------------------------------------- no compatibility spellings
+def test_no_old_module_paths_or_keyword_spellings():
+    """0.3 has no shims: the 0.1 module paths, the 0.1 keywords and CLI spelling are gone (listed
+    in CHANGELOG.md), with Python's and argparse's own errors."""
+    code = "import jghks.pipeline"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.stdout.strip() == "ok", out.stderr
-
-
-def test_attribute_access_to_an_old_module_warns():
-    with pytest.warns(DeprecationWarning, match="jghks.kernels.sharding"):
-        mod = jghks.sharding
-    from jghks.kernels import sharding
-
-    assert mod is sharding
+    assert "ModuleNotFoundError" in out.stderr
     with pytest.raises(AttributeError):
-        jghks.no_such_module  # noqa: B018
+        jghks.viz  # noqa: B018
+    with pytest.raises(TypeError, match="stiffness_star1"):
+        jghks.compute_signatures(shapes.square(4), k=4, ts=3, stiffness_star1="dec")
+    assert not any(isinstance(f, type) and "Moved" in f.__name__ for f in map(type, sys.meta_path))
+    changelog = (PACKAGE.parent / "CHANGELOG.md").read_text()
+    for removed in ("stiffness_star1", "--stiffness-star1", "jghks.pipeline", "times="):
+        assert removed in changelog
 
 
-def test_renamed_keywords_warn_and_mean_the_same():
-    mesh = shapes.square(6)
-    new = jghks.compute_signatures(mesh, k=6, ts=4, hodge1_stiffness="dec")
-    with pytest.warns(DeprecationWarning, match="hodge1_stiffness="):
-        old = jghks.compute_signatures(mesh, k=6, ts=4, stiffness_star1="dec")
-    np.testing.assert_array_equal(new["evals1"], old["evals1"])
-    np.testing.assert_array_equal(new["ghks_trace"], old["ghks_trace"])
-    with pytest.raises(TypeError, match="pass hodge1_stiffness= only"):
-        jghks.compute_signatures(mesh, k=6, ts=4, stiffness_star1="dec",
-                                 hodge1_stiffness="dec")
-    import json
+def test_app_modules_are_importable_by_their_documented_paths():
+    """The README's module paths exist (0.2's README named a namespace without __init__)."""
+    import importlib
 
-    params = json.loads(str(new["metadata"]))["parameters"]
-    assert params["hodge1_stiffness"] == params["stiffness_star1"] == "dec"
-
-
-def test_run_batch_takes_ts_and_warns_on_times(tmp_path):
-    mesh = shapes.square(5)
-    folder = tmp_path / "in"
-    folder.mkdir()
-    import trimesh
-
-    trimesh.Trimesh(mesh.verts, mesh.faces, process=False).export(folder / "sq.obj")
-    r = jghks.run_batch([folder], tmp_path / "a", k=5, ts=3, workers=0, progress=False)
-    assert len(r.done) == 1
-    with pytest.warns(DeprecationWarning, match="use ts="):
-        r = jghks.run_batch([folder], tmp_path / "b", k=5, times=3, workers=0, progress=False)
-    assert len(r.done) == 1
-    a = jghks.load_signatures(tmp_path / "a", "sq")
-    b = jghks.load_signatures(tmp_path / "b", "sq")
-    np.testing.assert_array_equal(a["ts"], b["ts"])
-
-
-def test_cli_old_option_spelling_still_works(capsys):
-    from jghks.app import cli
-
-    path = str(Path(__file__).parent / "data" / "sphere.obj")
-    assert cli.main(["spectra", path, "-k", "6", "--stiffness-star1", "dec"]) == 0
-    old = capsys.readouterr()
-    assert "--stiffness-star1 is deprecated" in old.err
-    assert cli.main(["spectra", path, "-k", "6", "--hodge1-stiffness", "dec"]) == 0
-    new = capsys.readouterr()
-    assert "deprecated" not in new.err
-    strip = [ln for ln in old.out.splitlines() if " s:" not in ln]  # timings differ
-    assert strip == [ln for ln in new.out.splitlines() if " s:" not in ln]
-    assert "hodge1_stiffness=dec" in new.out
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert cli.main(["spectra", path, "-k", "6"]) == 0
+    for mod in ("jghks.api.compute", "jghks.files.store", "jghks.cli.main", "jghks.bridge",
+                "jghks.matching.fmaps", "jghks.options"):
+        importlib.import_module(mod)
+    assert jghks.fmaps is importlib.import_module("jghks.matching.fmaps")

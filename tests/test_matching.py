@@ -12,7 +12,7 @@ from jghks.matching import fit as fit_module
 from jghks.kernels import descriptors as desc, signatures as sig
 from jghks.mesh import shapes
 from jghks.geodesics import HeatGeodesics
-from jghks.app.commands import packaged_mesh
+from jghks.cli.commands import packaged_mesh
 
 # float64 references: every test here runs JAX in float64 (tests/conftest.py); the float32
 # path is checked against them in test_conformance_signatures and tests/test_padded.py

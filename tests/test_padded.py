@@ -10,7 +10,7 @@ import pytest
 from helpers import x64
 
 import jghks
-import jghks.app.pipeline  # noqa: F401  (the test uses jghks.app.pipeline by name)
+import jghks.api.compute  # noqa: F401  (the test uses jghks.api.compute by name)
 from jghks.kernels import padded
 from jghks.mesh import shapes
 
@@ -25,7 +25,7 @@ def pose_pair():
     of another size in the same bucket."""
     a, b = shapes.square(12, jitter=0.2, seed=1), shapes.square(12, jitter=0.2, seed=2)
     c = shapes.square(13, jitter=0.2, seed=3)
-    return [(m, *jghks.app.pipeline.spectra(m, 16)) for m in (a, b, c)]
+    return [(m, *jghks.api.compute.spectra(m, 16)) for m in (a, b, c)]
 
 
 def test_spectra_of_a_pose_pair_share_one_trace(pose_pair):
@@ -125,7 +125,7 @@ def test_float32_signatures_against_float64():
     time scale's largest value (single precision, sums of k = 30 terms of both signs for the
     off-diagonal entry), and the eigenvalue invariants keep their order."""
     mesh = shapes.torus(16, 8)
-    s0, s1 = jghks.app.pipeline.spectra(mesh, 30)
+    s0, s1 = jghks.api.compute.spectra(mesh, 30)
     out = {}
     for dtype in (jnp.float32, jnp.float64):
         with x64(dtype == jnp.float64):
@@ -172,7 +172,7 @@ def test_signatures_batch_compiles_once_per_bucket():
         assert o.hks.shape == (5, m.n_verts) and o.ghks.det.shape == (5, m.n_faces)
         np.testing.assert_array_equal(np.asarray(o.ghks.trace), np.asarray(o2.ghks.trace))
     with pytest.raises(ValueError, match="not of this mesh"):
-        s0, s1 = jghks.app.pipeline.spectra(meshes[0], 5)
+        s0, s1 = jghks.api.compute.spectra(meshes[0], 5)
         jghks.signatures_batch([(meshes[1], s0, s1)], ts, k=5)
 
 
@@ -247,7 +247,7 @@ def test_the_warmer_compiles_without_running_and_the_real_call_compiles_nothing(
     """The Warmer compiled each bucket's program by running it on zeros, which took the core
     that the eigensolve shares for 0.3 s on spot's bucket; it now compiles ahead of time from
     the shapes, and the program's real call must reuse that compile."""
-    from jghks.app.multi import Warmer, pad_inputs, signatures_padded
+    from jghks.bridge.batching import Warmer, pad_inputs, signatures_padded
 
     compiles = []  # (event, {"fun_name": ...})
     jax.monitoring.register_event_duration_secs_listener(
@@ -259,7 +259,7 @@ def test_the_warmer_compiles_without_running_and_the_real_call_compiles_nothing(
         warmer.wait(mesh)
     warmed = len(compiles)
     assert warmed >= 2  # the time-scale rule and the signature program
-    s0, s1 = jghks.app.pipeline.spectra(mesh, 9)
+    s0, s1 = jghks.api.compute.spectra(mesh, 9)
     inputs = pad_inputs(mesh, s0, s1, k=9, buckets=buckets)
     res = signatures_padded(inputs, n_times=4, chunk=None)
     assert len(compiles) == warmed, compiles[warmed:]

@@ -19,7 +19,7 @@ def test_large_time_scales_give_the_limit_not_nan(tmp_path):
     eigenvalue: the normalized GHKS tends to the first eigenspace's own ratio, which is what
     it must be at large t.
     """
-    from jghks.app import results
+    from jghks.files import contents as results
 
     out, small = tmp_path / "s.npz", tmp_path / "default.npz"
     res = run_cli("compute", SPHERE, "-k", "20", "--times", "100,400", "-o", out,
@@ -55,7 +55,7 @@ def test_outputs_get_the_mode_of_the_umask(tmp_path):
     import os
     import stat
 
-    from jghks.app import store as st
+    from jghks.files import store as st
 
     old = os.umask(0o022)
     try:
@@ -80,7 +80,7 @@ def test_outputs_that_would_destroy_or_fail_are_refused_before_solving(tmp_path,
     fig.txt` wrote a PNG under any name; an unwritable -o was found after the whole solve."""
     import shutil
 
-    from jghks.app import pipeline
+    from jghks.api import compute as pipeline
 
     mesh = tmp_path / "in.obj"
     shutil.copy(SPHERE, mesh)
@@ -376,7 +376,7 @@ def test_messages_say_what_is_wrong(tmp_path):
 
     import pytest
 
-    from jghks.app import resources
+    from jghks.api import resources
 
     obj = DATA / "sphere.obj"
     (tmp_path / "z.obj").write_bytes(gzip.compress(obj.read_bytes()))

@@ -16,7 +16,8 @@ from hypothesis import given, settings, strategies as st
 import scipy.sparse.csgraph as csgraph
 
 import jghks
-from jghks.app import cli, pipeline, resources
+from jghks.cli import main as cli
+from jghks.api import compute as pipeline, resources
 from jghks.mesh.shapes import icosphere, square
 from helpers import DATA, run_cli, octahedron, shared_dir
 
@@ -342,7 +343,7 @@ def small():
 ])
 def test_parameter_errors(small, kw, pattern, monkeypatch):
     called = []
-    monkeypatch.setattr(jghks.app.pipeline, "spectrum0", lambda *a, **k: called.append(1))
+    monkeypatch.setattr(jghks.api.compute, "spectrum0", lambda *a, **k: called.append(1))
     args = {"k": 5, "ts": 4, **kw}
     with pytest.raises(ValueError, match=pattern):
         jghks.compute_signatures(small, **args)
@@ -351,7 +352,7 @@ def test_parameter_errors(small, kw, pattern, monkeypatch):
 
 def test_k_at_most_beta1_refused_before_solving(monkeypatch):
     m = jghks.load_mesh(DATA / "torus.obj")
-    monkeypatch.setattr(jghks.app.pipeline, "spectrum0", lambda *a, **k: pytest.fail("solved"))
+    monkeypatch.setattr(jghks.api.compute, "spectrum0", lambda *a, **k: pytest.fail("solved"))
     with pytest.raises(ValueError, match=r"all 2 Delta1 eigenvalues are zero.*beta1 = 2"):
         jghks.compute_signatures(m, k=2, ts=5)
 

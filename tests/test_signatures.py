@@ -326,7 +326,7 @@ def test_face_to_vertex_average():
 
 
 def test_import_changes_no_global_jax_config():
-    code = ("import jax, jghks, jghks.app.cli; import jax.numpy as jnp; "
+    code = ("import jax, jghks, jghks.cli.main; import jax.numpy as jnp; "
             "assert not jax.config.jax_enable_x64; assert jnp.ones(1).dtype == jnp.float32; "
             "print('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

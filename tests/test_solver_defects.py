@@ -492,7 +492,7 @@ def test_one_typed_solve_record_on_every_path():
 
 MEMORY = """
 import sys, numpy as np, jghks
-from jghks.app import resources
+from jghks.api import resources
 
 def rss():  # resident now and its high-water mark (bytes), of this process's own memory:
     # VmHWM, not ru_maxrss, which Linux carries over from the forking parent (pytest, GBs)

@@ -46,7 +46,7 @@ def test_exact_sequence_equals_plain_scipy(name, bc):
     plain = _plain(mesh, k, bc)
     np.testing.assert_allclose(fast.evals, plain, rtol=1e-8, atol=1e-10 * plain.max())
     assert _residual(mesh, fast, bc) < 1e-8
-    M = jghks.laplacian1(mesh, bc=bc)[1]
+    M = jghks.laplacian1(mesh, bc=bc).mass
     X = fast.evecs[jghks.free_dofs(mesh, 1, bc)]
     np.testing.assert_allclose(X.T @ (M @ X), np.eye(k), atol=1e-9)
     assert fast.n_zero() == (mesh.betti1 if bc == "absolute" else fast.info["harmonic_expected"])
@@ -262,7 +262,7 @@ def test_face_operator_is_the_shift_inverted_2_form_pencil():
     from jghks.spectra import coexact, pencil
 
     mesh = shapes.torus(9, 5)
-    prob = coexact.CoexactProblem(mesh, "absolute")
+    prob = coexact.CoexactProblem(mesh, jghks.laplacian1(mesh, "absolute"))
     sigma = -pencil.pencil_scale(prob.S, prob.M)
     solve, _ = factor.factorize(prob.S - sigma * prob.M)
     face = coexact.FaceProblem(mesh, prob, "absolute", sigma, solve)
@@ -293,7 +293,7 @@ def test_coexact_on_faces_equals_coexact_on_edges(name, bc):
     assert _residual(mesh, faces, bc) < 1e-8
     # the same eigenspaces: within each cluster of equal eigenvalues (but the last, which k may
     # cut) one basis is an orthogonal transform of the other
-    M = jghks.laplacian1(mesh, bc=bc)[1]
+    M = jghks.laplacian1(mesh, bc=bc).mass
     keep = jghks.free_dofs(mesh, 1, bc)
     C = faces.evecs[keep].T @ (M @ edges.evecs[keep])
     ev = faces.evals

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 
 from jaxtyping import Array, Float
 
+from ..options import GHKS_INVARIANTS as GHKS_INVARIANTS  # the order of Invariants' fields
 from .frames import FaceGeometry, face_geometry
 
 
@@ -35,8 +36,6 @@ class Invariants(NamedTuple):
     det: jax.Array
 
 
-#: The invariants of K1 in the order the files, figures and descriptors use.
-GHKS_INVARIANTS: tuple[str, ...] = Invariants._fields
 
 
 # ---------------------------------------------------------------------- heat weights

@@ -27,8 +27,7 @@ from ..mesh import Mesh
 from ..mesh.geometry import corner_dual_areas
 from ..mesh.container import takes_mesh
 
-HODGE0_KINDS = ("dec", "barycentric", "mixed", "whitney")
-HODGE1_KINDS = ("dec", "whitney")
+from ..options import HODGE0_KINDS, HODGE1_KINDS  # noqa: E402
 
 
 @takes_mesh

@@ -28,10 +28,14 @@ import scipy.sparse as sp
 import weakref
 
 from . import dec
+from ..options import (
+    BC0_CHOICES, BC1_CHOICES, DEFAULT_BC0, DEFAULT_BC1, DEFAULT_HODGE0, DEFAULT_HODGE1_STIFFNESS,
+    HODGE0_KINDS, HODGE1_KINDS, check_choice, paired_bc0,
+)
+from .pencil import Delta1Factors, Pencil, symmetrize
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh
 
-from .._options import DEFAULT_HODGE0  # noqa: E402 - the 0-form star when none is asked for
 
 #: Meshes already warned about by hodge0="auto" (one warning per mesh, not per call).
 _WARNED: weakref.WeakSet = weakref.WeakSet()
@@ -45,10 +49,8 @@ def resolve_hodge0(mesh: Mesh, hodge0: str = DEFAULT_HODGE0) -> str:
     """The 0-form star kind actually used for ``hodge0`` (``"auto"`` resolved, with a warning
     the first time it falls back on a mesh)."""
     if hodge0 != "auto":
-        if hodge0 not in dec.HODGE0_KINDS:
-            raise ValueError(
-                f"hodge0 must be 'auto' or one of {dec.HODGE0_KINDS}, got {hodge0!r}"
-            )
+        if hodge0 not in HODGE0_KINDS:
+            raise ValueError(f"hodge0 must be 'auto' or one of {HODGE0_KINDS}, got {hodge0!r}")
         return hodge0
     areas = dec.dual_areas(mesh, "dec")
     bad = areas <= 0
@@ -98,13 +100,13 @@ def free_dofs(mesh: Mesh, degree: int, bc: str) -> np.ndarray:
             return np.arange(mesh.n_verts)
         if bc == "dirichlet":
             return np.flatnonzero(~mesh.is_boundary_vertex)
-        raise ValueError(f"Delta0: bc must be 'neumann' or 'dirichlet', got {bc!r}")
+        check_choice("Delta0: bc", bc, BC0_CHOICES)
     if degree == 1:
         if bc == "absolute":
             return np.arange(mesh.n_edges)
         if bc == "relative":
             return np.flatnonzero(~mesh.is_boundary_edge)
-        raise ValueError(f"Delta1: bc must be 'absolute' or 'relative', got {bc!r}")
+        check_choice("Delta1: bc", bc, BC1_CHOICES)
     if degree == 2:
         return np.arange(mesh.n_faces)
     raise ValueError(f"degree must be 0, 1 or 2, got {degree!r}")
@@ -118,10 +120,9 @@ def _check_nonempty(mesh: Mesh, keep: np.ndarray, what: str) -> None:
 
 
 @takes_mesh
-def laplacian0(
-    mesh: Mesh, bc: str = "neumann", hodge0: str = DEFAULT_HODGE0
-) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """Delta0 (Laplace-Beltrami): stiffness d0^T hodge1_dec d0 (cotan, L^0), mass hodge0 (L^2).
+def laplacian0(mesh: Mesh, bc: str = DEFAULT_BC0, hodge0: str = DEFAULT_HODGE0) -> Pencil:
+    """Delta0 (Laplace-Beltrami): stiffness d0^T hodge1_dec d0 (cotan, L^0), mass hodge0 (L^2),
+    as a :class:`~jghks.operators.pencil.Pencil` (``K, M = laplacian0(mesh)`` unpacks it).
 
     Dirichlet removes the rows and columns of boundary vertices.
     """
@@ -132,67 +133,41 @@ def laplacian0(
         _positive_diagonal(mesh, kind, "Delta0's mass")
     K = dec.cotan_laplacian(mesh)
     M = dec.hodge0(mesh, kind)
-    return K[keep][:, keep].tocsr(), M[keep][:, keep].tocsr()
+    return Pencil(0, M[keep][:, keep].tocsr(), keep, mesh.n_verts, bc, kind, hodge0,
+                  mesh.sha256, mesh.name, cotan=K[keep][:, keep].tocsr())
 
 
 @takes_mesh
 def laplacian1(
     mesh: Mesh,
-    bc: str = "absolute",
-    hodge1_stiffness: str = "whitney",
+    bc: str = DEFAULT_BC1,
+    hodge1_stiffness: str = DEFAULT_HODGE1_STIFFNESS,
     hodge0: str = DEFAULT_HODGE0,
-) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """Delta1 of the paper (section 5.2), in weak form on edges.
+) -> Pencil:
+    """Delta1 of the paper (section 5.2), in weak form on edges, as a
+    :class:`~jghks.operators.pencil.Pencil`:
 
     stiffness = d1^T hodge2 d1 + S d0 hodge0^-1 d0^T S   (L^-2), S = hodge1(hodge1_stiffness),
     mass      = hodge1("whitney")                       (L^0).
 
     ``bc="absolute"`` uses the whole complex; ``"relative"`` drops boundary vertices and
-    boundary edges from it (rows/columns of d0, d1, the stars).
+    boundary edges from it (rows/columns of d0, d1, the stars). The stiffness is assembled on
+    first use; its factors (``pencil.factors``) are what the exact-sequence solve works with.
     """
-    D1, star2, SD0, inv_star0, M = _delta1_factors(mesh, bc, hodge1_stiffness, hodge0)
-    K = D1.T @ star2 @ D1 + SD0 @ sp.diags(inv_star0) @ SD0.T
-    return symmetrize(K), M
-
-
-@takes_mesh
-def laplacian1_operator(mesh: Mesh, bc: str = "absolute", hodge1_stiffness: str = "whitney",
-                        hodge0: str = DEFAULT_HODGE0):
-    """Delta1's stiffness as a function ``X (n, m) -> K X`` without assembling K (its factors
-    are about as sparse as the Whitney mass; K itself is three times denser), with n and the
-    mass: ``(apply, n, mass)``, for residuals of the exact-sequence solve."""
-    D1, star2, SD0, inv_star0, M = _delta1_factors(mesh, bc, hodge1_stiffness, hodge0)
-    D1T, SD0T = D1.T.tocsr(), SD0.T.tocsr()
-    w, s2 = inv_star0[:, None], star2.diagonal()[:, None]  # both stars are diagonal
-
-    def apply(X: np.ndarray) -> np.ndarray:
-        X = np.asarray(X, dtype=np.float64)
-        flat = X.ndim == 1
-        X = X[:, None] if flat else X
-        # the diagonal stars scale in place: four fresh (rows, m) arrays, not seven
-        F = D1 @ X
-        F *= s2
-        V = SD0T @ X
-        V *= w
-        Y = D1T @ F
-        Y += SD0 @ V
-        return Y[:, 0] if flat else Y
-
-    return apply, M.shape[0], M
-
-
-def _delta1_factors(mesh, bc, hodge1_stiffness, hodge0):
+    check_choice("Delta1: bc", bc, BC1_CHOICES)
+    check_choice("hodge1_stiffness", hodge1_stiffness, HODGE1_KINDS)
     edges = free_dofs(mesh, 1, bc)
     _check_nonempty(mesh, edges, f"bc={bc!r}")
-    verts = free_dofs(mesh, 0, "neumann" if bc == "absolute" else "dirichlet")
+    verts = free_dofs(mesh, 0, paired_bc0(bc))
     kind = resolve_hodge0(mesh, hodge0)
     star0 = _positive_diagonal(mesh, kind, "Delta1's stiffness")[verts]
-    D0 = dec.d0(mesh)[edges][:, verts]
+    D0 = dec.d0(mesh)[edges][:, verts].tocsr()
     D1 = dec.d1(mesh)[:, edges].tocsr()
-    S = dec.hodge1(mesh, hodge1_stiffness)[edges][:, edges]
-    SD0 = (S @ D0).tocsr()
     M = dec.hodge1(mesh, "whitney")[edges][:, edges].tocsr()
-    return D1, dec.hodge2(mesh), SD0, 1.0 / star0, M
+    S = M if hodge1_stiffness == "whitney" else dec.hodge1(mesh, hodge1_stiffness)[edges][:, edges]
+    factors = Delta1Factors(verts, D0, D1, dec.hodge2(mesh).diagonal(), (S @ D0).tocsr(), 1.0 / star0)
+    return Pencil(1, M, edges, mesh.n_edges, bc, kind, hodge0, mesh.sha256, mesh.name,
+                  hodge1_stiffness=hodge1_stiffness, factors=factors)
 
 
 @takes_mesh
@@ -211,8 +186,4 @@ def laplacian2(mesh: Mesh) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     return symmetrize(K), H2
 
 
-def symmetrize(A: sp.spmatrix) -> sp.csr_matrix:
-    # Products like B diag B^T are symmetric in exact arithmetic; make them so to the bit, as
-    # symmetric eigensolvers assume.
-    A = A.tocsr()
-    return ((A + A.T) * 0.5).tocsr()
+

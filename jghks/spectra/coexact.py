@@ -28,7 +28,8 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from ..linalg import factor
-from ..operators import dec, laplacians
+from ..operators import dec
+from ..operators.pencil import Pencil, symmetrize
 from ..mesh import Mesh
 
 
@@ -57,14 +58,13 @@ def exact_forms(mesh: Mesh, spec0, keep_edges: np.ndarray, rtol: float = 1e-9):
 class CoexactProblem:
     """The harmonic + co-exact part of Delta1 (Whitney stars) with its projector."""
 
-    def __init__(self, mesh: Mesh, bc: str, backend: str = "auto"):
-        self.edges = laplacians.free_dofs(mesh, 1, bc)
-        self.verts = laplacians.free_dofs(mesh, 0, "neumann" if bc == "absolute" else "dirichlet")
-        D0 = dec.d0(mesh)[self.edges][:, self.verts].tocsr()
-        self.D1 = dec.d1(mesh)[:, self.edges].tocsr()
-        self.M = dec.hodge1(mesh, "whitney")[self.edges][:, self.edges].tocsr()
-        self.S = laplacians.symmetrize(self.D1.T @ dec.hodge2(mesh) @ self.D1)
-        self.D0 = D0
+    def __init__(self, mesh: Mesh, pencil: Pencil, backend: str = "auto"):
+        """``pencil``: Delta1's (Whitney stars), whose restricted factors this problem uses."""
+        f = pencil.factors
+        self.edges, self.verts = pencil.keep, f.verts
+        self.D0, self.D1, self.M = f.D0, f.D1, pencil.mass
+        self.S = symmetrize(f.D1.T @ sp.diags(f.star2) @ f.D1)
+        D0 = self.D0
         self.B = (self.M @ D0).tocsr()
         self._backend = backend
         floating = _floating_components(mesh, self.verts)
@@ -164,11 +164,10 @@ def constant_2form_components(mesh: Mesh, bc: str) -> np.ndarray:
                         mesh.vertex_components[mesh.boundary_vertices])
 
 
-def kernel_dimension_of_S(mesh: Mesh, bc: str) -> int:
-    """dim ker(d1^T star2 d1) on the kept edges = e' - rank(d1'), from the topology:
+def kernel_dimension_of_S(mesh: Mesh, bc: str, n_edges: int) -> int:
+    """dim ker(d1^T star2 d1) on the ``n_edges`` kept edges = e' - rank(d1'), from the topology:
     rank(d1') = f minus the constant 2-forms in ker d1'^T (:func:`constant_2form_components`)."""
-    edges = laplacians.free_dofs(mesh, 1, bc)
-    return len(edges) - (mesh.n_faces - len(constant_2form_components(mesh, bc)))
+    return n_edges - (mesh.n_faces - len(constant_2form_components(mesh, bc)))
 
 
 def merge(exact_vals, exact_vecs, other_vals, other_vecs, k):

@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..mesh import Mesh
-from ..operators import laplacians
+from ..operators.pencil import Pencil
 from .certify import certify
 from .pencil import clean, dense
 from .solvers import DENSE_MAX
@@ -70,13 +70,12 @@ def merge(pieces: list[tuple[Spectrum, np.ndarray]], k: int, n: int, degree: int
     return Spectrum(evals[order], X, degree, info)
 
 
-def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh, int], Spectrum],
-                 info: dict, pencil: Callable[[], tuple] | None = None) -> Spectrum:
+def by_component(mesh: Mesh, k: int, pencil: Pencil, solve: Callable[[Mesh, int], Spectrum],
+                 info: dict) -> Spectrum:
     """The k smallest pairs of ``mesh`` from its components' (``k_c`` = k, or all a component
     has): components with at most DENSE_MAX free degrees of freedom densely, on their block
-    of ``pencil()`` (the whole mesh's (stiffness, mass), assembled once); the others by
-    ``solve(component, k_c)``."""
-    keep = laplacians.free_dofs(mesh, degree, bc)
+    of the whole mesh's ``pencil``; the others by ``solve(component, k_c)``."""
+    keep, degree = pencil.keep, pencil.degree
     check_k(k, len(keep))
     pieces, KM = [], None
     for verts, edges, build in split(mesh):
@@ -85,9 +84,9 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
         if len(free) == 0:
             continue
         kc = min(int(k), len(free))
-        if pencil is not None and len(free) <= DENSE_MAX:
+        if len(free) <= DENSE_MAX:
             if KM is None:
-                KM = pencil()
+                KM = (pencil.stiffness, pencil.mass)
             idx = np.searchsorted(keep, rows[free])
             Kc, Mc = KM[0][idx][:, idx], KM[1][idx][:, idx]
             sub_info = SolveRecord(solver="dense", driver="dense")
@@ -98,5 +97,5 @@ def by_component(mesh: Mesh, k: int, degree: int, bc: str, solve: Callable[[Mesh
             pieces.append((Spectrum(ev, X, degree, sub_info), rows))
         else:
             pieces.append((solve(build(), kc), rows))
-    return merge(pieces, int(k), mesh.n_verts if degree == 0 else mesh.n_edges, degree, info)
+    return merge(pieces, int(k), pencil.n_all, degree, info)
 

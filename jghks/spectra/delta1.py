@@ -7,7 +7,8 @@ import threadpoolctl
 
 from ..mesh import Mesh
 from ..operators import laplacians
-from ..operators.laplacians import DEFAULT_HODGE0
+from ..operators.pencil import Pencil
+from ..options import DEFAULT_BC1, DEFAULT_HODGE0, DEFAULT_HODGE1_STIFFNESS, paired_bc0
 from .components import by_component
 from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
@@ -17,7 +18,7 @@ from .solvers import (
     DENSE_MAX, Auto, Dense, PlainEigsh, iteration_tol, pop_solver, sparse_part,
 )
 from .record import SolveRecord
-from .spectrum import Spectrum, check_k, embed
+from .spectrum import Spectrum, check_k
 from ..mesh.container import takes_mesh
 
 
@@ -26,8 +27,8 @@ def spectrum1(
     mesh: Mesh,
     k: int,
     *,
-    bc: str = "absolute",
-    hodge1_stiffness: str = "whitney",
+    bc: str = DEFAULT_BC1,
+    hodge1_stiffness: str = DEFAULT_HODGE1_STIFFNESS,
     hodge0: str = DEFAULT_HODGE0,
     method: str = "auto",
     spectrum0_hint: Spectrum | None = None,
@@ -48,12 +49,21 @@ def spectrum1(
       a machine with 2 or more cores) runs the two parts side by side.
     - ``"direct"``: shift-invert on the assembled Delta1 (any ``hodge1_stiffness``).
     """
-    kind = laplacians.resolve_hodge0(mesh, hodge0)
-    check_delta1_options(mesh, kind)
+    check_delta1_options(mesh, laplacians.resolve_hodge0(mesh, hodge0))
+    pencil = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=hodge0)
+    return solve1(mesh, pencil, k, method=method, spectrum0_hint=spectrum0_hint,
+                  **solver_options)
+
+
+def solve1(mesh: Mesh, pencil: Pencil, k: int, *, method: str = "auto",
+           spectrum0_hint: Spectrum | None = None, **solver_options) -> Spectrum:
+    """k smallest eigenpairs of the Delta1 ``pencil`` of ``mesh`` (built once by the caller);
+    the options of :func:`spectrum1`."""
+    bc, kind, hodge1_stiffness = pencil.bc, pencil.hodge0, pencil.hodge1_stiffness
     solver = pop_solver(solver_options)  # what is left: threads, blas_threads
-    check_hint(spectrum0_hint, mesh, bc, kind)
-    keep = laplacians.free_dofs(mesh, 1, bc)
-    info = delta1_record(bc, kind, hodge0, hodge1_stiffness)
+    check_hint(spectrum0_hint, mesh, pencil)
+    keep = pencil.keep
+    info = SolveRecord.of(pencil)
     if method not in ("auto", "exact-sequence", "direct"):
         raise ValueError(f"method must be 'auto', 'exact-sequence' or 'direct', got {method!r}")
     plain = isinstance(solver, (Dense, PlainEigsh))
@@ -66,30 +76,28 @@ def spectrum1(
                          "star the exact forms are not eigenvectors); use method='direct'.")
     info["method"] = method
     if mesh.n_components > 1:  # block diagonal: each component apart, then merged
-        return by_component(mesh, k, 1, bc, lambda sub, kc: spectrum1(
+        return by_component(mesh, k, pencil, lambda sub, kc: spectrum1(
             sub, kc, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind, method=method,
-            solver=solver, **solver_options), info, pencil=lambda: laplacians.laplacian1(
-                mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind))
+            solver=solver, **solver_options), info)
     threads = solver_options.pop("threads", None)
     if method == "direct":
-        K, M = laplacians.laplacian1(mesh, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind)
-        evals, evecs = eigenpairs(K, M, k, solver=solver, info=info, **solver_options)
+        evals, evecs = eigenpairs(pencil.stiffness, pencil.mass, k, solver=solver, info=info,
+                                  **solver_options)
     else:
         blas_threads = solver_options.pop("blas_threads", 1)
         if solver_options:
             raise TypeError(f"spectrum1: unknown options {sorted(solver_options)}")
         with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
-            evals, evecs, _ = exact_sequence(mesh, k, bc, kind, spectrum0_hint, info,
+            evals, evecs, _ = exact_sequence(mesh, pencil, k, spectrum0_hint, info,
                                              solver=sparse_part(solver, "method='exact-sequence'"),
                                              threads=threads)
-            certify_delta1(mesh, bc, kind, evals, evecs, info, iteration_tol(solver))
-    return Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
+            certify_delta1(pencil, evals, evecs, info, iteration_tol(solver))
+    return Spectrum(evals, pencil.embed(evecs), 1, info)
 
 
-def certify_delta1(mesh, bc, kind, evals, evecs, info, tol=0.0) -> None:
+def certify_delta1(pencil: Pencil, evals, evecs, info, tol=0.0) -> None:
     """The explicit residuals of exact-sequence pairs against Delta1 itself (matrix-free)."""
-    apply, n, M = laplacians.laplacian1_operator(mesh, bc=bc, hodge0=kind)
-    certify(info, (apply, n), M, evals, evecs, tol)
+    certify(info, (pencil.apply_stiffness, pencil.n), pencil.mass, evals, evecs, tol)
 
 
 def check_delta1_options(mesh: Mesh, kind: str) -> None:
@@ -103,13 +111,13 @@ def check_delta1_options(mesh: Mesh, kind: str) -> None:
             "'barycentric' for Delta1 (Delta0 alone accepts 'whitney').")
 
 
-def check_hint(hint: Spectrum | None, mesh: Mesh, bc: str, kind: str) -> None:
+def check_hint(hint: Spectrum | None, mesh: Mesh, pencil: Pencil) -> None:
     """Refuse a Delta0 ``spectrum0_hint`` that is not this mesh's with the matching boundary
     condition and star: reusing another pose's spectrum gives wrong Delta1 pairs (0.1 reused a
     pose pair's silently, relative residual 0.998)."""
     if hint is None:
         return
-    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    bc, bc0, kind = pencil.bc, pencil.bc0, pencil.hodge0
     if not isinstance(hint, Spectrum) or hint.degree != 0:
         raise ValueError("spectrum0_hint must be a Delta0 Spectrum (jghks.spectrum0)")
     info = hint.info or {}
@@ -132,7 +140,7 @@ def check_hint(hint: Spectrum | None, mesh: Mesh, bc: str, kind: str) -> None:
 
 
 @takes_mesh
-def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str = DEFAULT_HODGE0,
+def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = DEFAULT_BC1, hodge0: str = DEFAULT_HODGE0,
               threads: int | None = None, blas_threads: int | None = 1,
               **solver_options) -> tuple[Spectrum, Spectrum]:
     """Delta0 (k0 pairs) and Delta1 (k1 pairs, Whitney stars, exact sequence) in one solve.
@@ -148,46 +156,38 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = "absolute", hodge0: str
     solver = pop_solver(solver_options)
     if solver_options:
         raise TypeError(f"spectra01: unknown options {sorted(solver_options)}")
-    bc0 = "neumann" if bc == "absolute" else "dirichlet"
-    keep = laplacians.free_dofs(mesh, 1, bc)
-    n0_dofs = len(laplacians.free_dofs(mesh, 0, bc0))
-    check_k(k0, n0_dofs, "k0")
+    pencil = laplacians.laplacian1(mesh, bc=bc, hodge0=kind)
+    bc0 = pencil.bc0
+    check_k(k0, len(pencil.factors.verts), "k0")
     if mesh.n_components > 1:  # one component at a time, each with its own joint solve
         return _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=threads,
                                        blas_threads=blas_threads, solver=solver)
     dense_max = solver.dense_max if isinstance(solver, Auto) else DENSE_MAX
-    if len(keep) <= dense_max or isinstance(solver, (Dense, PlainEigsh)):
+    if pencil.n <= dense_max or isinstance(solver, (Dense, PlainEigsh)):
         # small (the plain paths are as fast), or a solver the exact sequence does not run
         s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, blas_threads=blas_threads, solver=solver)
         return s0, spectrum1(mesh, k1, bc=bc, hodge0=kind, spectrum0_hint=s0,
                              blas_threads=blas_threads, threads=threads, solver=solver)
-    info = delta1_record(bc, kind, hodge0, "whitney", method="exact-sequence")
+    info = SolveRecord.of(pencil, method="exact-sequence")
+    info.hodge0_requested = hodge0
     with threadpoolctl.threadpool_limits(limits=blas_threads, user_api="blas"):
-        evals, evecs, s0 = exact_sequence(mesh, k1, bc, kind, None, info,
+        evals, evecs, s0 = exact_sequence(mesh, pencil, k1, None, info,
                                           solver=sparse_part(solver, "spectra01"),
                                           threads=threads, delta0_k=k0)
-        certify_delta1(mesh, bc, kind, evals, evecs, info, iteration_tol(solver))
+        certify_delta1(pencil, evals, evecs, info, iteration_tol(solver))
     s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, s0.info.copy())
     if "residual_max" not in s0.info or len(s0.info["residuals"]) != k0:
         K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
-        keep0 = laplacians.free_dofs(mesh, 0, bc0)
+        keep0 = pencil.factors.verts
         certify(s0.info, K0, M0, s0.evals, np.asarray(s0.evecs)[keep0], iteration_tol(solver))
-    return s0, Spectrum(evals, embed(evecs, keep, mesh.n_edges), 1, info)
-
-
-def delta1_record(bc: str, kind: str, requested: str, stiffness: str,
-                  method: str | None = None) -> SolveRecord:
-    """The start of every Delta1 solve record (spectrum1 and spectra01)."""
-    return SolveRecord(operator="Delta1", bc=bc, hodge0=kind, hodge0_requested=requested,
-                       hodge1_stiffness=stiffness, hodge1_mass="whitney", method=method)
+    return s0, Spectrum(evals, pencil.embed(evecs), 1, info)
 
 
 def _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=None, **options):
     """Both spectra of a mesh of several components, each operator one component at a time
     (small components densely on their block; the large ones share nothing across the two
     operators, which costs at most the Delta0 part twice)."""
-    bc0 = "neumann" if bc == "absolute" else "dirichlet"
-    s0 = spectrum0(mesh, k0, bc=bc0, hodge0=kind, **options)
+    s0 = spectrum0(mesh, k0, bc=paired_bc0(bc), hodge0=kind, **options)
     s1 = spectrum1(mesh, k1, bc=bc, hodge0=kind, threads=threads, **options)
     s0.info["hodge0_requested"] = s1.info["hodge0_requested"] = hodge0
     return s0, s1

@@ -13,11 +13,13 @@ import numpy as np
 from ..linalg import lanczos
 from ..operators import laplacians
 from . import coexact, inertia, pencil
-from .delta0 import spectrum0
+from ..operators.pencil import Pencil
+from .delta0 import solve0
+from .record import SolveRecord
 from .solvers import Lanczos, ShiftInvert, sparse_part
-from .spectrum import SolverError, Spectrum, check_k, embed
+from .spectrum import SolverError, Spectrum, check_k
 
-def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftInvert(),
+def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = ShiftInvert(),
                    threads=None, delta0_k=None):
     """Delta1's k smallest eigenpairs as the union of two smaller problems, split at a point tau.
 
@@ -42,15 +44,14 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftIn
     if threads not in (1, 2):
         raise ValueError(f"threads must be 1 or 2, got {threads!r}")
     info["threads"] = threads
-    bc0 = "neumann" if bc == "absolute" else "dirichlet"
-    keep = laplacians.free_dofs(mesh, 1, bc)
-    keep0 = laplacians.free_dofs(mesh, 0, bc0)
-    n = len(keep)
-    check_k(k, n)
-    prob = coexact.CoexactProblem(mesh, bc, solver.factorization)
-    K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
+    bc, bc0, kind = pencil1.bc, pencil1.bc0, pencil1.hodge0
+    keep = pencil1.keep
+    check_k(k, pencil1.n)
+    prob = coexact.CoexactProblem(mesh, pencil1, solver.factorization)
+    pencil0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
+    K0, M0 = pencil0
     beta0 = K0.shape[0] - prob.rank_d0  # zero modes of that Delta0
-    harmonic = coexact.kernel_dimension_of_S(mesh, bc) - prob.rank_d0
+    harmonic = coexact.kernel_dimension_of_S(mesh, bc, pencil1.n) - prob.rank_d0
     info["harmonic_expected"] = harmonic
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
@@ -72,16 +73,15 @@ def exact_sequence(mesh, k, bc, kind, spec0, info, solver: ShiftInvert = ShiftIn
                 return spec0, True
             if delta0_k is not None and delta0_k > n0:
                 # beside the co-exact part when threads == 2: no third thread for its count
-                s = spectrum0(mesh, int(delta0_k), bc=bc0, hodge0=kind, blas_threads=None,
-                              solver=dataclasses.replace(solver, threads=1) if threads == 2
-                              else solver)
+                s = solve0(mesh, pencil0, int(delta0_k), blas_threads=None,
+                           solver=dataclasses.replace(solver, threads=1) if threads == 2
+                           else solver)
                 if not _prefix_below(s, bc0, kind, n0, tau, None):
                     raise SolverError(f"Delta0 disagrees with the inertia at {tau:.6g}")
                 return s, False
-            sub0 = {"operator": "Delta0", "bc": bc0, "hodge0": kind, "hodge0_requested": kind,
-                    "mesh_sha256": mesh.sha256}
+            sub0 = SolveRecord.of(pencil0)
             ev0, X0 = _pairs_below(K0, M0, n0, tau, solver=solver, info=sub0)
-            return Spectrum(ev0, embed(X0, keep0, mesh.n_verts), 0, sub0), False
+            return Spectrum(ev0, pencil0.embed(X0), 0, sub0), False
 
         job0 = run(delta0_part)
         # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau

@@ -25,6 +25,7 @@ import scipy.sparse.linalg as spla
 import threadpoolctl
 
 from ..linalg import factor, lanczos
+from ..operators.pencil import scale_of
 from .certify import certify
 from .inertia import EarlyCount, cluster_start, count_below, real_gap
 from .solvers import (
@@ -39,15 +40,12 @@ ZERO_RTOL = 1e-8
 
 
 def pencil_scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
-    """A typical small eigenvalue of the pencil, in its units: trace(K) / trace(M) / n.
-
-    trace(K)/trace(M) is of the order of the mean eigenvalue, about lam_n / 2, and by Weyl's law
-    lam_j grows linearly in j, so dividing by n gives roughly the first nonzero eigenvalue.
-    """
-    tk, tm = float(K.diagonal().sum()), float(M.diagonal().sum())
-    if not (tm > 0 and np.isfinite(tk) and np.isfinite(tm)):
-        raise SolverError("the mass matrix has a non-positive or non-finite trace.")
-    return max(tk, 0.0) / tm / K.shape[0]
+    """A typical small eigenvalue of the pencil (K, M), in its units
+    (:func:`jghks.operators.pencil.scale_of`, the one definition; a bad mass is a SolverError)."""
+    try:
+        return scale_of(K, M)
+    except ValueError as exc:
+        raise SolverError(str(exc)) from None
 
 
 def canonical_signs(X: np.ndarray) -> np.ndarray:

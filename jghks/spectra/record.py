@@ -90,6 +90,16 @@ class SolveRecord(MutableMapping):
     def __repr__(self) -> str:
         return f"SolveRecord({dict(self)!r})"
 
+    @classmethod
+    def of(cls, pencil, **fields) -> SolveRecord:
+        """The start of the record of a solve of ``pencil`` (a
+        :class:`~jghks.operators.pencil.Pencil`): what the pencil is, read from it."""
+        degree1 = pencil.degree == 1
+        return cls(operator=pencil.operator, bc=pencil.bc, hodge0=pencil.hodge0,
+                   hodge0_requested=pencil.hodge0_requested, mesh_sha256=pencil.mesh_sha256,
+                   hodge1_stiffness=pencil.hodge1_stiffness if degree1 else None,
+                   hodge1_mass="whitney" if degree1 else None, **fields)
+
     def copy(self) -> SolveRecord:
         return SolveRecord(**{name: getattr(self, name) for name in _RECORD_FIELDS},
                            extra=dict(self.extra))

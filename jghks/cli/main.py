@@ -17,41 +17,31 @@ import warnings
 
 # Only what the parser needs is imported here: `jghks --help` must not wait for numpy, scipy
 # and JAX (0.2: 2.4 s); each command imports the stages it runs.
-from .._options import DEFAULT_HODGE0
+from ..options import (
+    BC0_CHOICES, BC1_CHOICES, DEFAULT_BC0, DEFAULT_BC1, DEFAULT_HODGE0, DEFAULT_HODGE1_STIFFNESS,
+    HODGE0_OPTIONS, HODGE1_KINDS, OUTPUT_KEYS, QUALITY,
+)
 from .._version import __version__
 from . import commands, compile_cache
 from .exits import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED
-from .keys import OUTPUT_KEYS
-from .words import cli_words
+from .messages import cli_words
 
 
 def _add_operator_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("-k", type=int, default=100, help="eigenpairs per operator (default 100)")
-    p.add_argument("--bc0", choices=["neumann", "dirichlet"], default="neumann",
-                   help="boundary condition of Delta0 (default neumann)")
-    p.add_argument("--bc1", choices=["absolute", "relative"], default="absolute",
-                   help="boundary condition of Delta1 (default absolute)")
-    p.add_argument("--hodge0", choices=["mixed", "dec", "auto", "barycentric", "whitney"],
-                   default=DEFAULT_HODGE0,
+    p.add_argument("--bc0", choices=BC0_CHOICES, default=DEFAULT_BC0,
+                   help=f"boundary condition of Delta0 (default {DEFAULT_BC0})")
+    p.add_argument("--bc1", choices=BC1_CHOICES, default=DEFAULT_BC1,
+                   help=f"boundary condition of Delta1 (default {DEFAULT_BC1})")
+    p.add_argument("--hodge0", choices=HODGE0_OPTIONS, default=DEFAULT_HODGE0,
                    help="0-form star: 'mixed' (Meyer et al.'s Voronoi area, the default: "
                         "as accurate as the paper's and always positive), 'dec' (the paper's "
                         "circumcentric area, refused where <= 0), 'auto' ('dec' where positive, "
                         "else 'mixed' with a warning), 'barycentric' (pyFM, LaPy lump=True) or "
                         "'whitney' (the P1 mass, LaPy lump=False; with --hks-only)")
-    p.add_argument("--hodge1-stiffness", "--stiffness-star1", choices=["whitney", "dec"],
-                   default="whitney", action=_DeprecatedSpelling,
-                   help="1-form star on the stiffness side of Delta1 (default whitney; "
-                        "--stiffness-star1 is its deprecated 0.1 spelling)")
-
-
-class _DeprecatedSpelling(argparse.Action):
-    """Stores the value; the option's later spellings are deprecated: a note on stderr."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        if option_string in self.option_strings[1:]:
-            commands.progress(f"note: {option_string} is deprecated and will be removed in jghks 0.3; "
-                      f"use {self.option_strings[0]}")
-        setattr(namespace, self.dest, values)
+    p.add_argument("--hodge1-stiffness", choices=HODGE1_KINDS, default=DEFAULT_HODGE1_STIFFNESS,
+                   help="1-form star on the stiffness side of Delta1 "
+                        f"(default {DEFAULT_HODGE1_STIFFNESS})")
 
 
 def _add_input_options(p: argparse.ArgumentParser) -> None:
@@ -157,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                                  "--quality; every signature at 8 time scales as properties)")
     p.add_argument("--vtu", help="also write a VTK .vtu (ParaView, pyvista): every signature at "
                                  "every time scale, point and cell arrays")
-    p.add_argument("--quality", choices=["hks", "trace", "det", "smaller", "larger"],
+    p.add_argument("--quality", choices=QUALITY,
                    default=None, help="the PLY's vertex quality and colour (default trace; hks "
                                       "with --hks-only)")
     p.add_argument("--quality-time", type=float, default=None, metavar="T",
@@ -204,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """The ``jghks`` program. Run as the program (``argv`` None: the console script, ``python -m
     jghks``), it keeps JAX's compiled programs in a user cache folder
-    (:mod:`jghks.app.compile_cache`; ``JGHKS_COMPILE_CACHE=off`` turns that off) and ends the
+    (:mod:`jghks.cli.compile_cache`; ``JGHKS_COMPILE_CACHE=off`` turns that off) and ends the
     process itself (:func:`_exit`); called with ``argv`` from Python, it returns the exit code
     and leaves the calling process's JAX configuration alone."""
     if argv is None:

@@ -12,7 +12,8 @@ import os
 
 import numpy as np
 
-from .files import atomic_path
+from ..files.atomic import atomic_path
+from ..files.contents import pick_times
 
 #: Row titles for the keys a figure can show.
 LABELS = {
@@ -81,14 +82,6 @@ def draw_surface(ax, verts, faces, values, norm, cmap, basis):
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
     ax.axis("off")
-
-
-def pick_times(ts: np.ndarray, n: int) -> np.ndarray:
-    """Indices of n time scales spread evenly in log t over ``ts``."""
-    if n >= len(ts):
-        return np.arange(len(ts))
-    targets = np.linspace(np.log(ts[0]), np.log(ts[-1]), n)
-    return np.array([int(np.argmin(np.abs(np.log(ts) - x))) for x in targets])
 
 
 def render(

@@ -12,14 +12,14 @@ import jax
 import numpy as np
 
 from .._jax import x64
-from .._options import DEFAULT_HODGE0
+from ..options import DEFAULT_HODGE0
 from ..kernels.signatures import hks, hks_scaled, time_scales
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectrum0
 from . import resources
-from .pipeline import _check_parameters, mesh_arrays, provenance
+from .compute import _check_parameters, mesh_arrays, provenance
 
 
 @takes_mesh

@@ -1,5 +1,5 @@
 """What each ``jghks`` sub-command does (the parser and the error handling are in
-:mod:`jghks.app.cli`); each imports the stages it runs, so that `jghks --help` stays fast."""
+:mod:`jghks.cli.main`); each imports the stages it runs, so that `jghks --help` stays fast."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from importlib import resources
 from typing import TYPE_CHECKING
 
 from .exits import EXIT_BAD_INPUT, EXIT_NEEDS_REPAIR, EXIT_OK
-from .files import atomic_path, check_outputs
-from .words import cli_words
+from ..files.atomic import atomic_path, check_outputs
+from .messages import cli_words
 
 if TYPE_CHECKING:
     from ..mesh import Mesh
@@ -83,7 +83,7 @@ def run_check(args) -> int:
 
 
 def run_spectra(args) -> int:
-    from .resources import check_fits
+    from ..api.resources import check_fits
 
     mesh = _load(args)
     check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, args.k, 0, chunk=None,
@@ -93,12 +93,12 @@ def run_spectra(args) -> int:
 
 
 def _save_npz(result: dict, path: str, args=None) -> None:
-    """The arrays ``--keys`` asks for (default: the primary ones, :mod:`jghks.app.results`),
+    """The arrays ``--keys`` asks for (default: the primary ones, :mod:`jghks.files.contents`),
     big ones in float32 unless ``--float64``, uncompressed (zlib took 9.5 s of 14.8 on spot and
     saved 6 %), written to a temporary name and moved into place."""
     import numpy as np
 
-    from . import results
+    from ..files import contents as results
 
     keys = results.parse_keys(getattr(args, "keys", None), "evals1" not in result)
     dtype = np.float64 if getattr(args, "float64", False) else np.float32
@@ -112,10 +112,10 @@ def _save_npz(result: dict, path: str, args=None) -> None:
 
 
 def _compute(mesh: Mesh, args) -> dict:
-    from .pipeline import compute_signatures
+    from ..api.compute import compute_signatures
 
     if getattr(args, "hks_only", False):
-        from .hks import compute_hks
+        from ..api.compute_hks import compute_hks
 
         return compute_hks(mesh, k=args.k, ts=args.times, bc0=args.bc0, hodge0=args.hodge0,
                            progress=progress, memory_limit=getattr(args, "memory_limit", None))
@@ -131,7 +131,8 @@ def _compute(mesh: Mesh, args) -> dict:
 
 
 def run_compute(args) -> int:
-    from . import exports, figures
+    from ..files import exports
+    from . import render as figures
 
     check_outputs({"-o/--output": (args.output, ".npz"), "--ply": (args.ply, ".ply"),
                    "--vtu": (args.vtu, ".vtu"), "--png": (args.png, ".png")},
@@ -188,7 +189,8 @@ def run_view(args) -> int:
 
 
 def run_render(args) -> int:
-    from . import figures, results
+    from . import render as figures
+    from ..files import contents as results
 
     check_outputs({"-o/--output": (args.output, ".png")}, (args.npz,))
     result = _read_result(args.npz, "render")
@@ -207,7 +209,7 @@ def run_render(args) -> int:
 def _render_key(row: str, result: dict) -> str:
     """The array a `render` row draws: the HKS, a GHKS invariant per face (normalized), or, in
     a per-vertex file (``--keys ..._vertex``), its vertex average."""
-    from . import results
+    from ..files import contents as results
 
     if row == "hks":
         return "hks_scaled"
@@ -224,7 +226,7 @@ DEMO_ROWS = {
 
 
 def run_demo(args) -> int:
-    from . import figures
+    from . import render as figures
 
     os.makedirs(args.out, exist_ok=True)
     for name in DEFAULT_MESHES:

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.signatures import GHKS_INVARIANTS
-from .results import complete, derivable
+from ..options import GHKS_INVARIANTS
+from ..files.contents import complete, derivable
 
 
 class Viewer:

@@ -2,7 +2,7 @@
 processes (:func:`local_results`) or on a Dask cluster (:func:`dask_results`).
 
 Each worker writes the entry of the mesh it computed; only records travel back to the main
-process (:mod:`jghks.app.batch`), which alone writes the index.
+process (:mod:`jghks.cli.batch`), which alone writes the index.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._version import __version__
-from . import compile_cache, results
-from . import store as st
+from . import compile_cache
+from ..files import contents as results
+from ..files import store as st
 
 #: XLA flag that keeps XLA's CPU kernels (the signature products) on one thread.
 XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
@@ -117,7 +118,7 @@ def run_job(job: Job) -> dict:
 
     from ..mesh import largest_component, load_mesh
     from ..spectra import SolverError
-    from .pipeline import compute_signatures, mesh_hash
+    from ..api.compute import compute_signatures, mesh_hash
 
     t = time.perf_counter()
     record = {"source": job.source, "file_sha256": job.file_sha256, "version": __version__,

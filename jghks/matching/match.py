@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._jax import x64
-from ..fmaps import maps as fm
+from . import fmaps as fm
 from ..kernels import descriptors as dsc
 from ..kernels import signatures as sig
 from ..kernels import wave
@@ -71,7 +71,7 @@ class Prepared:
 
 def fmap_inputs(p1: Prepared, p2: Prepared, parts, weights=None, k: int = K_FIT):
     """(F1, F2, Phi1, Phi2, A, B): descriptors (times ``weights``, one per channel), bases and
-    coefficients, for :func:`jghks.fmaps.functional_map`."""
+    coefficients, for :func:`jghks.matching.fmaps.functional_map`."""
     F1, F2 = p1.descriptors(parts), p2.descriptors(parts)
     if weights is not None:
         F1, F2 = F1 * weights, F2 * weights
@@ -106,7 +106,7 @@ def match_meshes(mesh1, mesh2, descriptors=("hks",), *, zoomout: bool = True,
     0.036 for pyFM: experiments/README.md).
     Meshes of similar size and scale (e.g. both of unit area); their Delta0 and Delta1 spectra
     (``k_eig`` pairs) are solved here."""
-    from .pipeline import spectra
+    from ..api.compute import spectra
 
     mesh1, mesh2 = as_mesh(mesh1), as_mesh(mesh2)
     unknown = set(descriptors) - set(FAMILIES)

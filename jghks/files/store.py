@@ -6,7 +6,7 @@ Layout::
       index.json            what was computed: per name the status, cache key, source, timings,
                             or the failure message (rewritten atomically, by one process only)
       entries/<name>.npz    one mesh's result: exactly the keys of ``jghks compute``
-                            (:data:`jghks.app.pipeline.OUTPUT_KEYS`), plus the cache key in its
+                            (:data:`jghks.api.compute.OUTPUT_KEYS`), plus the cache key in its
                             metadata, so ``jghks render`` reads it as it is
       .lock                 held (flock) by the running batch; a second one refuses to start
 
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_path
+from .atomic import atomic_path
 
 #: Version of the store layout, written into the index.
 STORE_FORMAT = "jghks-store/1"
@@ -157,7 +157,7 @@ def list_signatures(store: str | os.PathLike) -> dict[str, dict]:
 
 def load_signatures(store: str | os.PathLike, name: str, keys=None) -> dict:
     """One mesh's result from a ``jghks batch`` store: a dict of numpy arrays (the keys of
-    ``jghks compute``, :data:`jghks.app.pipeline.OUTPUT_KEYS`) with ``"metadata"`` parsed into a
+    ``jghks compute``, :data:`jghks.api.compute.OUTPUT_KEYS`) with ``"metadata"`` parsed into a
     dict (parameters, library versions, mesh SHA-256, timings, cache key).
 
     ``keys`` loads only those arrays (an entry of a 5k-vertex mesh at 100 time scales is ~90 MB).
@@ -182,8 +182,8 @@ def load_signatures(store: str | os.PathLike, name: str, keys=None) -> dict:
 
 def _read_entry(path: Path, keys) -> dict:
     """The arrays ``keys`` (None: every key the entry has or can derive), derived ones computed
-    from the stored primary arrays (:mod:`jghks.app.results`)."""
-    from . import results
+    from the stored primary arrays (:mod:`jghks.files.contents`)."""
+    from . import contents as results
 
     with np.load(path) as data:
         stored = set(data.files)

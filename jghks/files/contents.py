@@ -24,9 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .keys import OUTPUT_KEYS
+from ..options import GHKS_INVARIANTS as INVARIANTS, OUTPUT_KEYS
 
-INVARIANTS = ("smaller", "larger", "trace", "det")
 
 #: Stored by default (with GHKS).
 PRIMARY = ("evals0", "evals1", "ts", "hks_ts", "hks_scaled", "ghks_smaller_normalized",
@@ -172,3 +171,11 @@ def _to_vertex(values, faces, areas, n_verts: int) -> np.ndarray:
 def _like(value: np.ndarray, model) -> np.ndarray:
     model = np.asarray(model)
     return value.astype(model.dtype if model.dtype.kind == "f" else np.float64, copy=False)
+
+
+def pick_times(ts: np.ndarray, n: int) -> np.ndarray:
+    """Indices of n time scales spread evenly in log t over ``ts``."""
+    if n >= len(ts):
+        return np.arange(len(ts))
+    targets = np.linspace(np.log(ts[0]), np.log(ts[-1]), n)
+    return np.array([int(np.argmin(np.abs(np.log(ts) - x))) for x in targets])

@@ -14,7 +14,7 @@ JAX keys each entry by the program, its version and the device, and treats an un
 as a miss (it warns and compiles), so a stale or damaged folder costs a compile, never a wrong
 result; :data:`MAX_BYTES` bounds the folder (least recently used entries go first). Library
 calls (``import jghks``) never touch JAX's configuration: only the ``jghks`` program
-(:func:`jghks.app.cli.main` with no ``argv``, through :func:`configure_environment`) and batch
+(:func:`jghks.cli.main.main` with no ``argv``, through :func:`configure_environment`) and batch
 worker processes (:func:`use`) do.
 """
 

@@ -17,13 +17,9 @@ import os
 
 import numpy as np
 
-from ..kernels.signatures import GHKS_INVARIANTS
-from .figures import pick_times
-from .files import atomic_path
-from .results import complete
-
-#: What ``quality`` can be: the HKS or a GHKS invariant (normalized, averaged to vertices).
-QUALITY = ("hks", *GHKS_INVARIANTS)
+from ..options import GHKS_INVARIANTS, QUALITY
+from .atomic import atomic_path
+from .contents import complete, pick_times
 
 
 def _signature(result: dict, name: str, where: str = "vertex") -> np.ndarray:

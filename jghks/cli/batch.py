@@ -2,7 +2,7 @@
 
 Every mesh found in the inputs is computed once, with the options of ``jghks compute``, by local
 worker processes (default) or on a Dask cluster (``scheduler="tcp://host:8786"``), into a
-:mod:`jghks.app.store` folder. Re-running skips every mesh whose entry holds the same cache key
+:mod:`jghks.files.store` folder. Re-running skips every mesh whose entry holds the same cache key
 (mesh content, options, library version); a failure is recorded with its message and the
 others go on; the run can be killed at any moment and re-run.
 
@@ -22,14 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .._deprecation import renamed_keywords
 from .._version import __version__
-from .._options import DEFAULT_HODGE0
-from . import store as st
-from .words import cli_words
+from ..options import DEFAULT_HODGE0
+from ..files import store as st
+from .messages import cli_words
 from .exits import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
-from .workers import (COMPILE_CACHE, CONNECT_TIMEOUT, Job, connect, dask_results,
-                      local_results, require_distributed)
+from .workers import (
+    COMPILE_CACHE,
+    CONNECT_TIMEOUT,
+    Job,
+    connect,
+    dask_results,
+    local_results,
+    require_distributed,
+)
 
 #: File types searched for in folders (what :func:`jghks.load_mesh` reads).
 MESH_SUFFIXES = (".obj", ".off", ".ply", ".stl")
@@ -133,7 +139,6 @@ def _remove_stale_temporaries(store: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-@renamed_keywords(times="ts", stiffness_star1="hodge1_stiffness")
 def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
               bc1: str = "absolute", hodge0: str = DEFAULT_HODGE0,
               hodge1_stiffness: str = "whitney", shared_times: bool = False,
@@ -144,7 +149,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
     """Compute spectra and signatures of every mesh in ``inputs`` (files or folders) into the
     store folder ``store`` (created if needed), with the options of
     :func:`jghks.compute_signatures`; entries hold the primary arrays (float32, or float64 with
-    ``float64``; :mod:`jghks.app.results`), from which :func:`jghks.load_signatures` derives the
+    ``float64``; :mod:`jghks.files.contents`), from which :func:`jghks.load_signatures` derives the
     rest. ``repair`` / ``largest_component``: each mesh is loaded with
     ``load_mesh(repair=True)`` / cut to its largest component first, as ``jghks compute
     --repair --largest-component`` does; the changes are kept in the entry's metadata and the
@@ -159,7 +164,7 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
     ``KeyboardInterrupt`` carrying the report); a re-run resumes.
 
     ``compile_cache``: the workers keep JAX's compiled programs in ``STORE/jax-cache``
-    (:func:`jghks.app.compile_cache.use`), so that meshes of one size bucket compile
+    (:func:`jghks.cli.compile_cache.use`), so that meshes of one size bucket compile
     once for the whole store, across workers and re-runs. Not with ``workers=0``, which
     leaves this process's JAX configuration alone.
     """
@@ -285,7 +290,7 @@ def _counts(report: BatchReport) -> str:
 
 # ---------------------------------------------------------------------- command line
 def add_parser(sub, add_operator_options, add_input_options, parse_times) -> None:
-    """The ``jghks batch`` sub-command (called by :func:`jghks.app.cli.build_parser`)."""
+    """The ``jghks batch`` sub-command (called by :func:`jghks.cli.main.build_parser`)."""
     p = sub.add_parser(
         "batch", help="compute HKS and GHKS of many meshes into a store folder (cached, "
                       "resumable, parallel)",

@@ -12,19 +12,21 @@ import jax.numpy as jnp
 import numpy as np
 import scipy
 
-from .._deprecation import renamed_keywords
 from .._jax import x64
 from .._version import __version__
 from ..kernels.frames import host_dtype
 from ..kernels.padded import Buckets, Signatures
-from ..kernels.signatures import DEFAULT_CHUNK, GHKS_INVARIANTS
+from ..kernels.signatures import DEFAULT_CHUNK
 from ..mesh import Mesh
-from ..operators.laplacians import DEFAULT_HODGE0
+from ..options import DEFAULT_HODGE0
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
-from .keys import OUTPUT_KEYS as OUTPUT_KEYS
-from .multi import Warmer, pad_inputs, signatures_padded
+from ..options import (
+    BC0_CHOICES, BC1_CHOICES, GHKS_INVARIANTS, HODGE0_DIAGONAL, HODGE1_KINDS,
+    OUTPUT_KEYS as OUTPUT_KEYS,
+)
+from ..bridge.batching import Warmer, pad_inputs, signatures_padded
 from ..mesh.container import as_mesh, takes_mesh
 
 
@@ -34,7 +36,6 @@ def mesh_hash(mesh: Mesh) -> str:
     return mesh.sha256
 
 
-@renamed_keywords(stiffness_star1="hodge1_stiffness")
 @takes_mesh
 def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absolute",
             hodge0: str = DEFAULT_HODGE0, hodge1_stiffness: str = "whitney",
@@ -69,7 +70,6 @@ def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absol
     return (s0, s1, (t0, t1)) if timings else (s0, s1)
 
 
-@renamed_keywords(stiffness_star1="hodge1_stiffness")
 @takes_mesh
 def compute_signatures(
     mesh: Mesh,
@@ -97,7 +97,7 @@ def compute_signatures(
 
     Every parameter is checked before any solve, with one ValueError each: k in
     [1, degrees of freedom], time scales positive and finite, option values known, and the
-    memory estimate (:mod:`jghks.app.resources`) within ``memory_limit`` bytes (default: the memory
+    memory estimate (:mod:`jghks.api.resources`) within ``memory_limit`` bytes (default: the memory
     this machine has available; ``float('inf')`` skips the check).
 
     Disconnected meshes: each component contributes its own zero modes (beta0 of Delta0, its
@@ -160,8 +160,6 @@ def compute_signatures(
         **provenance(mesh),
         "parameters": {"k": k, "k0": k0, "k1": k1, "bc0": bc0, "bc1": bc1,
                        "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness,
-                       # the 0.1 name of hodge1_stiffness, kept for readers until 0.3
-                       "stiffness_star1": hodge1_stiffness,
                        "n_times": int(len(out["ts"])), "shared_times": bool(shared_times)},
         "spectrum0": s0.info.to_dict(),
         "spectrum1": s1.info.to_dict(),
@@ -200,7 +198,7 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
 
     Args:
         items: :class:`jghks.Mesh` objects (their spectra are solved here, k pairs each, with
-            ``spectra_options`` as in :func:`jghks.app.pipeline.spectra`), or
+            ``spectra_options`` as in :func:`jghks.api.compute.spectra`), or
             ``(mesh, spectrum0, spectrum1)`` triples.
         ts: a count (each mesh gets that many time scales by the Sun et al. rule on its own
             spectra: the GHKS on Delta1's, the HKS on Delta0's, or both on Delta1's with
@@ -252,10 +250,10 @@ def _all_zero_message(mesh: Mesh, k: int) -> str:
 
 
 _OPTIONS = {
-    "bc0": ("neumann", "dirichlet"),
-    "bc1": ("absolute", "relative"),
-    "hodge0": ("auto", "dec", "mixed", "barycentric"),  # and "whitney" for the HKS alone
-    "hodge1_stiffness": ("whitney", "dec"),
+    "bc0": BC0_CHOICES,
+    "bc1": BC1_CHOICES,
+    "hodge0": HODGE0_DIAGONAL,  # and "whitney" for the HKS alone
+    "hodge1_stiffness": HODGE1_KINDS,
 }
 
 

@@ -25,7 +25,7 @@ orientation operator of descriptor d: the coefficients of the function
 changes sign under a mirror, so that the term prefers the orientation-preserving map (left stays
 left). Without the last two terms the energy separates by rows of C and each row is one small
 linear solve (closed form, vmapped); with them, conjugate gradients on vec(C) from that start.
-Both are differentiable (:mod:`jghks.fmaps.fit` differentiates through them).
+Both are differentiable (:mod:`jghks.matching.fmaps.fit` differentiates through them).
 """
 
 from __future__ import annotations

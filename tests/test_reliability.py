@@ -139,6 +139,17 @@ def test_api_types_are_checked_with_value_errors(tmp_path):
             jghks.load_mesh(SPHERE, repair=bad)
 
 
+def _inside_array(path, member: str) -> int:
+    """A byte offset in the middle of ``member``'s data in the uncompressed .npz ``path`` (the
+    middle of the file can be a zip header field that no reader checks, such as a time)."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        info = z.getinfo(member)
+    data_start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    return data_start + info.compress_size // 2
+
+
 def _tiny_folder(tmp_path):
     from jghks.mesh import shapes
 
@@ -199,7 +210,7 @@ def test_a_damaged_entry_is_recomputed_and_never_fatal(tmp_path):
     good = entry.read_bytes()
     assert jghks.list_signatures(store)["ico"]["entry_sha256"]
     flipped = bytearray(good)
-    flipped[len(good) // 2] ^= 0x01  # inside an array: the zip still opens
+    flipped[_inside_array(entry, "hks_scaled.npy")] ^= 0x01  # the zip still opens
     for damaged, what in ((good[: len(good) // 3], "truncated"), (bytes(flipped), "bit flip"),
                           (b"", "empty")):
         entry.write_bytes(damaged)

@@ -166,7 +166,15 @@ def _read_result(path: str, command: str) -> dict:
     if not str(path).endswith(".npz"):
         raise ValueError(f"{path}: {command} reads the .npz file that `jghks compute` writes "
                          "(for a mesh: jghks compute MESH -o r.npz --png f.png)")
+    import zipfile
+
     try:
+        # numpy reads each array's bytes without reaching the end of its zip member, where
+        # zipfile checks the CRC: a flipped bit inside an array would load silently
+        with zipfile.ZipFile(path) as z:
+            damaged = z.testzip()
+        if damaged is not None:
+            raise ValueError(f"the checksum of {damaged} does not match (a damaged file)")
         with np.load(path) as data:
             result = {key: data[key] for key in data.files}
     except Exception as exc:  # noqa: BLE001 - OSError, BadZipFile, EOFError, pickled data

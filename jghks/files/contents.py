@@ -151,21 +151,29 @@ def _parse(key: str) -> tuple[str, str]:
 
 
 def _heat_trace(evals, ts) -> np.ndarray:
-    """(t,) sum_i exp(-lam_i t), in float64."""
-    return np.exp(-np.outer(np.asarray(ts, np.float64), np.asarray(evals, np.float64))).sum(1)
+    """(t,) sum_i exp(-lam_i t) in float64: the kernels' :func:`jghks.heat_trace`, the one the
+    pipeline divided the HKS by."""
+    from .._jax import x64
+    from ..kernels.signatures import heat_trace
+
+    with x64():
+        return np.asarray(heat_trace(np.asarray(evals, np.float64), np.asarray(ts, np.float64)))
 
 
 def _to_vertex(values, faces, areas, n_verts: int) -> np.ndarray:
-    """(t, f) -> (t, v): area-weighted averages over each vertex's faces (0 where none)."""
-    import scipy.sparse as sp
+    """(t, f) -> (t, v) in float64: the kernels' :func:`jghks.face_to_vertex` (area-weighted
+    averages over each vertex's faces, 0 where none), the average the pipeline takes."""
+    from .._jax import x64
+    from ..kernels.signatures import face_to_vertex
 
     faces = np.asarray(faces)
-    w = np.repeat(np.asarray(areas, np.float64), 3)
-    weights = sp.csr_matrix((w, (faces.reshape(-1), np.repeat(np.arange(len(faces)), 3))),
-                            shape=(n_verts, len(faces)))
-    den = np.asarray(weights.sum(axis=1)).ravel()
-    avg = (weights @ np.asarray(values, np.float64).T).T
-    return _like(np.where(den > 0, avg / np.where(den > 0, den, 1.0), 0.0), values)
+    if (faces.dtype.kind not in "iu" or faces.ndim != 2 or faces.shape[1] != 3
+            or (faces.size and (faces.min() < 0 or faces.max() >= n_verts))):
+        raise ValueError(f"its faces are not (f, 3) indices of its {n_verts} vertices")
+    with x64():
+        avg = face_to_vertex(np.asarray(values, np.float64), faces,
+                             np.asarray(areas, np.float64), int(n_verts))
+        return _like(np.asarray(avg), values)
 
 
 def _like(value: np.ndarray, model) -> np.ndarray:

@@ -60,7 +60,7 @@ def main() -> None:
             ok = r0 >= -1e-8 and r1 >= -1e-8 and zeros == mesh.betti1
             failures += not ok
             row = (
-                f"| {sub}/{path.name} | {mesh.n_verts} | {s1.info['hodge0']} | {nonpos} | "
+                f"| {sub}/{path.name} | {mesh.n_verts} | {s1.info.hodge0} | {nonpos} | "
                 f"{r0:.1e} | {r1:.1e} | {zeros} | {mesh.betti1} | {t0:.2f} | {t1:.2f} | "
                 f"{'yes' if ok else 'NO'} |"
             )

@@ -32,7 +32,7 @@ def test_spectra_of_a_pose_pair_share_one_trace(pose_pair):
     """0.2 kept the solve record as static pytree data: two meshes of identical shape traced
     twice, and their spectra could not be stacked."""
     (_, s0a, s1a), (_, s0b, s1b) = pose_pair[:2]
-    assert s1a.info["residuals"] != s1b.info["residuals"]  # the records differ
+    assert s1a.info.residuals != s1b.info.residuals  # the records differ
     traces = []
 
     @jax.jit
@@ -46,7 +46,7 @@ def test_spectra_of_a_pose_pair_share_one_trace(pose_pair):
     assert jax.tree_util.tree_structure(s1a) == jax.tree_util.tree_structure(s1b)
     stacked = _stack(s1a.astype(), s1b.astype())
     assert stacked.evecs.shape == (2,) + s1a.evecs.shape and stacked.degree == 1
-    assert s1a.info["residual_max"] < 1e-8  # the host object keeps its record
+    assert s1a.info.residual_max < 1e-8  # the host object keeps its record
 
 
 def test_leaves_are_arrays_and_geometry_has_no_static_data(pose_pair):

@@ -15,7 +15,7 @@ from helpers import DATA
 
 
 def _residual(mesh, spec, bc):
-    K, M = jghks.laplacian1(mesh, bc=bc, hodge0=spec.info["hodge0"])
+    K, M = jghks.laplacian1(mesh, bc=bc, hodge0=spec.info.hodge0)
     X = spec.evecs[jghks.free_dofs(mesh, 1, bc)]
     R = K @ X - (M @ X) * spec.evals
     return np.abs(R).max() / abs(K).max()
@@ -42,7 +42,7 @@ def test_face_iteration_that_does_not_converge_falls_back_to_edges(mesh, bc, mon
     monkeypatch.setattr(lanczos, "largest_eigenpairs", stalls_on_faces)
     spec = jghks.spectrum1(mesh, 30, bc=bc, method="exact-sequence", threads=1)
     assert calls, "the face iteration was not tried"
-    record = spec.info["coexact"]
+    record = spec.info.coexact
     assert record["face_iteration"].startswith("stalled: no convergence (forced")
     assert record["driver"] in ("lanczos", "arpack")  # what ran on edges, not the face driver
     direct = jghks.spectrum1(mesh, 30, bc=bc, method="direct")
@@ -68,7 +68,7 @@ def test_a_hint_from_another_pose_is_refused():
     own = jghks.spectrum0(a, 60, hodge0="mixed")
     with_hint = jghks.spectrum1(a, 40, hodge0="mixed", spectrum0_hint=own,
                                 method="exact-sequence")
-    assert with_hint.info["delta0"]["reused"]
+    assert with_hint.info.delta0["reused"]
     plain = jghks.spectrum1(a, 40, hodge0="mixed", method="direct")
     np.testing.assert_allclose(with_hint.evals, plain.evals, rtol=1e-9, atol=1e-10)
     assert _residual(a, with_hint, "absolute") < 1e-8
@@ -96,11 +96,11 @@ def test_k_inside_a_cluster_of_identical_parts(twelve_spheres, k):
     the pairs were right (the count was taken at a round-off gap). Now tau sits in a real gap,
     the margin widens when there is none, and the record says so."""
     mesh, dense = twelve_spheres
-    info = {}
+    info = jghks.SolveRecord()
     K, M = jghks.laplacian0(mesh)
     ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
     np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
-    check = info["count_check"]
+    check = info.count_check
     assert check["inertia"] == check["expected"] >= k
     gap_at = check["expected"]
     assert dense[gap_at] - dense[gap_at - 1] > 1e-6 * dense[gap_at]  # a real gap
@@ -224,7 +224,7 @@ def test_hodge0_whitney_is_refused_for_delta1_on_every_path():
             jghks.spectrum1(mesh, 10, hodge0="whitney", method=method)
     with pytest.raises(ValueError, match="not diagonal"):
         jghks.spectra01(large, 10, 10, hodge0="whitney")
-    assert jghks.spectrum0(large, 10, hodge0="whitney").info["hodge0"] == "whitney"
+    assert jghks.spectrum0(large, 10, hodge0="whitney").info.hodge0 == "whitney"
 
 
 def test_tol_and_maxiter_reach_the_lanczos_driver(monkeypatch):
@@ -280,8 +280,8 @@ def test_many_components_are_solved_apart():
     t = time.perf_counter()
     s0, s1 = jghks.spectra01(mesh, 5, 5, hodge0="mixed")
     assert time.perf_counter() - t < 60  # minutes in 0.1; ~2 s here
-    assert s0.info["components"]["drivers"] == {"dense": 1000}
-    assert 0 < s1.info["components"]["largest residual"] < 1e-8  # every block certified
+    assert s0.info.components["drivers"] == {"dense": 1000}
+    assert 0 < s1.info.components["largest residual"] < 1e-8  # every block certified
     np.testing.assert_array_equal(s0.evals, 0.0)  # one zero mode per component
     small = _soup_of_triangles(150, seed=1)
     for spec, (K, M), keep in (
@@ -312,14 +312,14 @@ def test_components_of_different_sizes_merge_into_the_whole_spectrum():
                              jghks.free_dofs(mesh, 1, bc), 30)
         if bc == "absolute":
             assert s1.n_zero() == mesh.betti1 == 2  # the torus's harmonic forms
-            assert s0.info["components"]["drivers"] == {"lanczos": 1, "dense": 6}
-            assert s1.info["components"]["drivers"] == {"exact-sequence": 1, "dense": 6}
+            assert s0.info.components["drivers"] == {"lanczos": 1, "dense": 6}
+            assert s1.info.components["drivers"] == {"exact-sequence": 1, "dense": 6}
 
 
 # ---------------------------------------------------------------------- certified output
 def _certified(spec, k):
-    res = spec.info["residuals"]
-    assert len(res) == k and max(res) == spec.info["residual_max"] < 1e-8
+    res = spec.info.residuals
+    assert len(res) == k and max(res) == spec.info.residual_max < 1e-8
     return spec
 
 
@@ -333,7 +333,7 @@ def test_every_path_records_the_residual_of_every_pair():
     _certified(s0, 20), _certified(s1, 30)
     two = identical_copies(2)
     spec = jghks.spectrum1(two, 10)
-    assert spec.info["components"]["largest residual"] < 1e-8
+    assert spec.info.components["largest residual"] < 1e-8
 
 
 def test_a_wrong_result_is_refused_by_its_residual(monkeypatch):
@@ -345,7 +345,7 @@ def test_a_wrong_result_is_refused_by_its_residual(monkeypatch):
     a = shapes.square(30, jitter=0.1, seed=1)
     b = shapes.square(30, jitter=0.1, seed=2)
     hint_b = jghks.spectrum0(b, 60, hodge0="mixed")
-    hint_b.info["mesh_sha256"] = a.sha256  # a forged fingerprint
+    hint_b.info.mesh_sha256 = a.sha256  # a forged fingerprint
     with pytest.raises(jghks.SolverError, match="relative residual"):
         jghks.spectrum1(a, 40, hodge0="mixed", spectrum0_hint=hint_b, method="exact-sequence")
     monkeypatch.setattr(delta1, "check_hint", lambda *args: None)
@@ -377,14 +377,14 @@ def test_slivers_and_k_near_the_number_of_unknowns():
     K, M = jghks.laplacian0(strip, hodge0="mixed")
     dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
     for k in (10, strip.n_verts - 30, strip.n_verts - 2):
-        info = {}
+        info = jghks.SolveRecord()
         try:
             ev, _ = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
         except (jghks.SolverError, ValueError) as exc:
             assert "\n" not in str(exc) and ("k + margin" in str(exc) or "cluster" in str(exc))
             continue
         np.testing.assert_allclose(ev, dense[:k], rtol=1e-8, atol=1e-8 * dense[k - 1])
-        assert info["residual_max"] < 1e-8
+        assert info.residual_max < 1e-8
     s1 = _certified(jghks.spectrum1(strip, 20, hodge0="mixed", method="exact-sequence"), 20)
     K1, M1 = jghks.laplacian1(strip, hodge0="mixed")
     d1 = scipy.linalg.eigh(K1.toarray(), M1.toarray(), eigvals_only=True)[:20]
@@ -402,10 +402,10 @@ def _sphere4():
 def test_sphere_clusters_at_large_l_boundaries(k):
     """The same at l = 12, 15 and 17 (k up to 290) on a finer sphere."""
     K, M, dense = _sphere4()
-    info = {}
+    info = jghks.SolveRecord()
     ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
     np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
-    assert info["residual_max"] < 1e-8
+    assert info.residual_max < 1e-8
 
 
 # ---------------------------------------------------------------------- solver objects
@@ -426,26 +426,26 @@ def test_solver_objects_validate_once_and_mean_the_same_on_every_path():
     K, M = jghks.laplacian0(mesh)
     with pytest.raises(TypeError, match="inside the solver object"):
         jghks.eigenpairs(K, M, 10, solver=jghks.ShiftInvert(), driver="arpack")
-    info_a, info_b, info_c = {}, {}, {}
+    info_a, info_b, info_c = jghks.SolveRecord(), jghks.SolveRecord(), jghks.SolveRecord()
     ev_a, _ = jghks.eigenpairs(K, M, 30, solver=jghks.ShiftInvert(jghks.Arpack()), info=info_a)
     ev_b, _ = jghks.eigenpairs(K, M, 30, solver="shift-invert", driver="arpack", info=info_b)
     ev_c, _ = jghks.eigenpairs(K, M, 30, solver=jghks.ShiftInvert(jghks.Lanczos(block=4)),
                                info=info_c)
-    assert info_a["driver"] == info_b["driver"] == "arpack" and info_c["driver"] == "lanczos"
+    assert info_a.driver == info_b.driver == "arpack" and info_c.driver == "lanczos"
     np.testing.assert_allclose(ev_a, ev_b, rtol=1e-12)
     np.testing.assert_allclose(ev_c, ev_a, rtol=1e-10, atol=1e-12)
-    info = {}
+    info = jghks.SolveRecord()
     jghks.eigenpairs(K, M, 10, solver=jghks.Auto(dense_max=10), info=info)
-    assert info["solver"] == "shift-invert"
+    assert info.solver == "shift-invert"
     jghks.eigenpairs(K, M, 10, solver=jghks.Auto(dense_max=10**4), info=info)
-    assert info["solver"] == "dense"
+    assert info.solver == "dense"
     # Delta1: the exact sequence takes the same objects, the direct path too
     ref = jghks.spectrum1(mesh, 20)
     for solver in (jghks.ShiftInvert(jghks.Lanczos(block=4)), jghks.ShiftInvert(jghks.Arpack()),
                    jghks.Dense(), jghks.Auto(dense_max=10**5)):
         spec = jghks.spectrum1(mesh, 20, solver=solver)
         np.testing.assert_allclose(spec.evals, ref.evals, rtol=1e-9, atol=1e-10)
-    assert jghks.spectrum1(mesh, 20, solver=jghks.Dense()).info["method"] == "direct"
+    assert jghks.spectrum1(mesh, 20, solver=jghks.Dense()).info.method == "direct"
     with pytest.raises(ValueError, match="runs shift-invert"):
         jghks.spectrum1(mesh, 20, solver=jghks.Dense(), method="exact-sequence")
 
@@ -472,22 +472,28 @@ def test_one_typed_solve_record_on_every_path():
         "components": jghks.spectrum1(two, 6).info,
         "dense": jghks.spectrum0(sq, 8, solver=jghks.Dense()).info,
     }
-    info: dict = {}
-    jghks.eigenpairs(K, M, 6, info=info)  # a caller's own dict still receives the record
-    assert info["residual_max"] < 1e-8
+    info = jghks.SolveRecord()
+    jghks.eigenpairs(K, M, 6, info=info)  # a caller's own record receives the entries
+    assert info.residual_max < 1e-8
+    with pytest.raises(TypeError, match="SolveRecord"):  # a dict is refused, not half-filled
+        jghks.eigenpairs(K, M, 6, info={})
     for path, rec in records.items():
         assert isinstance(rec, jghks.SolveRecord), path
         assert rec.operator in ("Delta0", "Delta1") and rec.bc and rec.hodge0 == "mixed", path
         assert isinstance(rec.residual_max, float) and rec.residual_max < 1e-8, path
-        assert rec["residual_max"] == rec.residual_max and "residual_max" in rec
-        assert rec.get("no such entry", 0) == 0 and "retries" not in rec or rec.retries >= 1
+        assert rec.retries is None or rec.retries >= 1
+        with pytest.raises(AttributeError):  # attribute-only, with slots: no silent new entry
+            rec.no_such_entry = 0
         assert json.loads(json.dumps(rec.to_dict()))["operator"] == rec.operator
     assert records["spectrum1"].method == "exact-sequence" and records["dense"].solver == "dense"
-    assert records["components"]["components"]["n"] == 2  # path details: nested in extra
+    assert records["components"].components["n"] == 2  # path details: typed entries too
     rec = jghks.SolveRecord(driver="lanczos")
-    rec["driver"], rec["split"] = "arpack", {"tau": 1.0}
-    assert rec.driver == "arpack" and rec.extra == {"split": {"tau": 1.0}}
-    assert dict(rec) == {"driver": "arpack", "split": {"tau": 1.0}} and rec.copy() == rec
+    rec.driver, rec.split = "arpack", {"tau": 1.0}
+    assert rec.driver == "arpack" and rec.split == {"tau": 1.0}
+    assert rec.to_dict() == {"driver": "arpack", "split": {"tau": 1.0}}
+    assert rec.copy().to_dict() == rec.to_dict() and rec.copy() is not rec
+    with pytest.raises(TypeError):  # not a mapping any more
+        rec["driver"]  # noqa: B018
 
 
 MEMORY = """

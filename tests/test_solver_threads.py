@@ -20,7 +20,7 @@ def _pencil():
 def _solve(K, M, count, early, k=60):
     sigma = pencil.default_shift(K, M)
     solve, _ = factor.factorize(K - sigma * M)
-    info = {}
+    info = jghks.SolveRecord()
     evals, evecs = pencil.shift_invert(K, M, k, sigma, solve, margin=8, info=info,
                                        count=count, threads=2 if early else 1)
     return evals, evecs, info
@@ -37,12 +37,12 @@ def test_an_early_count_certifies_the_same_pairs_as_a_count_after_convergence():
     ev0, X0, info0 = _solve(K, M, count, early=False)
     n_late = len(calls)
     ev1, X1, info1 = _solve(K, M, count, early=True)
-    assert info1["count_check"]["early"] is True  # the point counted while Lanczos ran
-    assert info1["count_check"]["tau"] in calls[n_late:]
-    assert info1["count_check"]["inertia"] == info1["count_check"]["expected"] >= 60
+    assert info1.count_check["early"] is True  # the point counted while Lanczos ran
+    assert info1.count_check["tau"] in calls[n_late:]
+    assert info1.count_check["inertia"] == info1.count_check["expected"] >= 60
     np.testing.assert_allclose(ev1, ev0, rtol=1e-12, atol=1e-12 * ev0.max())
     np.testing.assert_allclose(np.abs(X1.T @ (M @ X0)), np.eye(60), atol=1e-8)
-    assert "early" not in info0["count_check"]
+    assert "early" not in info0.count_check
 
 
 def test_a_disagreeing_early_count_is_counted_again_at_the_final_point():
@@ -54,9 +54,9 @@ def test_a_disagreeing_early_count_is_counted_again_at_the_final_point():
         return inertia.count_below(K, M, tau) + (1 if len(calls) == 1 else 0)
 
     evals, _, info = _solve(K, M, count, early=True)
-    assert len(calls) == 2 and info["count_check"]["early"] is False
-    assert info["count_check"]["inertia"] == info["count_check"]["expected"]
-    assert info["count_check"]["tau"] == pytest.approx(calls[1])
+    assert len(calls) == 2 and info.count_check["early"] is False
+    assert info.count_check["inertia"] == info.count_check["expected"]
+    assert info.count_check["tau"] == pytest.approx(calls[1])
 
 
 def test_an_early_point_is_taken_only_inside_a_real_gap_of_the_final_eigenvalues():
@@ -88,7 +88,7 @@ def test_threads_is_validated_and_one_thread_counts_after_convergence():
     mesh = shapes.square(40, jitter=0.3, seed=5)
     one = jghks.spectrum0(mesh, 40, solver=jghks.ShiftInvert(threads=1))
     two = jghks.spectrum0(mesh, 40, solver=jghks.ShiftInvert(threads=2))
-    assert "early" not in one.info["count_check"]
+    assert "early" not in one.info.count_check
     np.testing.assert_allclose(two.evals, one.evals, rtol=1e-11, atol=1e-11)
 
 

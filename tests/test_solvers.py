@@ -42,20 +42,20 @@ def test_exact_sequence_equals_plain_scipy(name, bc):
         pytest.skip("relative = absolute on a closed mesh")
     k = 40
     fast = jghks.spectrum1(mesh, k, bc=bc, method="exact-sequence")
-    assert fast.info["method"] == "exact-sequence"
+    assert fast.info.method == "exact-sequence"
     plain = _plain(mesh, k, bc)
     np.testing.assert_allclose(fast.evals, plain, rtol=1e-8, atol=1e-10 * plain.max())
     assert _residual(mesh, fast, bc) < 1e-8
     M = jghks.laplacian1(mesh, bc=bc).mass
     X = fast.evecs[jghks.free_dofs(mesh, 1, bc)]
     np.testing.assert_allclose(X.T @ (M @ X), np.eye(k), atol=1e-9)
-    assert fast.n_zero() == (mesh.betti1 if bc == "absolute" else fast.info["harmonic_expected"])
+    assert fast.n_zero() == (mesh.betti1 if bc == "absolute" else fast.info.harmonic_expected)
 
 
 def test_direct_path_equals_plain_and_uses_cholmod_when_available():
     mesh = MESHES["jittered square (non-Delaunay, boundary)"]
     direct = jghks.spectrum1(mesh, 30, method="direct", solver="shift-invert")
-    assert direct.info["factorization"] == ("cholmod" if factor.have_cholmod() else "superlu")
+    assert direct.info.factorization == ("cholmod" if factor.have_cholmod() else "superlu")
     np.testing.assert_allclose(direct.evals, _plain(mesh, 30, "absolute"), rtol=1e-8)
 
 
@@ -65,7 +65,7 @@ def test_backends_agree(backend):
         pytest.skip("cholespy not installed")
     mesh = MESHES["torus (two harmonic forms)"]
     spec = jghks.spectrum1(mesh, 30, factorization=backend)
-    assert spec.info["factorization"] == backend
+    assert spec.info.factorization == backend
     np.testing.assert_allclose(spec.evals, _plain(mesh, 30, "absolute"), rtol=1e-8, atol=1e-12)
     s0 = jghks.spectrum0(mesh, 30, factorization=backend, solver="shift-invert")
     K, M = jghks.laplacian0(mesh)
@@ -78,7 +78,7 @@ def test_without_cholespy_everything_falls_back_to_superlu(monkeypatch):
     assert not factor.have_cholmod()
     mesh = MESHES["icosphere"]
     spec = jghks.spectrum1(mesh, 20)
-    assert spec.info["factorization"] == "superlu"
+    assert spec.info.factorization == "superlu"
     np.testing.assert_allclose(spec.evals, _plain(mesh, 20, "absolute"), rtol=1e-8)
     with pytest.raises(ValueError, match="cholespy"):
         jghks.spectrum1(mesh, 20, factorization="cholmod")
@@ -98,7 +98,7 @@ def test_reusing_a_delta0_spectrum_gives_the_same_result():
     s0 = jghks.spectrum0(mesh, 31, solver="shift-invert")
     a = jghks.spectrum1(mesh, 30, spectrum0_hint=s0)
     b = jghks.spectrum1(mesh, 30)
-    assert a.info["delta0"]["reused"] and not b.info["delta0"]["reused"]
+    assert a.info.delta0["reused"] and not b.info.delta0["reused"]
     np.testing.assert_allclose(a.evals, b.evals, rtol=1e-12, atol=1e-14)
 
 
@@ -113,7 +113,7 @@ def test_real_meshes_with_zero_modes(rel):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
         fast = jghks.spectrum1(mesh, mesh.betti1 + 20)
-        kind = fast.info["hodge0"]
+        kind = fast.info.hodge0
     K, M = jghks.laplacian1(mesh, hodge0=kind)
     plain = jghks.eigenpairs(K, M, mesh.betti1 + 20, solver="scipy")[0]
     np.testing.assert_allclose(fast.evals, plain, rtol=1e-8, atol=1e-10 * plain.max())
@@ -124,18 +124,18 @@ def test_real_meshes_with_zero_modes(rel):
 def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works():
     mesh = MESHES["jittered square (non-Delaunay, boundary)"]
     K, M = jghks.laplacian0(mesh)
-    a_info, b_info = {}, {}
+    a_info, b_info = jghks.SolveRecord(), jghks.SolveRecord()
     a = jghks.eigenpairs(K, M, 40, solver="shift-invert", driver="lanczos", info=a_info)
     b = jghks.eigenpairs(K, M, 40, solver="shift-invert", driver="arpack", info=b_info)
-    assert a_info["driver"] == "lanczos" and b_info["driver"] == "arpack"
+    assert a_info.driver == "lanczos" and b_info.driver == "arpack"
     np.testing.assert_allclose(a[0], b[0], rtol=1e-10, atol=1e-12)
     # eigenvectors agree up to sign (the eigenvalues here are simple)
     np.testing.assert_allclose(np.abs(a[1].T @ (M @ b[1])), np.eye(40), atol=1e-7)
     # force the stall path: no restarts allowed (0.1 monkeypatched a module global for this)
-    c_info = {}
+    c_info = jghks.SolveRecord()
     c = jghks.eigenpairs(K, M, 40, solver=jghks.ShiftInvert(jghks.Lanczos(max_restarts=0)),
                          info=c_info)
-    assert c_info["driver"].startswith("arpack")
+    assert c_info.driver.startswith("arpack")
     np.testing.assert_allclose(c[0], b[0], rtol=1e-12, atol=1e-12)
 
 
@@ -169,7 +169,7 @@ def test_spectra01_equals_spectrum0_and_spectrum1(name, bc, threads):
     mesh = MESHES[name]
     bc0 = "neumann" if bc == "absolute" else "dirichlet"
     s0, s1 = jghks.spectra01(mesh, 35, 30, bc=bc, threads=threads)
-    assert s1.info["threads"] == threads and s0.k == 35 and s1.k == 30
+    assert s1.info.threads == threads and s0.k == 35 and s1.k == 30
     np.testing.assert_allclose(s0.evals, jghks.spectrum0(mesh, 35, bc=bc0).evals, rtol=1e-9,
                                atol=1e-10)
     np.testing.assert_allclose(s1.evals, _plain(mesh, 30, bc), rtol=1e-8, atol=1e-10)
@@ -191,10 +191,10 @@ def test_split_counts_add_up_and_each_part_is_complete():
     inertia counts (exact part from Delta0, the rest harmonic + co-exact)."""
     mesh = MESHES["icosphere"]  # l(l+1) with multiplicity 2l+1, twice: clusters everywhere
     spec = jghks.spectrum1(mesh, 40)
-    split = spec.info["split"]
+    split = spec.info.split
     assert 40 <= split["exact"] + split["harmonic+coexact"] <= 1.3 * 40 + 8
-    assert spec.info["coexact"]["k"] == split["harmonic+coexact"]
-    assert spec.info["delta0"]["k"] == split["exact"] + 1  # plus the constant
+    assert spec.info.coexact["k"] == split["harmonic+coexact"]
+    assert spec.info.delta0["k"] == split["exact"] + 1  # plus the constant
     # what the inertia says lies below tau is what was found
     K, M = jghks.laplacian1(mesh)
     assert jghks.count_below(K, M, split["tau"]) == split["exact"] + split["harmonic+coexact"]
@@ -230,10 +230,10 @@ def test_a_part_that_misses_eigenvalues_is_refused():
     tau = 25.0  # between l = 4 (about 20) and l = 5 (about 30): 25 eigenvalues below
     n = jghks.count_below(K, M, tau)
     solver = jghks.ShiftInvert()
-    ev, _ = exact_sequence._pairs_below(K, M, n, tau, solver=solver, info={})
+    ev, _ = exact_sequence._pairs_below(K, M, n, tau, solver=solver, info=jghks.SolveRecord())
     assert len(ev) == n and ev[-1] < tau
     with pytest.raises(jghks.SolverError, match="inertia count says 26"):
-        exact_sequence._pairs_below(K, M, n + 1, tau, solver=solver, info={})
+        exact_sequence._pairs_below(K, M, n + 1, tau, solver=solver, info=jghks.SolveRecord())
 
 
 def test_lanczos_standard_form_for_a_diagonal_mass_equals_the_general_path():
@@ -285,10 +285,10 @@ def test_coexact_on_faces_equals_coexact_on_edges(name, bc):
     if bc == "relative" and mesh.is_closed:
         pytest.skip("relative = absolute on a closed mesh")
     faces = jghks.spectrum1(mesh, 40, bc=bc, threads=1)
-    assert faces.info["coexact"]["driver"] == "lanczos on faces"
+    assert faces.info.coexact["driver"] == "lanczos on faces"
     edges = jghks.spectrum1(mesh, 40, bc=bc, threads=1,
                             solver=jghks.ShiftInvert(coexact_on_faces=False))
-    assert edges.info["coexact"]["driver"] == "lanczos"
+    assert edges.info.coexact["driver"] == "lanczos"
     np.testing.assert_allclose(faces.evals, edges.evals, rtol=1e-9, atol=1e-10)
     assert _residual(mesh, faces, bc) < 1e-8
     # the same eigenspaces: within each cluster of equal eigenvalues (but the last, which k may

@@ -223,10 +223,10 @@ def test_shift_invert_agrees_with_dense():
     m = shapes.square(13, jitter=0.3, seed=5)
     K, M = jghks.laplacian1(m, bc="relative")
     dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)[:25]
-    info = {}
+    info = jghks.SolveRecord()
     sparse, _ = jghks.eigenpairs(K, M, 25, solver="shift-invert", info=info)
     np.testing.assert_allclose(sparse, dense, rtol=1e-9)
-    assert info["count_check"]["inertia"] == info["count_check"]["expected"]
+    assert info.count_check["inertia"] == info.count_check["expected"]
 
 
 def test_count_below_matches_dense_eigenvalues():
@@ -265,27 +265,27 @@ def test_hodge0_fallback_is_never_silent_and_warns_once_per_mesh():
     m = obtuse_triangle()
     with pytest.warns(jghks.HodgeFallbackWarning, match="mixed"):
         spec = jghks.spectrum0(m, 3, hodge0="auto")
-    assert spec.info["hodge0"] == "mixed" and spec.info["hodge0_requested"] == "auto"
+    assert spec.info.hodge0 == "mixed" and spec.info.hodge0_requested == "auto"
     assert spec.evals.min() >= 0
     with warnings.catch_warnings():  # 0.1 warned on every call (every pose of a data set)
         warnings.simplefilter("error")
-        assert jghks.spectrum1(m, 2, hodge0="auto").info["hodge0"] == "mixed"
+        assert jghks.spectrum1(m, 2, hodge0="auto").info.hodge0 == "mixed"
     with pytest.warns(jghks.HodgeFallbackWarning):  # another mesh: its own warning
         jghks.spectrum0(obtuse_triangle(), 3, hodge0="auto")
     with pytest.raises(ValueError, match="hodge0='auto'"):
         jghks.spectrum0(m, 3, hodge0="dec")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert jghks.spectrum0(m, 3, hodge0="mixed").info["hodge0"] == "mixed"
+        assert jghks.spectrum0(m, 3, hodge0="mixed").info.hodge0 == "mixed"
 
 
 def test_paper_star_is_used_by_auto_when_it_is_positive_and_the_default_is_mixed():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert jghks.spectrum1(shapes.icosphere(1), 5, hodge0="auto").info["hodge0"] == "dec"
+        assert jghks.spectrum1(shapes.icosphere(1), 5, hodge0="auto").info.hodge0 == "dec"
         m = obtuse_triangle()
         spec = jghks.spectrum0(m, 3)  # the default: mixed, silently, on every mesh
-        assert spec.info["hodge0"] == spec.info["hodge0_requested"] == "mixed"
+        assert spec.info.hodge0 == spec.info.hodge0_requested == "mixed"
     # on non-obtuse triangles mixed is the paper's star exactly
     sphere = shapes.icosphere(2)
     if (sphere.cotangents > 0).all():
@@ -299,7 +299,7 @@ def test_default_is_positive_semidefinite_where_the_paper_star_fails(rel):
     assert jghks.dual_areas(mesh, "dec").min() <= 0
     with pytest.warns(jghks.HodgeFallbackWarning):
         spec = jghks.spectrum1(mesh, 10, hodge0="auto")
-    assert spec.info["hodge0"] == "mixed"
+    assert spec.info.hodge0 == "mixed"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         default = jghks.spectrum1(mesh, 10)
@@ -316,4 +316,4 @@ def test_spectrum_is_a_pytree():
     leaves, treedef = jax.tree_util.tree_flatten(spec)
     assert len(leaves) == 2  # evals, evecs (mask None): arrays only, the record stays outside
     back = jax.tree_util.tree_unflatten(treedef, leaves)
-    assert back.degree == 0 and back.info == {} and spec.info["residual_max"] < 1e-8
+    assert back.degree == 0 and back.info.to_dict() == {} and spec.info.residual_max < 1e-8

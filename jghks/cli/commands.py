@@ -48,10 +48,10 @@ def _spectra_summary(mesh: Mesh, k: int, bc0: str, bc1: str, hodge0: str, stiffn
     return "\n".join(
         [
             mesh.summary(),
-            f"  Delta0 ({bc0}, hodge0={s0.info['hodge0']}), {k} smallest, {t0:.2f} s:",
+            f"  Delta0 ({bc0}, hodge0={s0.info.hodge0}), {k} smallest, {t0:.2f} s:",
             "    " + fmt(s0.evals[:10]) + (" ..." if k > 10 else ""),
             f"    zero eigenvalues: {s0.n_zero()} (components: {mesh.n_components})",
-            f"  Delta1 ({bc1}, hodge1_stiffness={stiffness}, hodge0={s1.info['hodge0']}), "
+            f"  Delta1 ({bc1}, hodge1_stiffness={stiffness}, hodge0={s1.info.hodge0}), "
             f"{k} smallest, {t1:.2f} s:",
             "    " + fmt(s1.evals[:10]) + (" ..." if k > 10 else ""),
             f"    zero eigenvalues: {s1.n_zero()} (beta1: {mesh.betti1})"

@@ -56,10 +56,10 @@ def certify(info: dict, K, M: sp.spmatrix, evals: np.ndarray, X: np.ndarray,
     else:
         apply, _ = K
         res = residuals(apply, M, evals, X, norm1(K))
-    info["residuals"] = [float(r) for r in res]
-    info["residual_max"] = float(res.max()) if len(res) else 0.0
+    info.residuals = [float(r) for r in res]
+    info.residual_max = float(res.max()) if len(res) else 0.0
     limit = max(RESIDUAL_TOL, 10.0 * tol)
-    if info["residual_max"] > limit:
+    if info.residual_max > limit:
         j = int(np.argmax(res))
         raise SolverError(f"pair {j} (eigenvalue {evals[j]:.6g}) has relative residual "
                           f"{res[j]:.2g} > {limit:.0e}: the solve did not converge to it; "

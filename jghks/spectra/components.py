@@ -60,13 +60,13 @@ def merge(pieces: list[tuple[Spectrum, np.ndarray]], k: int, n: int, degree: int
         s, rows = pieces[owner[j]]
         X[rows, out] = np.asarray(s.evecs)[:, column[j]]
     # every merged pair keeps the certified residual its component's solve recorded
-    res = [float(pieces[owner[j]][0].info["residuals"][column[j]]) for j in order]
-    info["residuals"], info["residual_max"] = res, max(res, default=0.0)
-    drivers = Counter(str(s.info.get("driver") or s.info.get("method") or s.info.get("solver"))
+    res = [float(pieces[owner[j]][0].info.residuals[column[j]]) for j in order]
+    info.residuals, info.residual_max = res, max(res, default=0.0)
+    drivers = Counter(str(s.info.driver or s.info.method or s.info.solver)
                       for s, _ in pieces)
-    info["components"] = {"n": len(pieces), "solved apart": True, "drivers": dict(drivers),
+    info.components = {"n": len(pieces), "solved apart": True, "drivers": dict(drivers),
                           "largest residual": max(
-                              (s.info.get("residual_max", 0.0) for s, _ in pieces), default=0.0)}
+                              ((s.info.residual_max or 0.0) for s, _ in pieces), default=0.0)}
     return Spectrum(evals[order], X, degree, info)
 
 

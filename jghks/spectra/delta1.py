@@ -74,7 +74,7 @@ def solve1(mesh: Mesh, pencil: Pencil, k: int, *, method: str = "auto",
     if method == "exact-sequence" and hodge1_stiffness != "whitney":
         raise ValueError("method='exact-sequence' needs hodge1_stiffness='whitney' (with the DEC "
                          "star the exact forms are not eigenvectors); use method='direct'.")
-    info["method"] = method
+    info.method = method
     if mesh.n_components > 1:  # block diagonal: each component apart, then merged
         return by_component(mesh, k, pencil, lambda sub, kc: spectrum1(
             sub, kc, bc=bc, hodge1_stiffness=hodge1_stiffness, hodge0=kind, method=method,
@@ -120,19 +120,19 @@ def check_hint(hint: Spectrum | None, mesh: Mesh, pencil: Pencil) -> None:
     bc, bc0, kind = pencil.bc, pencil.bc0, pencil.hodge0
     if not isinstance(hint, Spectrum) or hint.degree != 0:
         raise ValueError("spectrum0_hint must be a Delta0 Spectrum (jghks.spectrum0)")
-    info = hint.info or {}
+    info = hint.info
     problems = []
-    if info.get("mesh_sha256") != mesh.sha256:
+    if info.mesh_sha256 != mesh.sha256:
         problems.append("it was computed on another mesh (its fingerprint "
-                        f"{str(info.get('mesh_sha256'))[:12]} is not this mesh's "
+                        f"{str(info.mesh_sha256)[:12]} is not this mesh's "
                         f"{mesh.sha256[:12]}: a pose of the same connectivity counts as "
-                        "another mesh)" if info.get("mesh_sha256") else
+                        "another mesh)" if info.mesh_sha256 else
                         "it carries no mesh fingerprint (not made by jghks.spectrum0)")
-    if info.get("bc") != bc0:
-        problems.append(f"its boundary condition is {info.get('bc')!r}, Delta1 with bc={bc!r} "
+    if info.bc != bc0:
+        problems.append(f"its boundary condition is {info.bc!r}, Delta1 with bc={bc!r} "
                         f"needs {bc0!r}")
-    if info.get("hodge0") != kind:
-        problems.append(f"its hodge0 is {info.get('hodge0')!r}, this solve uses {kind!r}")
+    if info.hodge0 != kind:
+        problems.append(f"its hodge0 is {info.hodge0!r}, this solve uses {kind!r}")
     if problems:
         raise ValueError(f"{mesh.name}: spectrum0_hint cannot be used: {'; '.join(problems)}. "
                          f"Pass jghks.spectrum0(mesh, k, bc={bc0!r}, hodge0={kind!r}) of this "
@@ -176,7 +176,7 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = DEFAULT_BC1, hodge0: st
                                           threads=threads, delta0_k=k0)
         certify_delta1(pencil, evals, evecs, info, iteration_tol(solver))
     s0 = Spectrum(np.asarray(s0.evals)[:k0], np.asarray(s0.evecs)[:, :k0], 0, s0.info.copy())
-    if "residual_max" not in s0.info or len(s0.info["residuals"]) != k0:
+    if s0.info.residual_max is None or len(s0.info.residuals) != k0:
         K0, M0 = laplacians.laplacian0(mesh, bc=bc0, hodge0=kind)
         keep0 = pencil.factors.verts
         certify(s0.info, K0, M0, s0.evals, np.asarray(s0.evecs)[keep0], iteration_tol(solver))
@@ -189,5 +189,5 @@ def _spectra01_by_component(mesh, k0, k1, bc, kind, hodge0, threads=None, **opti
     operators, which costs at most the Delta0 part twice)."""
     s0 = spectrum0(mesh, k0, bc=paired_bc0(bc), hodge0=kind, **options)
     s1 = spectrum1(mesh, k1, bc=bc, hodge0=kind, threads=threads, **options)
-    s0.info["hodge0_requested"] = s1.info["hodge0_requested"] = hodge0
+    s0.info.hodge0_requested = s1.info.hodge0_requested = hodge0
     return s0, s1

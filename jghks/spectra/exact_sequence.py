@@ -43,7 +43,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     threads = solver.thread_count() if threads is None else int(threads)
     if threads not in (1, 2):
         raise ValueError(f"threads must be 1 or 2, got {threads!r}")
-    info["threads"] = threads
+    info.threads = threads
     bc, bc0, kind = pencil1.bc, pencil1.bc0, pencil1.hodge0
     keep = pencil1.keep
     check_k(k, pencil1.n)
@@ -52,7 +52,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     K0, M0 = pencil0
     beta0 = K0.shape[0] - prob.rank_d0  # zero modes of that Delta0
     harmonic = coexact.kernel_dimension_of_S(mesh, bc, pencil1.n) - prob.rank_d0
-    info["harmonic_expected"] = harmonic
+    info.harmonic_expected = harmonic
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         run = pool.submit if threads == 2 else _run_now
@@ -63,7 +63,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
             return c0.result() - beta0, c1
 
         tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)
-        info["split"] = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other}
+        info.split = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other}
         n0 = n_exact + beta0
 
         def delta0_part():
@@ -85,34 +85,32 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
 
         job0 = run(delta0_part)
         # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
-        sub = {}
+        sub = SolveRecord()
         lam_c, forms_c = _harmonic_and_coexact(
             mesh, prob, bc, n_other, harmonic, tau, solver=solver, info=sub)
         spec0, reused = job0.result()
-    info["delta0"] = {"k": spec0.k, "reused": reused,
-                      "count_check": spec0.info.get("count_check"),
-                      "driver": spec0.info.get("driver")}
+    info.delta0 = {"k": spec0.k, "reused": reused,
+                      "count_check": spec0.info.count_check,
+                      "driver": spec0.info.driver}
     head = Spectrum(np.asarray(spec0.evals)[:n0], np.asarray(spec0.evecs)[:, :n0], 0, spec0.info)
     lam_e, forms_e = coexact.exact_forms(mesh, head, keep)
     if len(lam_e) != n_exact:
         raise SolverError(f"{len(lam_e)} nonzero Delta0 eigenvalues below {tau:.6g} where the "
                           f"inertia says {n_exact}")
-    for key in ("sigma", "factorization"):
-        if key in sub:
-            info[key] = sub[key]
-    info["coexact"] = {"k": len(lam_c), "count_check": sub.get("count_check"),
-                       "driver": sub.get("driver")}
-    if "face_iteration" in sub:
-        info["coexact"]["face_iteration"] = sub["face_iteration"]
+    if sub.sigma is not None:
+        info.sigma, info.factorization = sub.sigma, sub.factorization
+    info.coexact = {"k": len(lam_c), "count_check": sub.count_check, "driver": sub.driver}
+    if sub.face_iteration is not None:
+        info.coexact["face_iteration"] = sub.face_iteration
     # the inertia counts at tau against what the two parts computed below it
-    info["count_check"] = {"tau": float(tau), "inertia": n_exact + n_other,
+    info.count_check = {"tau": float(tau), "inertia": n_exact + n_other,
                            "computed": len(lam_e) + len(lam_c)}
     n_harm = int(np.sum(lam_c <= 1e-8 * max(float(tau), 1e-300)))
     if n_harm != harmonic:
         raise SolverError(f"found {n_harm} harmonic 1-forms where the topology says {harmonic}")
     vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
-    info["min_eval_raw"] = sub.get("min_eval_raw", 0.0)
-    info["min_eval_raw_relative"] = sub.get("min_eval_raw_relative", 0.0)
+    info.min_eval_raw = sub.min_eval_raw or 0.0
+    info.min_eval_raw_relative = sub.min_eval_raw_relative or 0.0
     return vals, pencil.canonical_signs(vecs), spec0
 
 
@@ -133,7 +131,7 @@ def _run_now(fn, *args):
 def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
     """Whether the Delta0 spectrum ``spec0`` (checked when it was computed) holds exactly n0
     eigenvalues below tau as its first n0, and at least ``at_least`` pairs."""
-    if spec0 is None or spec0.info.get("bc") != bc0 or spec0.info.get("hodge0") != kind:
+    if spec0 is None or spec0.info.bc != bc0 or spec0.info.hodge0 != kind:
         return False
     if spec0.k < max(n0, at_least or 0):
         return False
@@ -239,27 +237,27 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, solver: Shi
             break
         lam_all = sigma + 1.0 / theta
         lo, hi = _below(lam_all, tau)
-        info["count_check"] = {"tau": float(tau), "expected": n_other,
+        info.count_check = {"tau": float(tau), "expected": n_other,
                                "computed_below": lo + harmonic, "computed_near": hi - lo}
         if lo <= n_co <= hi and lam_all[0] > 0:
-            info["driver"] = "lanczos on faces"
+            info.driver = "lanczos on faces"
             lam, forms = lam_all[:n_co], face.forms(Y[:, :n_co])
             break
-        info["retries"] = info.get("retries", 0) + 1
+        info.retried()
         m_extra = 2 * m_extra + 8
     if lam is None:  # the face iteration did not deliver: the edge problem for everything
-        info["face_iteration"] = f"stalled: {stalled}; solved on edges"
+        info.face_iteration = f"stalled: {stalled}; solved on edges"
         return on_edges((sigma, solve))
     if harmonic:
         # theta = 1 / |sigma| for every harmonic form, twice the first co-exact one's at least
-        sub = {}
+        sub = SolveRecord()
         lam_h, H = _pairs_below(
             prob.S, prob.M, harmonic, 0.5 * float(lam[0]), solver=solver, info=sub,
             project=prob.project, dim=dim_other, factored=(sigma, solve))
-        info["harmonic"] = {"k": len(lam_h), "count_check": sub.get("count_check")}
+        info.harmonic = {"k": len(lam_h), "count_check": sub.count_check}
         lam, forms = np.concatenate([lam_h, lam]), np.concatenate([H, forms], axis=1)
-    info["min_eval_raw"] = float(lam[0])
-    info["min_eval_raw_relative"] = float(lam[0] / tau)
+    info.min_eval_raw = float(lam[0])
+    info.min_eval_raw_relative = float(lam[0] / tau)
     return lam, forms
 
 
@@ -279,7 +277,7 @@ def _pairs_below(K, M, expected, tau, *, solver: ShiftInvert, info,
         else:
             ev, X = pencil.dense(K, M, expected)
             ev, X = pencil.clean(ev, X, M, info, K)
-        info["count_check"] = {"tau": float(tau), "expected": expected,
+        info.count_check = {"tau": float(tau), "expected": expected,
                                "computed_below": int(np.sum(ev < tau))}
         return ev[:expected], X[:, :expected]
     if factored is None:
@@ -288,18 +286,18 @@ def _pairs_below(K, M, expected, tau, *, solver: ShiftInvert, info,
     else:  # a factorization of K - sigma M made for something else
         sigma, solve = factored
     for _attempt in range(3):
-        sub = dict(info)
+        sub = info.copy()
         ev, X = pencil.shift_invert(K, M, expected, sigma, solve, margin=m_extra,
                                     iteration=solver.iteration, info=sub, count=None,
                                     project=project, nconv=expected)
-        info.update(sub)
+        info.take(sub)
         lo, hi = _below(ev, tau)
         found = hi
-        info["count_check"] = {"tau": float(tau), "expected": expected, "computed_below": lo,
+        info.count_check = {"tau": float(tau), "expected": expected, "computed_below": lo,
                                "computed_near": hi - lo}
         if lo <= expected <= hi:
             return ev[:expected], X[:, :expected]
-        info["retries"] = info.get("retries", 0) + 1
+        info.retried()
         m_extra = 2 * m_extra + 8
         if expected + m_extra >= dim - 1:
             break

@@ -31,7 +31,7 @@ from .inertia import EarlyCount, cluster_start, count_below, real_gap
 from .solvers import (
     Arpack, Auto, Dense, Lanczos, PlainEigsh, ShiftInvert, Solver, as_solver, iteration_tol,
 )
-from .record import SolveRecord
+from .record import SolveRecord, as_record
 from .spectrum import SolverError, check_k
 
 # Eigenvalues in [-ZERO_RTOL * lam_max, 0) are round-off around a zero mode and are set to 0;
@@ -80,8 +80,8 @@ def clean(
             "or 'mixed'."
         )
     # what the solver returned, before round-off below zero is set to zero
-    info["min_eval_raw"] = float(evals[0])
-    info["min_eval_raw_relative"] = float(evals[0] / top)
+    info.min_eval_raw = float(evals[0])
+    info.min_eval_raw_relative = float(evals[0] / top)
     evals = np.maximum(evals, 0.0)
     evecs /= norms  # in place: the solvers hand over arrays of their own
     return evals, canonical_signs(evecs)
@@ -107,7 +107,7 @@ def eigenpairs(
     *,
     solver: str | Solver = "auto",
     blas_threads: int | None = 1,
-    info: dict | None = None,
+    info: SolveRecord | None = None,
     margin: int | None = None,
     check_count: bool | None = None,
     tol: float | None = None,
@@ -131,14 +131,14 @@ def eigenpairs(
         blas_threads: BLAS threads during the solve (None: leave as is). The default 1 is
             deliberate: on a shared 2-core machine 2 threads made some processes' solves 2-40x
             slower for their whole life, while 1 thread costs at most about 1.5x.
-        info: a dict that receives what was done (solver, shift, count check, and the
+        info: a :class:`SolveRecord` that receives what was done (solver, shift, count check, and the
             relative residual of every pair: :mod:`jghks.spectra.certify`).
 
     Returns:
         ``(evals, evecs)``: (k,) ascending, clipped at 0 within round-off, and (n, k)
         mass-orthonormal with a deterministic sign.
     """
-    info = SolveRecord() if info is None else info
+    info = as_record(info)
     solver = as_solver(solver, driver=driver, factorization=factorization, margin=margin,
                        check_count=check_count, tol=tol, maxiter=maxiter)
     if blas_threads is None:
@@ -162,7 +162,7 @@ def _eigenpairs(stiffness, mass, k, solver: Solver, info):
     if isinstance(solver, Auto):
         m = default_margin(k, solver.sparse)
         solver = Dense() if (n <= solver.dense_max or k + m >= n - 1) else solver.sparse
-    info["solver"] = {Dense: "dense", PlainEigsh: "scipy", ShiftInvert: "shift-invert"}[
+    info.solver = {Dense: "dense", PlainEigsh: "scipy", ShiftInvert: "shift-invert"}[
         type(solver)]
     if isinstance(solver, Dense):
         if n > 20000:
@@ -171,12 +171,12 @@ def _eigenpairs(stiffness, mass, k, solver: Solver, info):
                 "per matrix; ask for fewer eigenpairs (k + margin < n - 1) to use shift-invert."
             )
         evals, evecs = dense(K, M, k)
-        info["count_check"] = "not needed (dense)"
+        info.count_check = "not needed (dense)"
         return clean(evals, evecs, M, info, K)
     sigma = default_shift(K, M)
     if isinstance(solver, PlainEigsh):
         # The baseline: plain eigsh in shift-invert mode, scipy's own factorization, no checks.
-        info.update(sigma=sigma, count_check="skipped (plain scipy)")
+        info.sigma, info.count_check = sigma, "skipped (plain scipy)"
         try:
             evals, evecs = spla.eigsh(K, k=k, M=M, sigma=sigma, which="LM", tol=solver.tol,
                                       maxiter=solver.maxiter)
@@ -211,8 +211,8 @@ def factor_shifted(K, M, sigma, backend, info):
             f"the sparse factorization of K - sigma M failed ({exc}); the mass matrix is "
             "probably singular (zero-area elements or an isolated degree of freedom)."
         ) from exc
-    info["sigma"] = sigma
-    info["factorization"] = used
+    info.sigma = sigma
+    info.factorization = used
     return solve
 
 
@@ -232,7 +232,7 @@ def shift_invert(
     ``threads=2``: the second core starts the count at the Lanczos restarts
     (:class:`jghks.spectra.inertia.EarlyCount`) and takes half of each restart rotation.
     """
-    info = SolveRecord() if info is None else info
+    info = as_record(info)
     n = K.shape[0]
     nev = k + margin
     if nev >= n - 1:
@@ -288,10 +288,10 @@ def shift_invert(
                     "converged); raise maxiter, loosen tol, or use solver='dense' on a small "
                     "mesh."
                 ) from exc
-        info["driver"] = used
+        info.driver = used
         evals, evecs = clean(evals, evecs, M, info, K)
         if count is None:
-            info["count_check"] = "skipped"
+            info.count_check = "skipped"
             return evals[:k], evecs[:, :k]
         # Count at the largest *real* gap at or after index k: one wider than round-off, so
         # that tau lies between clusters and the inertia count cannot split a cluster.
@@ -309,7 +309,7 @@ def shift_invert(
             margin = min(n - 2 - k, max(2 * margin, margin + 2 * cluster))
             nev = k + margin
             widened.append(margin)
-            info["count_check"] = {"widened": (f"tau fell inside a cluster of >= {cluster} "
+            info.count_check = {"widened": (f"tau fell inside a cluster of >= {cluster} "
                                                f"eigenvalues; retried with margin {margin}")}
             continue
         started = early.take(evals) if early else None
@@ -318,15 +318,15 @@ def shift_invert(
         else:  # a disagreeing early count is counted again at the final point
             tau = 0.5 * (evals[j - 1] + evals[j])
             found = count(tau)
-        info["count_check"] = {"tau": float(tau), "expected": j, "inertia": found}
+        info.count_check = {"tau": float(tau), "expected": j, "inertia": found}
         if started is not None:
-            info["count_check"]["early"] = started[1] == started[2]
+            info.count_check["early"] = started[1] == started[2]
         if widened:
-            info["count_check"]["widened"] = (f"tau fell inside a cluster; retried with margins "
+            info.count_check["widened"] = (f"tau fell inside a cluster; retried with margins "
                                               f"{', '.join(map(str, widened))}")
         if found == j:
             return evals[:k], evecs[:, :k]
-        info["retries"] = info.get("retries", 0) + 1
+        info.retried()
         if found < j or ncv_factor >= 3:
             break
         # The iteration skipped some: a cluster of more copies than the block has columns

@@ -1,24 +1,23 @@
 """The solve record: how a spectrum was computed, one typed object for every path.
 
 Every solver path fills one :class:`SolveRecord` (``Spectrum.info``): the problem (operator,
-boundary condition, Hodge stars), what ran (solver, driver, factorization, shift, the split of
-the exact sequence), what was checked (the inertia count, the residual of every pair) and what
-was retried. The fields every path shares are typed attributes; path-specific details (the
-exact sequence's parts, a component split, a face-iteration fallback) are nested plain dicts in
-``extra``. The record is also a mapping (``info["driver"]``, ``info.get("retries", 0)``,
-``"residual_max" in info``), so it reads like the dict of 0.1, and :meth:`to_dict` gives the
-JSON that ``jghks compute`` stores. It is host data: never part of a spectrum's pytree.
+boundary condition, Hodge stars: read from the :class:`~jghks.operators.pencil.Pencil` by
+:meth:`SolveRecord.of`), what ran (solver, driver, factorization, shift, the split of the exact
+sequence), what was checked (the inertia count, the residual of every pair) and what was
+retried. Every entry is a typed attribute (``None``: not recorded on this path); the record has
+slots, so a misspelt attribute is an error rather than a silent new entry. :meth:`to_dict`
+gives the JSON that ``jghks compute`` stores. It is host data: never part of a spectrum's
+pytree.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator, MutableMapping
 from typing import Any
 
 
-@dataclasses.dataclass(eq=False)
-class SolveRecord(MutableMapping):
+@dataclasses.dataclass(eq=False, slots=True)
+class SolveRecord:
     """How a spectrum was computed (``None``: not recorded on this path).
 
     Attributes:
@@ -34,7 +33,12 @@ class SolveRecord(MutableMapping):
         residuals: ||K x - lam M x|| / (||K|| ||x||) of every returned pair; residual_max: max.
         min_eval_raw, min_eval_raw_relative: the smallest computed eigenvalue before clipping
             round-off negatives to zero, absolute and relative to the largest.
-        extra: everything path-specific (nested dicts).
+        threads: threads of the exact sequence (1 or 2).
+        harmonic_expected: harmonic 1-forms the topology predicts (Delta1, exact sequence).
+        split: the exact sequence's split point and counts {"tau", "exact", "harmonic+coexact"}.
+        delta0, coexact, harmonic: the records of the exact sequence's parts (nested dicts).
+        face_iteration: why the co-exact part fell back from faces to edges.
+        components: a mesh solved one component at a time: {"n", "drivers", ...}.
     """
 
     operator: str | None = None
@@ -55,40 +59,14 @@ class SolveRecord(MutableMapping):
     residual_max: float | None = None
     min_eval_raw: float | None = None
     min_eval_raw_relative: float | None = None
-    extra: dict = dataclasses.field(default_factory=dict)
-
-    # ------------------------------------------------------------------ mapping protocol
-    def __getitem__(self, key: str):
-        if key in _RECORD_FIELDS:
-            value = getattr(self, key)
-            if value is None:
-                raise KeyError(key)
-            return value
-        return self.extra[key]
-
-    def __setitem__(self, key: str, value) -> None:
-        if key in _RECORD_FIELDS:
-            setattr(self, key, value)
-        else:
-            self.extra[key] = value
-
-    def __delitem__(self, key: str) -> None:
-        if key in _RECORD_FIELDS:
-            if getattr(self, key) is None:
-                raise KeyError(key)
-            setattr(self, key, None)
-        else:
-            del self.extra[key]
-
-    def __iter__(self) -> Iterator[str]:
-        yield from (name for name in _RECORD_FIELDS if getattr(self, name) is not None)
-        yield from self.extra
-
-    def __len__(self) -> int:
-        return sum(1 for _ in self)
-
-    def __repr__(self) -> str:
-        return f"SolveRecord({dict(self)!r})"
+    threads: int | None = None
+    harmonic_expected: int | None = None
+    split: dict | None = None
+    delta0: dict | None = None
+    coexact: dict | None = None
+    harmonic: dict | None = None
+    face_iteration: str | None = None
+    components: dict | None = None
 
     @classmethod
     def of(cls, pencil, **fields) -> SolveRecord:
@@ -101,15 +79,29 @@ class SolveRecord(MutableMapping):
                    hodge1_mass="whitney" if degree1 else None, **fields)
 
     def copy(self) -> SolveRecord:
-        return SolveRecord(**{name: getattr(self, name) for name in _RECORD_FIELDS},
-                           extra=dict(self.extra))
+        return dataclasses.replace(self)
+
+    def take(self, other: SolveRecord) -> None:
+        """Every entry ``other`` recorded (not None), written into this record."""
+        for name in _FIELDS:
+            value = getattr(other, name)
+            if value is not None:
+                setattr(self, name, value)
+
+    def retried(self) -> None:
+        """One more attempt after a failed check."""
+        self.retries = (self.retries or 0) + 1
+
+    def __repr__(self) -> str:
+        return f"SolveRecord({self.to_dict()!r})"
 
     def to_dict(self) -> dict:
-        """A plain, JSON-ready dict (nested records converted too)."""
-        return {key: _plain(value) for key, value in self.items()}
+        """A plain, JSON-ready dict of the recorded entries (nested records converted too)."""
+        return {name: _plain(getattr(self, name)) for name in _FIELDS
+                if getattr(self, name) is not None}
 
 
-_RECORD_FIELDS = frozenset(f.name for f in dataclasses.fields(SolveRecord) if f.name != "extra")
+_FIELDS = tuple(f.name for f in dataclasses.fields(SolveRecord))
 
 
 def _plain(value):
@@ -123,9 +115,9 @@ def _plain(value):
 
 
 def as_record(info) -> SolveRecord:
-    """``info`` as a record: a record as it is, a mapping (or None) copied into a new one."""
+    """``info`` as a record: a record as it is, None as an empty one."""
+    if info is None:
+        return SolveRecord()
     if isinstance(info, SolveRecord):
         return info
-    record = SolveRecord()
-    record.update(info or {})
-    return record
+    raise TypeError(f"info must be a jghks.SolveRecord, got {type(info).__name__}")

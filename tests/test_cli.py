@@ -76,7 +76,8 @@ def test_ply_is_readable(computed):
     mesh = jghks.load_mesh(SPHERE)
     data = plyfile.PlyData.read(str(ply))
     v, f = data["vertex"].data, data["face"].data
-    assert len(v) == mesh.n_verts and "hks_0" in v.dtype.names and "ghks_trace_0" in f.dtype.names
+    assert len(v) == mesh.n_verts and "hks_scaled_0" in v.dtype.names
+    assert "ghks_trace_vertex_0" in v.dtype.names and "ghks_trace_normalized_0" in f.dtype.names
     np.testing.assert_allclose(np.stack([v["x"], v["y"], v["z"]], 1), mesh.verts,
                                rtol=1e-6, atol=1e-6)
     np.testing.assert_array_equal(np.stack(f["vertex_indices"]), mesh.faces)

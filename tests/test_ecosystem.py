@@ -138,48 +138,159 @@ def test_batch_repairs_and_keeps_the_largest_component_on_request(tmp_path, caps
     assert rc == 0 and "1 done" in err, err
 
 
-def test_viewers_and_peers_read_the_signatures_with_their_own_readers(tmp_path):
-    """Item 1: ParaView/pyvista read 0 of 72 arrays of 0.2's --ply, MeshLab's loader no custom
-    attribute, and meshio crashed on it. Now: a .vtu that pyvista and meshio read with every
-    signature at every time scale, and a PLY whose vertex quality and colour pymeshlab reads
-    and whose properties meshio and plyfile read."""
-    meshio = pytest.importorskip("meshio")
-    plyfile = pytest.importorskip("plyfile")
-    pv = pytest.importorskip("pyvista")
-    pymeshlab = pytest.importorskip("pymeshlab")
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """`jghks compute --ply --vtu` on the torus (6 time scales: the PLY holds them all), the
+    result completed, and what each reader is expected to find."""
     from helpers import DATA, run_cli
 
     from jghks.files import contents as results
+    from jghks.files import exports
 
-    out = tmp_path / "r.npz"
-    res = run_cli("compute", DATA / "torus.obj", "-o", out, "-k", "12", "--times", "6",
-                  "--ply", tmp_path / "r.ply", "--vtu", tmp_path / "r.vtu", "--quality", "det",
+    folder = tmp_path_factory.mktemp("exported")
+    res = run_cli("compute", DATA / "torus.obj", "-o", folder / "r.npz", "-k", "12", "--times",
+                  "6", "--ply", folder / "r.ply", "--vtu", folder / "r.vtu", "--quality", "det",
                   "--quality-time", "1e9")
     assert res.returncode == 0, res.stderr
-    with np.load(out) as data:
+    with np.load(folder / "r.npz") as data:
         r = results.complete({k: data[k] for k in data.files}, results.ALL)
-    n_v, n_f, n_t = len(r["verts"]), len(r["faces"]), len(r["ts"])
-    grid = pv.read(tmp_path / "r.vtu")  # VTK's own XML reader (ParaView's)
-    assert grid.n_points == n_v and grid.n_cells == n_f
+    n_t = len(r["ts"])
+    # --quality-time beyond the grid: the last time scale
+    vertex = {"quality": r["ghks_det_vertex"][n_t - 1]}
+    face = {"quality": r["ghks_det_normalized"][n_t - 1]}
+    for i in range(n_t):
+        vertex[f"hks_scaled_{i}"] = r["hks_scaled"][i]
+        for inv in ("smaller", "larger", "trace", "det"):
+            vertex[f"ghks_{inv}_vertex_{i}"] = r[f"ghks_{inv}_vertex"][i]
+            face[f"ghks_{inv}_normalized_{i}"] = r[f"ghks_{inv}_normalized"][i]
+    return {"r": r, "ply": folder / "r.ply", "vtu": folder / "r.vtu", "vertex": vertex,
+            "face": face, "colours": exports._colours(vertex["quality"])}
+
+
+def _same_mesh(verts, faces, r):
+    np.testing.assert_allclose(np.asarray(verts), r["verts"], rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(faces), r["faces"])
+
+
+def _same_columns(got, want, rtol=1e-6):
+    """Every name of ``want`` comes back from a reader (``got[name]``) with its values."""
+    for name, values in want.items():
+        np.testing.assert_allclose(np.asarray(got[name], np.float64).ravel(), values,
+                                   rtol=rtol, atol=1e-7 * np.abs(values).max(), err_msg=name)
+
+
+def test_plyfile_reads_every_ply_property_by_name_and_the_time_scales(exported):
+    """Issue 30 item 3: the PLY called `hks_scaled` `hks_<i>` and both GHKS kinds
+    `ghks_<inv>_<i>`; now the result's keys, with the time scales in the header comments."""
+    plyfile = pytest.importorskip("plyfile")
+    ply = plyfile.PlyData.read(str(exported["ply"]))
+    v, f = ply["vertex"].data, ply["face"].data
+    _same_mesh(np.stack([v["x"], v["y"], v["z"]], 1), np.stack(f["vertex_indices"]), exported["r"])
+    assert set(v.dtype.names) == {"x", "y", "z", "red", "green", "blue", *exported["vertex"]}
+    assert set(f.dtype.names) == {"vertex_indices", *exported["face"]}
+    _same_columns(v, exported["vertex"])
+    _same_columns(f, exported["face"])
+    np.testing.assert_array_equal(np.stack([v["red"], v["green"], v["blue"]], 1),
+                                  exported["colours"])
+    r = exported["r"]
+    for i, (t, t_hks) in enumerate(zip(r["ts"], r["hks_ts"])):
+        assert f"t_{i} = {t:.9g} (ghks_*), {t_hks:.9g} (hks_scaled)" in ply.comments
+
+
+def test_meshio_reads_every_ply_property_and_every_vtu_array_by_name(exported):
+    meshio = pytest.importorskip("meshio")
+    m = meshio.read(exported["ply"])
+    _same_mesh(m.points, m.cells_dict["triangle"], exported["r"])
+    _same_columns(m.point_data, exported["vertex"])
+    _same_columns({k: v[0] for k, v in m.cell_data.items()}, exported["face"])
+    r = exported["r"]
+    m = meshio.read(exported["vtu"])
+    _same_mesh(m.points, m.cells_dict["triangle"], r)
+    for inv in ("smaller", "larger", "trace", "det"):
+        np.testing.assert_allclose(m.point_data[f"ghks_{inv}_vertex"], r[f"ghks_{inv}_vertex"].T,
+                                   rtol=2e-6)
+        np.testing.assert_allclose(m.cell_data[f"ghks_{inv}_normalized"][0],
+                                   r[f"ghks_{inv}_normalized"].T, rtol=2e-6)
+    np.testing.assert_allclose(m.point_data["hks_scaled"], r["hks_scaled"].T, rtol=1e-6)
+
+
+def test_trimesh_reads_the_ply_colours_and_its_properties_in_its_raw_data(exported):
+    """trimesh's PLY loader keeps no custom property in `vertex_attributes` (not even from its
+    own exporter): the colours are its view, every property by name is in `_ply_raw`."""
+    m = trimesh.load(exported["ply"], process=False)
+    _same_mesh(m.vertices, m.faces, exported["r"])
+    np.testing.assert_array_equal(m.visual.vertex_colors[:, :3], exported["colours"])
+    raw = m.metadata["_ply_raw"]
+    _same_columns(raw["vertex"]["data"], exported["vertex"])
+    _same_columns(raw["face"]["data"], exported["face"])
+
+
+def test_pyvista_and_vtk_read_the_vtu_with_components_named_by_t(exported):
+    """Issue 30 item 3: ParaView's component menu said 0-5 (0-99 at the default): every
+    component is now named by its time scale, which VTK's XML reader (ParaView's) reads."""
+    pv = pytest.importorskip("pyvista")
+    from jghks.files.exports import component_names
+
+    r = exported["r"]
+    grid = pv.read(exported["vtu"])
+    assert grid.n_points == len(r["verts"]) and grid.n_cells == len(r["faces"])
     np.testing.assert_allclose(grid.point_data["hks_scaled"], r["hks_scaled"].T, rtol=1e-6)
     np.testing.assert_allclose(grid.cell_data["ghks_trace_normalized"],
                                r["ghks_trace_normalized"].T, rtol=2e-6)
+    np.testing.assert_allclose(grid.point_data["ghks_det_vertex"], r["ghks_det_vertex"].T,
+                               rtol=2e-6)
     np.testing.assert_allclose(grid.field_data["ts"], r["ts"])
     np.testing.assert_allclose(grid.field_data["hks_ts"], r["hks_ts"])
-    m = meshio.read(tmp_path / "r.vtu")
-    np.testing.assert_allclose(m.point_data["ghks_det_vertex"], r["ghks_det_vertex"].T, rtol=2e-6)
-    # PLY: MeshLab's loader, meshio, plyfile
+    names = component_names(r["ts"])
+    assert names == [f"t={t:.4g}" for t in r["ts"]]
+    import vtk
+
+    reader = vtk.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(exported["vtu"]))
+    reader.Update()
+    for data in (grid, reader.GetOutput()):
+        for where, name, want in [("point", "hks_scaled", component_names(r["hks_ts"])),
+                                  ("point", "ghks_trace_vertex", names),
+                                  ("cell", "ghks_det_normalized", names)]:
+            fields = data.GetPointData() if where == "point" else data.GetCellData()
+            array = fields.GetArray(name)
+            got = [array.GetComponentName(i) for i in range(array.GetNumberOfComponents())]
+            assert got == want, (name, got)
+
+
+def test_pyvista_reads_the_ply_colours_and_through_meshio_its_properties(exported):
+    """VTK's PLY reader (`pyvista.read`) keeps positions, colours, normals and texture
+    coordinates only; pyvista's meshio reader gives every property by name."""
+    pv = pytest.importorskip("pyvista")
+    pytest.importorskip("meshio")
+    mesh = pv.read(exported["ply"])
+    _same_mesh(mesh.points, mesh.regular_faces, exported["r"])
+    np.testing.assert_array_equal(mesh.point_data["RGB"], exported["colours"])
+    grid = pv.read_meshio(exported["ply"])
+    assert grid.n_points == len(exported["r"]["verts"])
+    _same_columns(grid.point_data, exported["vertex"])
+    _same_columns(grid.cell_data, exported["face"])
+
+
+def test_pymeshlab_reads_the_ply_quality_of_vertices_and_faces_and_the_colours(exported):
+    """MeshLab's loader loads no custom PLY attribute (float or double): what it shows is the
+    vertex and face quality (one signature at one time scale, named in the header) and the
+    colours."""
+    pymeshlab = pytest.importorskip("pymeshlab")
     ms = pymeshlab.MeshSet()
-    ms.load_new_mesh(str(tmp_path / "r.ply"))
+    ms.load_new_mesh(str(exported["ply"]))
     cm = ms.current_mesh()
-    want = r["ghks_det_vertex"][n_t - 1]  # --quality-time beyond the grid: the last one
-    assert cm.vertex_number() == n_v and cm.has_vertex_scalar() and cm.has_vertex_color()
-    np.testing.assert_allclose(cm.vertex_scalar_array(), want, rtol=1e-6)
-    m = meshio.read(tmp_path / "r.ply")
-    np.testing.assert_allclose(m.point_data["quality"], want, rtol=1e-6)
-    assert {"hks_0", "ghks_trace_0"} <= set(m.point_data) and "ghks_trace_0" in m.cell_data
-    ply = plyfile.PlyData.read(str(tmp_path / "r.ply"))
-    assert ply["face"].count == n_f and "ghks_det_5" in ply["face"].data.dtype.names
+    _same_mesh(cm.vertex_matrix(), cm.face_matrix(), exported["r"])
+    assert cm.has_vertex_scalar() and cm.has_face_scalar() and cm.has_vertex_color()
+    _same_columns({"quality": cm.vertex_scalar_array()}, {"quality": exported["vertex"]["quality"]})
+    _same_columns({"quality": cm.face_scalar_array()}, {"quality": exported["face"]["quality"]})
+    np.testing.assert_allclose(cm.vertex_color_matrix()[:, :3] * 255, exported["colours"],
+                               atol=0.5)
+
+
+def test_an_hks_only_result_has_no_ghks_quality(tmp_path):
+    from helpers import DATA, run_cli
+
     res = run_cli("compute", DATA / "torus.obj", "-o", tmp_path / "h.npz", "-k", "12",
                   "--times", "6", "--hks-only", "--ply", tmp_path / "h.ply", "--quality", "det")
     assert res.returncode == 2 and "--hks-only result has the HKS alone" in res.stderr

@@ -23,6 +23,7 @@ _PUBLIC = {
     "jghks.api.compute": ("compute_signatures", "signatures_batch"),
     "jghks.api.compute_hks": ("compute_hks",),
     "jghks.bridge.batching": ("pad_inputs",),
+    "jghks.bridge.compile_cache": ("enable_compile_cache",),
     "jghks.cli.batch": ("run_batch",),
     "jghks.files.store": ("list_signatures", "load_signatures"),
     "jghks.matching.match": ("match_meshes",),

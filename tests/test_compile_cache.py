@@ -32,13 +32,18 @@ print(json.dumps({"before": before, "folder": folder,
 """
 
 
-def _fresh_process(arg: str, **env) -> dict:
+def _environ(**env) -> dict:
+    """This environment without JAX's own cache settings, with ``env`` and this checkout."""
     environ = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
     environ.update(env)
     root = str(Path(jghks.__file__).resolve().parents[1])
     environ["PYTHONPATH"] = os.pathsep.join([root, environ.get("PYTHONPATH", "")])
+    return environ
+
+
+def _fresh_process(arg: str, **env) -> dict:
     out = subprocess.run([sys.executable, "-c", SCRIPT, arg], capture_output=True, text=True,
-                         env=environ, timeout=300, check=False)
+                         env=_environ(**env), timeout=300, check=False)
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -83,3 +88,17 @@ def test_a_folder_that_cannot_be_written_is_refused(tmp_path):
     with pytest.raises(OSError, match="cannot be created or written"):
         jghks.enable_compile_cache(blocker / "cache")
     assert jax.config.jax_compilation_cache_dir == before
+
+
+def test_the_docs_example_runs_and_fills_the_folder(tmp_path):
+    """docs/compile_cache.md's python block, as a user runs it (a fresh process)."""
+    import re
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "compile_cache.md").read_text()
+    code = re.search(r"```python\n(.*?)```", doc, flags=re.S).group(1)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=_environ(JGHKS_COMPILE_CACHE=str(tmp_path / "cache")),
+                         timeout=300, check=False)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.split()[0] == str(tmp_path / "cache")
+    assert _entries(tmp_path / "cache")

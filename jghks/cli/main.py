@@ -143,12 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "from which render and load_signatures derive the rest)")
     p.add_argument("--float64", action="store_true",
                    help="write the big arrays in float64 (default float32)")
-    p.add_argument("--ply", help="also write a PLY (MeshLab: vertex quality and colour of "
-                                 "--quality; every signature at 8 time scales as properties)")
+    p.add_argument("--ply", help="also write a PLY (MeshLab: the quality and colour "
+                                 "of --quality; every signature at 8 time scales as properties "
+                                 "named by their keys, e.g. hks_scaled_0)")
     p.add_argument("--vtu", help="also write a VTK .vtu (ParaView, pyvista): every signature at "
-                                 "every time scale, point and cell arrays")
+                                 "every time scale, point and cell arrays, components named by t")
     p.add_argument("--quality", choices=QUALITY,
-                   default=None, help="the PLY's vertex quality and colour (default trace; hks "
+                   default=None, help="the PLY's quality and colour (default trace; hks "
                                       "with --hks-only)")
     p.add_argument("--quality-time", type=float, default=None, metavar="T",
                    help="time scale of --quality (nearest one; default the middle one)")

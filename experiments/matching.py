@@ -104,7 +104,8 @@ BCS = {"N": ("neumann", "absolute"), "D": ("dirichlet", "relative")}
 def descriptors(mesh, k: int, ts, cache: Path | None) -> dict[str, np.ndarray]:
     """{'hks_N', 'ghks_abs', 'hks_D', 'ghks_rel'} (v, c) log descriptors; on a closed mesh the
     two boundary conditions are the same operator, so they are computed once."""
-    from jghks.kernels.descriptors import mesh_descriptors, to_numpy
+    from jghks.bridge.descriptors import mesh_descriptors
+    from jghks.kernels.descriptors import to_numpy
     from jghks.api.compute import mesh_hash, spectra
 
     key = hashlib.sha256(f"{mesh_hash(mesh)}-{k}-{np.asarray(ts).tobytes().hex()}".encode())

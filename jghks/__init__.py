@@ -29,11 +29,12 @@ _PUBLIC = {
     "jghks.matching.match": ("match_meshes",),
     "jghks.geodesics": ("geodesic_distance", "HeatGeodesics", "keep_halfspace", "remove_disc",
         "submesh"),
-    "jghks.kernels": ("all_signatures", "Buckets", "face_frames", "face_geometry",
-        "face_to_vertex", "FaceGeometry", "ghks", "ghks_invariants", "ghks_invariants_by_face",
-        "heat_trace", "heat_weights", "hks", "hks_scaled", "integrated_trace", "Invariants",
-        "invariants", "normalize_by_trace", "pad_geometry", "pad_spectrum", "Signatures",
-        "time_scales", "to_ambient", "whitney_barycenter", "whitney_by_face", "whitney_vectors"),
+    "jghks.bridge": ("Buckets", "face_frames", "face_geometry", "pad_geometry", "pad_spectrum",
+        "whitney_barycenter"),
+    "jghks.kernels": ("all_signatures", "face_to_vertex", "FaceGeometry", "ghks",
+        "ghks_invariants", "ghks_invariants_by_face", "heat_trace", "heat_weights", "hks",
+        "hks_scaled", "integrated_trace", "Invariants", "invariants", "normalize_by_trace",
+        "Signatures", "time_scales", "to_ambient", "whitney_by_face", "whitney_vectors"),
     "jghks.mesh": ("check_mesh", "largest_component", "load_mesh", "Mesh", "MeshReport",
         "MeshWarning", "repair_arrays", "RepairWarning"),
     "jghks.operators": ("cotan_laplacian", "d0", "d1", "dual_areas", "free_dofs", "hodge0",
@@ -43,7 +44,7 @@ _PUBLIC = {
         "spectrum0", "spectrum1"),
 }
 
-#: the stages, reachable as attributes (``jghks.kernels.padded``) once imported or on first use
+#: the stages, reachable as attributes (``jghks.kernels.program``) once imported or on first use
 _STAGES = ("api", "bridge", "cli", "files", "geodesics", "kernels", "linalg", "matching", "mesh",
            "operators", "options", "spectra")
 #: modules reachable as attributes under a short name: ``jghks.fmaps`` is the functional-map

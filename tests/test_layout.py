@@ -7,10 +7,8 @@ import ast
 import subprocess
 import sys
 import textwrap
-import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import jghks
@@ -254,3 +252,18 @@ def test_app_modules_are_importable_by_their_documented_paths():
                 "jghks.matching.fmaps", "jghks.options"):
         importlib.import_module(mod)
     assert jghks.fmaps is importlib.import_module("jghks.matching.fmaps")
+
+
+def test_kernels_take_arrays_not_meshes():
+    """kernels/ is arrays -> arrays: no kernel function takes a mesh, reads numpy host data of
+    one or builds a geometry; what turns a mesh into arrays is jghks.bridge (no exception)."""
+    offenders = []
+    for path in (PACKAGE / "kernels").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.Lambda)):
+                names = [a.arg for a in node.args.args + node.args.kwonlyargs]
+                if any(n == "mesh" or n.startswith("mesh_") for n in names):
+                    offenders.append(f"{path.name}:{node.lineno}")
+            if isinstance(node, ast.Attribute) and node.attr in ("verts", "n_edges", "edges"):
+                offenders.append(f"{path.name}:{node.lineno} reads .{node.attr}")
+    assert offenders == []

@@ -7,6 +7,7 @@ import pytest
 from helpers import x64
 
 import jghks
+import jghks.bridge.descriptors  # noqa: F401  (used by name)
 from jghks import matching as M
 from jghks.matching import fit as fit_module
 from jghks.kernels import descriptors as desc, signatures as sig
@@ -185,7 +186,7 @@ def test_descriptors_agree_with_the_signature_kernels():
     mesh = shapes.torus(16, 8)
     s0, s1 = jghks.spectrum0(mesh, 20), jghks.spectrum1(mesh, 20)
     ts = sig.time_scales(jnp.asarray(s1.evals), 6)
-    d = desc.mesh_descriptors(mesh, s0, s1, ts, log=False)
+    d = jghks.bridge.descriptors.mesh_descriptors(mesh, s0, s1, ts, log=False)
     np.testing.assert_allclose(d["hks"], np.asarray(sig.hks(s0.evals, s0.evecs, ts)).T)
     assert d["ghks"].shape == (mesh.n_verts, 4 * 6)
     tr = np.asarray(d["ghks"])[:, 12:18]  # invariant-major: smaller, larger, trace, det
@@ -213,7 +214,7 @@ def test_permuted_copy_matches_perfectly():
     for m in (mesh, copy):
         s0, s1 = jghks.spectrum0(m, 40), jghks.spectrum1(m, 40)
         ts = sig.time_scales(jnp.asarray(s1.evals), 8) if ts is None else ts
-        out.append(desc.mesh_descriptors(m, s0, s1, ts))
+        out.append(jghks.bridge.descriptors.mesh_descriptors(m, s0, s1, ts))
     for kind in ("hks", "ghks"):
         st = desc.channel_stats(out[0][kind])
         A, B = (desc.standardize(o[kind], st) for o in out)

@@ -11,7 +11,7 @@ from helpers import x64
 
 import jghks
 import jghks.api.compute  # noqa: F401  (the test uses jghks.api.compute by name)
-from jghks.kernels import padded
+from jghks.kernels import program as padded
 from jghks.mesh import shapes
 
 
@@ -73,7 +73,7 @@ def test_spectra_of_two_meshes_padded_to_one_bucket_stack_and_vmap(pose_pair):
         ts = jnp.geomspace(1e-3, 1.0, 7)
         batch = jax.vmap(jghks.all_signatures, in_axes=(0, 0, 0, None))(*stacked, ts)
         for i, (m, s0, s1) in enumerate([(ma, s0a, s1a), (mc, s0c, s1c)]):
-            one = jghks.kernels.padded.unpad(jax.tree_util.tree_map(lambda x: x[i], batch),
+            one = jghks.kernels.program.unpad(jax.tree_util.tree_map(lambda x: x[i], batch),
                                              m.n_verts, m.n_faces)
             ref = jghks.compute_signatures(m, k=16, ts=np.asarray(ts))
             np.testing.assert_allclose(one.hks, ref["hks"], rtol=1e-12, atol=1e-300)
@@ -209,9 +209,9 @@ def test_face_to_vertex_by_slots_equals_the_corner_scatter_with_high_degree_vert
     fan = np.stack([np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n], 1)
     sq_faces = np.asarray(sq.faces) + n + 1
     mesh = jghks.Mesh.from_arrays(verts, np.concatenate([fan, sq_faces]))
-    index, weight, owner = jghks.kernels.frames.vertex_slots(mesh.faces, mesh.areas, mesh.n_verts)
+    index, weight, owner = jghks.bridge.geometry.vertex_slots(mesh.faces, mesh.areas, mesh.n_verts)
     deg = np.bincount(np.asarray(mesh.faces).reshape(-1), minlength=mesh.n_verts)
-    assert deg.max() == n and len(owner) == jghks.kernels.frames.n_extra_slots(
+    assert deg.max() == n and len(owner) == jghks.bridge.geometry.n_extra_slots(
         mesh.faces, mesh.n_verts) == 4  # ceil(40 / 8) - 1
     rng = np.random.default_rng(0)
     with x64():
@@ -220,7 +220,7 @@ def test_face_to_vertex_by_slots_equals_the_corner_scatter_with_high_degree_vert
         ref = np.asarray(jghks.face_to_vertex(values, g.faces, g.areas, mesh.n_verts))
         got = np.asarray(jghks.face_to_vertex(values, g))
         np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-15)
-        gp = padded.pad_geometry(g, mesh.n_faces + 7, mesh.n_verts + 5, 9)
+        gp = jghks.pad_geometry(g, mesh.n_faces + 7, mesh.n_verts + 5, 9)
         assert gp.slot_faces.shape == (8, mesh.n_verts + 5 + 9)
         vp = jnp.pad(values, [(0, 0), (0, 0), (0, 7)], constant_values=1e3)  # padded faces
         pad_out = np.asarray(jghks.face_to_vertex(vp, gp))
@@ -238,8 +238,8 @@ def test_face_to_vertex_by_slots_equals_the_corner_scatter_with_high_degree_vert
     with pytest.raises(TypeError, match="give areas"):
         jghks.face_to_vertex(values, g.faces)
     with pytest.raises(ValueError, match="extra vertex slots"):
-        padded.pad_geometry(g, mesh.n_faces, mesh.n_verts, 3)
-    _, w0, _ = jghks.kernels.frames.vertex_slots([[0, 1, 2], [1, 2, 3]], [0.0, 2.0], 4)
+        jghks.pad_geometry(g, mesh.n_faces, mesh.n_verts, 3)
+    _, w0, _ = jghks.bridge.geometry.vertex_slots([[0, 1, 2], [1, 2, 3]], [0.0, 2.0], 4)
     np.testing.assert_array_equal(w0[:, :2], [[0, 0], [0, 1], [0, 1], [1, 0]])  # vertex 0: none
 
 

@@ -14,8 +14,9 @@ import scipy
 
 from .._jax import x64
 from .._version import __version__
-from ..kernels.frames import host_dtype
-from ..kernels.padded import Buckets, Signatures
+from ..bridge.geometry import host_dtype
+from ..bridge.padding import Buckets
+from ..kernels.program import Signatures
 from ..kernels.signatures import DEFAULT_CHUNK
 from ..mesh import Mesh
 from ..options import DEFAULT_HODGE0

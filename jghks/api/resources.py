@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import os
 
-from ..kernels.padded import Buckets
+from ..bridge.padding import Buckets
 from ..kernels.signatures import DEFAULT_CHUNK
 from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
 

@@ -9,13 +9,15 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from ..kernels import padded
-from ..kernels.frames import SLOT_WIDTH, FaceGeometry, face_geometry, host_dtype, n_extra_slots
-from ..kernels.padded import Buckets, Signatures
+from ..kernels import program
+from ..kernels.frames import FaceGeometry
+from ..kernels.program import Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, time_scales
 from ..mesh import Mesh
-from ..spectra import Spectrum
 from ..mesh.container import takes_mesh
+from ..spectra import Spectrum
+from .geometry import SLOT_WIDTH, face_geometry, host_dtype, n_extra_slots
+from .padding import Buckets, pad_spectrum
 
 
 class Padded(NamedTuple):
@@ -44,8 +46,8 @@ def pad_inputs(mesh: Mesh, spec0: Spectrum, spec1: Spectrum, *, k: int | None = 
     k = max(spec0.k, spec1.k) if k is None else k
     v, e, f = bucket_shape(mesh, buckets)
     return Padded(
-        spec0=padded.pad_spectrum(spec0, v, k, dtype),
-        spec1=padded.pad_spectrum(spec1, e, k, dtype),
+        spec0=pad_spectrum(spec0, v, k, dtype),
+        spec1=pad_spectrum(spec1, e, k, dtype),
         geometry=face_geometry(mesh, dtype, n_faces=f, n_verts=v, n_extra=buckets.extra(f)),
         n_verts=mesh.n_verts, n_faces=mesh.n_faces,
     )
@@ -109,7 +111,7 @@ def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool
                                 like(SLOT_WIDTH, v + n_extra), like(n_extra, kind=np.int32))
         time_scales.lower(like(k), n_times).compile()  # the rule's program too (shape k)
         ts = like(n_times)
-        padded.all_signatures.lower(spec(v, 0), spec(e, 1), geometry, ts, ts,
+        program.all_signatures.lower(spec(v, 0), spec(e, 1), geometry, ts, ts,
                                     chunk=chunk).compile()
 
 
@@ -125,5 +127,5 @@ def signatures_padded(item: Padded, ts=None, *, n_times: int | None = None,
     if ts is None:  # the rule runs on its own: its program is one for every bucket (shape k)
         ts = time_scales(item.spec1.evals, n_times)
         hks_ts = ts if shared_times else time_scales(item.spec0.evals, n_times)
-    out = padded.all_signatures(item.spec0, item.spec1, item.geometry, ts, hks_ts, chunk=chunk)
-    return padded.unpad(jax.device_get(out), item.n_verts, item.n_faces)
+    out = program.all_signatures(item.spec0, item.spec1, item.geometry, ts, hks_ts, chunk=chunk)
+    return program.unpad(jax.device_get(out), item.n_verts, item.n_faces)

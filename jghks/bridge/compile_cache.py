@@ -2,7 +2,7 @@
 (:func:`enable_compile_cache`, opt-in) and the command line (:mod:`jghks.cli.compile_cache`) use.
 
 The signature program of a size bucket takes 0.5-3 s to compile and is the same for every mesh of
-that bucket (:mod:`jghks.kernels.padded`), so a process that keeps compiled programs in a folder
+that bucket (:mod:`jghks.kernels.program`), so a process that keeps compiled programs in a folder
 loads them on its next run instead of compiling again (docs/compile_cache.md has timings).
 
 JAX keys each entry by the program, its version and the device, and treats an unreadable entry

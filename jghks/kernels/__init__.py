@@ -1,16 +1,14 @@
-"""Stage 4, kernels (pure JAX; jit / vmap / grad friendly): face frames
-(:mod:`~jghks.kernels.frames`), Whitney vectors, GHKS, HKS and their invariants
+"""Stage 4, kernels (pure JAX; jit / vmap / grad friendly), arrays in and arrays out: the face
+geometry pytree (:mod:`~jghks.kernels.frames`), Whitney vectors, GHKS, HKS and their invariants
 (:mod:`~jghks.kernels.signatures`), per-vertex descriptors for matching
-(:mod:`~jghks.kernels.descriptors`), padding to size buckets and the per-mesh signature
-program (:mod:`~jghks.kernels.padded`) and the multi-device versions
-(:mod:`~jghks.kernels.sharding`). Nothing here imports scipy or the host stages.
+(:mod:`~jghks.kernels.descriptors`), the per-mesh signature program on padded inputs
+(:mod:`~jghks.kernels.program`), the multi-device versions (:mod:`~jghks.kernels.sharding`) and
+wave kernels (:mod:`~jghks.kernels.wave`). Nothing here reads a mesh, imports scipy or a host
+stage: what turns a mesh and its spectra into these arrays is :mod:`jghks.bridge`.
 """
 
-from .frames import FaceGeometry as FaceGeometry, face_frames as face_frames
-from .frames import face_geometry as face_geometry
-from .padded import Buckets as Buckets, Signatures as Signatures
-from .padded import pad_geometry as pad_geometry, pad_spectrum as pad_spectrum
-from .padded import all_signatures as all_signatures
+from .frames import FaceGeometry as FaceGeometry
+from .program import Signatures as Signatures, all_signatures as all_signatures
 from .signatures import (
     GHKS_INVARIANTS as GHKS_INVARIANTS,
     Invariants as Invariants,
@@ -27,7 +25,6 @@ from .signatures import (
     normalize_by_trace as normalize_by_trace,
     time_scales as time_scales,
     to_ambient as to_ambient,
-    whitney_barycenter as whitney_barycenter,
     whitney_by_face as whitney_by_face,
     whitney_vectors as whitney_vectors,
 )

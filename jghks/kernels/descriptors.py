@@ -24,7 +24,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import signatures as sig
-from .frames import face_geometry
 from .signatures import GHKS_INVARIANTS
 
 
@@ -75,31 +74,6 @@ def channel_stats(descriptors) -> ChannelStats:
 def standardize(D, stats: ChannelStats):
     """(D - mean) / std per channel."""
     return (D - stats.mean) / stats.std
-
-
-def mesh_descriptors(mesh, spec0=None, spec1=None, ts=None, *,
-                     invariants: tuple[str, ...] = GHKS_INVARIANTS, scaled_hks: bool = False,
-                     log: bool = True, chunk: int | None = sig.DEFAULT_CHUNK
-                     ) -> dict[str, jax.Array]:
-    """Host-side convenience: ``{"hks": (v, t), "ghks": (v, n_inv * t)}`` for the spectra given
-    (either may be None), log-transformed when ``log``. ``ts`` is required."""
-    if ts is None:
-        raise ValueError("mesh_descriptors: give the time scales ts (shared by every shape)")
-    ts = jnp.asarray(ts)
-    dtype = ts.dtype
-    out = {}
-    if spec0 is not None:
-        d = hks_descriptor(jnp.asarray(spec0.evals, dtype), jnp.asarray(spec0.evecs, dtype), ts,
-                           scaled=scaled_hks)
-        out["hks"] = log_transform(d) if log else d
-    if spec1 is not None:
-        geometry = face_geometry(mesh, dtype)
-        vectors = sig.whitney_vectors(jnp.asarray(spec1.evecs, dtype), geometry)
-        d = ghks_descriptor(jnp.asarray(spec1.evals, dtype), vectors, geometry.faces,
-                            jnp.asarray(mesh.areas, dtype), ts, n_verts=mesh.n_verts,
-                            invariants=tuple(invariants), chunk=chunk)
-        out["ghks"] = log_transform(d) if log else d
-    return out
 
 
 def channel_labels(kind: str, n_times: int, invariants: tuple[str, ...] = GHKS_INVARIANTS

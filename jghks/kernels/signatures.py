@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..options import GHKS_INVARIANTS as GHKS_INVARIANTS  # the order of Invariants' fields
-from .frames import FaceGeometry, face_geometry
+from .frames import FaceGeometry
 
 
 class Invariants(NamedTuple):
@@ -34,8 +34,6 @@ class Invariants(NamedTuple):
     larger: jax.Array
     trace: jax.Array
     det: jax.Array
-
-
 
 
 # ---------------------------------------------------------------------- heat weights
@@ -268,7 +266,7 @@ def face_to_vertex(values: Float[Array, "... f"], faces_or_geometry,
     (0 at a vertex with no face of positive area, such as a padded one).
 
     ``face_to_vertex(values, geometry)`` with a :class:`jghks.FaceGeometry` reads its vertex
-    slots (:func:`jghks.kernels.frames.vertex_slots`): a gather per slot row, 4x faster on
+    slots (:func:`jghks.bridge.geometry.vertex_slots`): a gather per slot row, 4x faster on
     XLA's CPU backend than ``face_to_vertex(values, faces, areas, n_verts)``, the scatter-add
     of every face corner (for faces and areas without a geometry). Same numbers, to round-off."""
     if isinstance(faces_or_geometry, FaceGeometry):
@@ -317,17 +315,3 @@ def _slot_average(values, geometry: FaceGeometry):
     return out
 
 
-# ---------------------------------------------------------------------- from a mesh
-def whitney_barycenter(mesh, spec1, ambient: bool = False, dtype=None):
-    """(k, f, 2) Whitney interpolants of the Delta1 eigenforms of ``spec1`` at the barycenter of
-    every face of ``mesh``, in each face's frame (:func:`jghks.face_frames`); with
-    ``ambient=True``, (k, f, 3) vectors in the mesh's coordinates.
-
-    ``dtype`` defaults to JAX's default float type (float32 unless x64 is enabled).
-    """
-    if spec1.degree != 1:
-        raise ValueError("whitney_barycenter needs a Delta1 spectrum (spectrum1)")
-    evecs = jnp.asarray(spec1.evecs, dtype=dtype)
-    geometry = face_geometry(mesh, evecs.dtype)
-    vectors = whitney_vectors(evecs, geometry)
-    return to_ambient(vectors, geometry) if ambient else vectors

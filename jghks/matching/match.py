@@ -21,7 +21,7 @@ from . import fmaps as fm
 from ..kernels import descriptors as dsc
 from ..kernels import signatures as sig
 from ..kernels import wave
-from ..kernels.frames import face_geometry
+from ..bridge.geometry import face_geometry
 from ..mesh.container import as_mesh
 from ..operators.dec import dual_areas
 

@@ -1,5 +1,4 @@
-"""One compiled program for many meshes: padding to size buckets, and the per-mesh signature
-program that runs on padded inputs.
+"""Padding to size buckets: one compiled program for many meshes.
 
 JAX compiles a program for every distinct set of input shapes. Meshes of a data set all differ
 in size, so without padding every mesh pays a compile (1-4 s here, more than the eigensolve of
@@ -9,26 +8,21 @@ in wasted work (at most ``ratio - 1`` of each array).
 
 Padding is exact: padded eigenpairs have weight 0 (:attr:`jghks.Spectrum.mask`), padded faces
 zero gradients, signs and area, padded vertices and edges zero rows. Every padded entry then
-contributes exactly zero to every sum, and :func:`unpad` cuts the results back; the real
-entries equal the unpadded computation to round-off (the same arithmetic on the same numbers,
-in blocks of another size).
+contributes exactly zero to every sum, and :func:`jghks.kernels.program.unpad` cuts the results
+back; the real entries equal the unpadded computation to round-off.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from functools import partial
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
 
-from . import signatures as sig
-from .frames import FaceGeometry, host_dtype
-from .sharding import ghks_invariants_sharded, hks_sharded
+from ..kernels.frames import FaceGeometry
+from .geometry import host_dtype
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,7 +61,7 @@ class Buckets:
         (S / 2, 3 S / 2, S) plus one ``multiple`` of slack, the proportions of a closed
         surface, so that a data set's meshes fall into one program per face bucket; a mesh
         with relatively more vertices or edges (boundaries, many components), or more extra
-        vertex slots ``n_extra`` (:func:`jghks.kernels.frames.vertex_slots`: vertices of
+        vertex slots ``n_extra`` (:func:`jghks.bridge.geometry.vertex_slots`: vertices of
         degree above 8) than :meth:`extra` holds, moves up to the bucket that holds them all."""
         def fits(s):
             v, e = self._round(s // 2) + self.multiple, self._round(3 * s // 2) + self.multiple
@@ -141,94 +135,3 @@ def pad_geometry(geometry: FaceGeometry, n_faces: int, n_verts: int,
         slot_faces=slots(geometry.slot_faces), slot_weights=slots(geometry.slot_weights),
         slot_owner=pad(geometry.slot_owner, n_extra),
     )
-
-
-class Signatures(NamedTuple):
-    """Every signature of one mesh (a pytree of arrays). Shapes: t time scales, v vertices,
-    f faces (padded sizes for a padded program, real ones after :func:`unpad`)."""
-
-    ts: Float[Array, " t"]
-    hks_ts: Float[Array, " t"]  # the HKS's own time scales (by default from the Delta0 spectrum)
-    hks: Float[Array, "t v"]
-    hks_scaled: Float[Array, "t v"]
-    ghks: sig.Invariants  # (t, f) each
-    ghks_normalized: sig.Invariants  # (t, f) each, divided by int tr K1(t)
-    ghks_vertex: sig.Invariants  # (t, v) each: normalized, averaged to vertices
-    ghks_integrated_trace: Float[Array, " t"]
-
-
-@partial(jax.jit, static_argnames=("n_times", "chunk"))
-def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] | None = None,
-               hks_ts: Float[Array, " t"] | None = None, *, n_times: int | None = None,
-               chunk: int | None = sig.DEFAULT_CHUNK) -> Signatures:
-    """HKS and GHKS of one mesh from its (padded or not) spectra and face geometry.
-
-    Args:
-        spec0: Delta0 spectrum, evecs (v, k0); spec1: Delta1 spectrum, evecs (e, k1); masks
-            (padding) respected.
-        geometry: :func:`jghks.face_geometry` (or :func:`pad_geometry` of it).
-        ts: (t,) time scales of the GHKS; or None and ``n_times``: that many by the Sun et al.
-            rule on the Delta1 spectrum (:func:`jghks.time_scales`, zero modes skipped).
-        hks_ts: (t,) time scales of the HKS; None: with ``n_times``, that many by the same rule
-            on the Delta0 spectrum (each signature on its own spectrum's grid, as pyFM and
-            Sun et al. do), with ``ts``, the same ``ts``. Pass ``hks_ts=ts`` to share a grid.
-        chunk: faces per block of the GHKS (:func:`jghks.ghks_invariants`).
-
-    Pure and shape-polymorphic only through padding: vmap it over stacked padded inputs
-    (``jax.vmap(all_signatures, in_axes=(0, 0, 0, None))``) to run a batch as one program.
-    """
-    if (ts is None) == (n_times is None):
-        raise ValueError("give either ts (an array) or n_times (a count)")
-    if hks_ts is None:
-        hks_ts = ts if ts is not None else sig.time_scales(spec0.evals, n_times)
-    if ts is None:
-        ts = sig.time_scales(spec1.evals, n_times)
-    dtype = spec1.evecs.dtype
-    ts, hks_ts = jnp.asarray(ts, dtype), jnp.asarray(hks_ts, dtype)
-    w0, w1 = _weights(spec0), _weights(spec1)
-    # Every sum runs on exp(-(lam - lam_min) t), the weights relative to the smallest real
-    # eigenvalue, and the raw values are scaled back by exp(-lam_min t) at the end: the ratios
-    # (normalized GHKS, scaled HKS) then never divide an underflowed 0 by 0 at large t, where
-    # they tend to the first eigenpair's own ratio (0.2 returned NaN there).
-    s1, s0 = _smallest(spec1), _smallest(spec0)
-    vectors = sig.whitney_by_face(spec1.evecs, geometry)  # (f, 2, k): the fastest layout
-    rel = ghks_invariants_sharded(spec1.evals - s1, vectors, ts, w1, chunk=chunk, by_face=True)
-    areas = geometry.areas.astype(dtype)
-    total_rel = sig.integrated_trace(rel.trace, areas)
-    safe = jnp.where(total_rel > 0, total_rel, 1.0)[:, None]  # 0 only if every pair is padding
-    e1 = jnp.exp(-s1 * ts)  # (t,)
-    norm = sig.Invariants(smaller=rel.smaller / safe, larger=rel.larger / safe,
-                          trace=rel.trace / safe, det=rel.det / safe * e1[:, None])
-    inv = sig.Invariants(*(x * e1[:, None] for x in rel[:3]), det=rel.det * (e1 * e1)[:, None])
-    per_vertex = sig.face_to_vertex(jnp.stack(norm), geometry)
-    h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, hks_ts, w0)
-    trace0 = sig.heat_trace(spec0.evals - s0, hks_ts, w0)
-    scaled = h_rel / jnp.where(trace0 > 0, trace0, 1.0)[:, None]
-    return Signatures(ts=ts, hks_ts=hks_ts, hks=h_rel * jnp.exp(-s0 * hks_ts)[:, None],
-                      hks_scaled=scaled,
-                      ghks=inv, ghks_normalized=norm, ghks_vertex=sig.Invariants(*per_vertex),
-                      ghks_integrated_trace=total_rel * e1)
-
-
-def _smallest(spec):
-    """The smallest real eigenvalue (padded pairs, mask 0, do not count)."""
-    if spec.mask is None:
-        return jnp.min(spec.evals)
-    return jnp.min(jnp.where(spec.mask > 0, spec.evals, jnp.inf))
-
-
-def _weights(spec):
-    return None if spec.mask is None else spec.mask.astype(spec.evecs.dtype)
-
-
-def unpad(out: Signatures, n_verts: int, n_faces: int) -> Signatures:
-    """The real vertices and faces of a padded :class:`Signatures` (slices of whatever arrays
-    it holds: cut host copies, ``jax.device_get(out)``, to compile nothing per mesh)."""
-    def cut(inv, n):
-        return sig.Invariants(*(x[..., :n] for x in inv))
-
-    return Signatures(ts=out.ts, hks_ts=out.hks_ts, hks=out.hks[..., :n_verts],
-                      hks_scaled=out.hks_scaled[..., :n_verts], ghks=cut(out.ghks, n_faces),
-                      ghks_normalized=cut(out.ghks_normalized, n_faces),
-                      ghks_vertex=cut(out.ghks_vertex, n_verts),
-                      ghks_integrated_trace=out.ghks_integrated_trace)

@@ -96,7 +96,7 @@ def main() -> None:
     meshes = pick_meshes(Path(args.data) / "poses" / "tosca", args.n)
     out = Path(args.out) / "bench_batch"
     out.mkdir(parents=True, exist_ok=True)
-    opts = {"k": args.k, "times": args.times}
+    opts = {"k": args.k, "n_times": args.times}
     sizes = [jghks.load_mesh(m).n_verts for m in meshes]
     configs = [("local, 1 worker", 1, 0), ("local, 2 workers", 2, 0),
                ("Dask LocalCluster, 1 worker", 0, 1), ("Dask LocalCluster, 2 workers", 0, 2)]

@@ -92,7 +92,7 @@ def end_to_end(args) -> str:
     data = meshes(args.meshes)
     buckets = jghks.Buckets() if args.ratio is None else jghks.Buckets(ratio=args.ratio)
     t = time.perf_counter()
-    jghks.signatures_batch(data, args.times, k=args.k, buckets=buckets)
+    jghks.signatures_batch(data, n_times=args.times, k=args.k, buckets=buckets)
     both = time.perf_counter() - t
     t = time.perf_counter()
     for mesh in data:
@@ -133,7 +133,7 @@ def main() -> None:
         t_old = time.perf_counter() - t
         n_old, c_old = compiles.take()
         t = time.perf_counter()
-        jghks.signatures_batch([(mesh, s0, s1)], args.times, k=args.k, buckets=buckets)
+        jghks.signatures_batch([(mesh, s0, s1)], n_times=args.times, k=args.k, buckets=buckets)
         t_new = time.perf_counter() - t
         n_new, c_new = compiles.take()
         shape = bucket_shape(mesh, buckets)

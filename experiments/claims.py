@@ -49,7 +49,7 @@ from jghks._jax import x64 as _x64
 INVARIANTS = ("smaller", "larger", "trace", "det")
 
 
-def _signatures(mesh, k, ts=100, **kw):
+def _signatures(mesh, k, ts=None, **kw):
     # the paper's claims compare the HKS and the GHKS at the same t: the shared grid
     kw.setdefault("shared_times", True)
     with warnings.catch_warnings():

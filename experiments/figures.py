@@ -175,12 +175,13 @@ def make_figure(name: str, spec: dict, meshes: list, out: Path, k: int = 100, n_
     import jghks
 
     results = []
-    ts = n_times
+    ts = None
     for mesh in meshes:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", jghks.HodgeFallbackWarning)
             # the paper's figures show the HKS and the GHKS at the same t: the shared grid
-            res = jghks.compute_signatures(mesh, k=k, ts=ts, shared_times=True)
+            res = jghks.compute_signatures(mesh, k=k, ts=ts, n_times=n_times,
+                                             shared_times=True)
         if len(meshes) > 1:
             ts = res["ts"]  # poses: one set of time scales (the first pose's) for all
         results.append(res)

@@ -22,7 +22,7 @@ from jghks.files import store as st
 from helpers import children as _children, gone as _gone
 
 ROOT = Path(__file__).resolve().parents[1]
-OPTS = dict(k=8, ts=6)  # tiny: the tests are about the machinery, not the numbers
+OPTS = dict(k=8, n_times=6)  # tiny: the tests are about the machinery, not the numbers
 ARGS = ["-k", "8", "--times", "6", "--no-progress"]
 BROKEN = "v 0 0 0\nv 1 0 0\nf 1 2 3\n"  # a face on a vertex that does not exist
 
@@ -78,7 +78,7 @@ def test_three_done_one_failed_then_second_run_does_no_work(folder, tmp_path, ca
 
     # the stored numbers are those of compute_signatures with the same options
     torus = shapes.torus(10, 6)
-    ref = jghks.compute_signatures(jghks.load_mesh(folder / "torus10x6.obj"), k=8, ts=6)
+    ref = jghks.compute_signatures(jghks.load_mesh(folder / "torus10x6.obj"), k=8, n_times=6)
     got = jghks.load_signatures(store, "torus10x6")
     assert set(got) == set(ref)
     for key in ("evals0", "evals1", "ts", "hks_ts"):  # small arrays: float64
@@ -112,7 +112,7 @@ def test_options_and_content_decide_what_is_recomputed(folder, tmp_path):
     r = jghks.run_batch([folder], store, workers=0, progress=False, **OPTS)
     assert (len(r.done), len(r.skipped), r.failed, r.exit_status) == (3, 0, {}, 0)
     # other options: everything again, and the entries say so
-    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, ts=6)
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, n_times=6)
     assert len(r.done) == 3
     assert jghks.load_signatures(store, "square6")["metadata"]["parameters"]["k"] == 7
     # the same mesh written differently (new file bytes, same content): recognised, not redone
@@ -121,12 +121,12 @@ def test_options_and_content_decide_what_is_recomputed(folder, tmp_path):
         "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces.tolist())
     (folder / "square6.obj").write_text(text)
     before = entries(store)["square6"]
-    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, ts=6)
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, n_times=6)
     assert (len(r.done), sorted(r.skipped)) == (0, ["icosphere1", "square6", "torus10x6"])
     assert entries(store)["square6"] == before
     # a changed mesh is recomputed
     write_obj(shapes.square(7), folder / "square6.obj")
-    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, ts=6)
+    r = jghks.run_batch([folder], store, workers=0, progress=False, k=7, n_times=6)
     assert r.done == ["square6"]
     assert jghks.load_signatures(store, "square6")["verts"].shape == (49, 3)
 
@@ -289,7 +289,7 @@ SHARDED = textwrap.dedent("""
            for i, (a, b) in enumerate(zip(plain, sharded))}
     out["hks"] = np.abs(hks - jghks.hks(ev0, phi, ts)).max() / np.abs(hks).max()
     out["jit"] = np.abs(inside_jit - jghks.ghks_invariants(ev, vec, ts).det).max()
-    result = jghks.compute_signatures(jghks.load_mesh(sys.argv[1]), k=8, ts=6)
+    result = jghks.compute_signatures(jghks.load_mesh(sys.argv[1]), k=8, n_times=6)
     np.savez(sys.argv[2], **out, **{"pipeline_" + k: v for k, v in result.items()})
 """)
 
@@ -306,7 +306,7 @@ def test_sharded_kernels_equal_unsharded(tmp_path):
         for key in ("inv_0", "inv_1", "inv_2", "inv_3", "hks", "jit"):
             assert out[key] < 1e-12, (key, out[key])
         # compute_signatures on two devices (sharded GHKS) equals this one-device process
-        ref = jghks.compute_signatures(jghks.load_mesh(path), k=8, ts=6)
+        ref = jghks.compute_signatures(jghks.load_mesh(path), k=8, n_times=6)
         for key in ("ghks_smaller", "ghks_trace_normalized", "ghks_det_vertex", "hks"):
             np.testing.assert_allclose(out["pipeline_" + key], ref[key], rtol=1e-10,
                                        atol=1e-12 * np.abs(ref[key]).max())

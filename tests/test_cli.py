@@ -63,7 +63,7 @@ def test_compute_writes_every_documented_key(computed, tmp_path):
 
 def test_explicit_time_scales(tmp_path):
     npz = tmp_path / "c.npz"
-    assert cli.main(["compute", CUBE, "-o", str(npz), "-k", "10", "--times", "0.5,0.05,2"]) == 0
+    assert cli.main(["compute", CUBE, "-o", str(npz), "-k", "10", "--ts", "0.5,0.05,2"]) == 0
     with np.load(npz) as data:
         np.testing.assert_allclose(data["ts"], [0.05, 0.5, 2])
 
@@ -101,7 +101,8 @@ def test_png_is_written_and_render_reads_the_npz(computed, tmp_path):
         (["compute", SPHERE, "-o", "nofolder/x.npz"], "does not exist"),
         (["compute", SPHERE, "-o", "x.txt"], "must end in .npz"),
         (["compute", SPHERE, "-o", "x.npz", "-k", "0"], "-k must be at least 1"),
-        (["compute", SPHERE, "-o", "x.npz", "--times", "0,1"], "positive"),
+        (["compute", SPHERE, "-o", "x.npz", "--ts", "0,1"], "positive"),
+        (["compute", SPHERE, "-o", "x.npz", "--times", "1.0"], "--times is a count"),
         (["render", "missing.npz", "-o", "x.png"], "not a readable"),
         (["spectra", str(DATA / "CREDITS.txt")], "unsupported format"),
     ],

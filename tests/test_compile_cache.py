@@ -24,7 +24,7 @@ from jghks.mesh import shapes
 before = jax.config.jax_compilation_cache_dir
 arg = sys.argv[1]
 folder = None if arg == "-" else jghks.enable_compile_cache(None if arg == "default" else arg)
-jghks.compute_signatures(shapes.square(4), k=4, ts=3)
+jghks.compute_signatures(shapes.square(4), k=4, n_times=3)
 print(json.dumps({"before": before, "folder": folder,
                   "after": jax.config.jax_compilation_cache_dir,
                   "hits": events["/jax/compilation_cache/cache_hits"],

@@ -31,10 +31,10 @@ def test_a_trimesh_is_accepted_wherever_a_mesh_is():
                                jghks.geodesic_distance(mesh, [0]))
     np.testing.assert_allclose(jghks.HeatGeodesics(tm).distance([0]),
                                jghks.geodesic_distance(mesh, [0], method=jghks.geodesics.Heat()))
-    a = jghks.compute_signatures(tm, k=6, ts=3)
-    b = jghks.compute_signatures(mesh, k=6, ts=3)
+    a = jghks.compute_signatures(tm, k=6, n_times=3)
+    b = jghks.compute_signatures(mesh, k=6, n_times=3)
     np.testing.assert_allclose(a["ghks_trace"], b["ghks_trace"], rtol=1e-6)
-    (one,) = jghks.signatures_batch([tm], ts=3, k=6)
+    (one,) = jghks.signatures_batch([tm], n_times=3, k=6)
     assert one.hks.shape == (3, mesh.n_verts)
     with pytest.raises(ValueError, match="expected a jghks.Mesh or a trimesh.Trimesh"):
         jghks.spectrum0("mesh.obj", 6)
@@ -310,17 +310,17 @@ def test_the_hks_is_pyfm_s_and_lapy_s_in_their_conventions():
     mesh = jghks.load_mesh(DATA / "torus.obj")
     peer = TriMesh(mesh.verts, mesh.faces)
     peer.process(k=30, intrinsic=False, verbose=False)
-    ours = jghks.compute_hks(mesh, k=30, ts=12, hodge0="barycentric")
+    ours = jghks.compute_hks(mesh, k=30, n_times=12, hodge0="barycentric")
     np.testing.assert_allclose(ours["hks_scaled"].T, mesh_HKS(peer, 12, k=30), rtol=1e-9)
-    full = jghks.compute_signatures(mesh, k=30, ts=12, hodge0="barycentric")
+    full = jghks.compute_signatures(mesh, k=30, n_times=12, hodge0="barycentric")
     np.testing.assert_allclose(full["hks_scaled"], ours["hks_scaled"], rtol=1e-9)
-    shared = jghks.compute_signatures(mesh, k=30, ts=12, hodge0="barycentric",
+    shared = jghks.compute_signatures(mesh, k=30, n_times=12, hodge0="barycentric",
                                       shared_times=True)
     np.testing.assert_array_equal(shared["hks_ts"], shared["ts"])
     assert not np.allclose(shared["hks_scaled"], ours["hks_scaled"], rtol=0.05)
     solver = lapy.Solver(lapy.TriaMesh(mesh.verts, mesh.faces), lump=False)
     evals, _ = solver.eigs(k=30)
-    whitney = jghks.compute_hks(mesh, k=30, ts=12, hodge0="whitney")
+    whitney = jghks.compute_hks(mesh, k=30, n_times=12, hodge0="whitney")
     np.testing.assert_allclose(whitney["evals0"][1:], evals[1:], rtol=1e-8)
 
 

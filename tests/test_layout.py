@@ -237,7 +237,7 @@ def test_no_old_module_paths_or_keyword_spellings():
     with pytest.raises(AttributeError):
         jghks.viz  # noqa: B018
     with pytest.raises(TypeError, match="stiffness_star1"):
-        jghks.compute_signatures(shapes.square(4), k=4, ts=3, stiffness_star1="dec")
+        jghks.compute_signatures(shapes.square(4), k=4, n_times=3, stiffness_star1="dec")
     assert not any(isinstance(f, type) and "Moved" in f.__name__ for f in map(type, sys.meta_path))
     changelog = (PACKAGE.parent / "CHANGELOG.md").read_text()
     for removed in ("stiffness_star1", "--stiffness-star1", "jghks.pipeline", "times="):

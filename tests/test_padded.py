@@ -261,6 +261,8 @@ def test_the_warmer_compiles_without_running_and_the_real_call_compiles_nothing(
     assert warmed >= 2  # the time-scale rule and the signature program
     s0, s1 = jghks.api.compute.spectra(mesh, 9)
     inputs = pad_inputs(mesh, s0, s1, k=9, buckets=buckets)
-    res = signatures_padded(inputs, n_times=4, chunk=None)
+    from jghks.api.compute import time_grids
+
+    res = signatures_padded(inputs, *time_grids(inputs, None, 4), chunk=None)
     assert len(compiles) == warmed, compiles[warmed:]
     assert res.hks.shape == (4, mesh.n_verts) and np.all(np.isfinite(np.asarray(res.ghks.trace)))

@@ -58,7 +58,7 @@ def perturbed_polyhedra(draw):
 def signatures(v, f):
     mesh = jghks.Mesh.from_arrays(v, f)
     k = mesh.n_verts  # all of Delta0: the HKS is exact; Delta1 is cut at a generic gap
-    return mesh, jghks.compute_signatures(mesh, k=k, ts=6)
+    return mesh, jghks.compute_signatures(mesh, k=k, n_times=6)
 
 
 def rotation(seed):

@@ -22,10 +22,10 @@ def test_large_time_scales_give_the_limit_not_nan(tmp_path):
     from jghks.files import contents as results
 
     out, small = tmp_path / "s.npz", tmp_path / "default.npz"
-    res = run_cli("compute", SPHERE, "-k", "20", "--times", "100,400", "-o", out,
+    res = run_cli("compute", SPHERE, "-k", "20", "--ts", "100,400", "-o", out,
                   "--keys", "all", "--float64")
     assert res.returncode == 0, res.stderr
-    assert run_cli("compute", SPHERE, "-k", "20", "--times", "100,400", "-o", small
+    assert run_cli("compute", SPHERE, "-k", "20", "--ts", "100,400", "-o", small
                    ).returncode == 0
     with np.load(out) as r:
         got = {key: r[key] for key in r.files if key != "metadata"}
@@ -293,7 +293,7 @@ for name, answer in ANSWERS.items():
     threading.Thread(target=serve, args=(server, answer), daemon=True).start()
     t = time.perf_counter()
     try:
-        jghks.run_batch([sys.argv[1]], sys.argv[2] + name, k=6, ts=4, progress=False,
+        jghks.run_batch([sys.argv[1]], sys.argv[2] + name, k=6, n_times=4, progress=False,
                         scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}",
                         connect_timeout=2.0)
         print(name, "none", "no error")
@@ -439,5 +439,5 @@ def test_a_truncated_stl_and_a_mesh_without_degrees_of_freedom_are_named(tmp_pat
     for kw, message in (({"bc0": "dirichlet"}, "every vertex is on the boundary"),
                         ({"bc1": "relative"}, "every edge is on the boundary")):
         with pytest.raises(ValueError, match=message) as err:
-            jghks.compute_signatures(tri, k=1, ts=2, **kw)
+            jghks.compute_signatures(tri, k=1, n_times=2, **kw)
         assert "k <= 0" not in str(err.value)

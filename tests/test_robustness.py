@@ -265,8 +265,8 @@ def test_millimetres_and_kilometres_scaling_law():
     v = np.asarray(base.verts) * [1.0, 0.8, 0.6]  # an ellipsoid: no symmetric degeneracy
     mm = jghks.Mesh.from_arrays(v * 150.0, base.faces, name="mm")
     km = jghks.Mesh.from_arrays(v * 150.0e-6, base.faces, name="km")
-    a = jghks.compute_signatures(mm, k=30, ts=8)
-    b = jghks.compute_signatures(km, k=30, ts=8)
+    a = jghks.compute_signatures(mm, k=30, n_times=8)
+    b = jghks.compute_signatures(km, k=30, n_times=8)
     s2 = 1e-12  # (km / mm)^2
     np.testing.assert_allclose(b["evals1"] * s2, a["evals1"], rtol=1e-7)
     np.testing.assert_allclose(b["evals0"][1:] * s2, a["evals0"][1:], rtol=1e-7)
@@ -282,7 +282,7 @@ def test_two_disjoint_spheres():
     m, a, b = sphere_pair(1.0, 2.0)
     assert m.n_components == 2
     k = m.n_verts  # every Delta0 pair: the HKS is exact, no truncation effect
-    res = jghks.compute_signatures(m, k=k, ts=10, shared_times=True)  # one grid for both
+    res = jghks.compute_signatures(m, k=k, n_times=10, shared_times=True)  # one grid for both
     ra = jghks.compute_signatures(a, k=a.n_verts, ts=res["ts"])
     rb = jghks.compute_signatures(b, k=b.n_verts, ts=res["ts"])
     # the spectrum of a union is the union of the spectra
@@ -295,7 +295,7 @@ def test_two_disjoint_spheres():
     np.testing.assert_allclose(res["ts"][-1], 4 * np.log(10) / lam[lam > 1e-9].min(), rtol=1e-12)
     np.testing.assert_allclose(res["ts"][0], 4 * np.log(10) / lam.max(), rtol=1e-12)
     # the HKS's own grid: from the smallest nonzero Delta0 eigenvalue of either component
-    own = jghks.compute_signatures(m, k=k, ts=10)["hks_ts"]
+    own = jghks.compute_signatures(m, k=k, n_times=10)["hks_ts"]
     lam0 = res["evals0"]
     np.testing.assert_allclose(own[-1], 4 * np.log(10) / lam0[lam0 > 1e-9].min(), rtol=1e-12)
     # the HKS on each component is that component's own HKS
@@ -354,7 +354,7 @@ def test_k_at_most_beta1_refused_before_solving(monkeypatch):
     m = jghks.load_mesh(DATA / "torus.obj")
     monkeypatch.setattr(jghks.api.compute, "spectrum0", lambda *a, **k: pytest.fail("solved"))
     with pytest.raises(ValueError, match=r"all 2 Delta1 eigenvalues are zero.*beta1 = 2"):
-        jghks.compute_signatures(m, k=2, ts=5)
+        jghks.compute_signatures(m, k=2, n_times=5)
 
 
 def test_memory_estimate_grows_and_uses_the_machine(monkeypatch):

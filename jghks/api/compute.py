@@ -17,7 +17,7 @@ from .._version import __version__
 from ..bridge.geometry import host_dtype
 from ..bridge.padding import Buckets
 from ..kernels.program import Signatures
-from ..kernels.signatures import DEFAULT_CHUNK
+from ..kernels.signatures import DEFAULT_CHUNK, time_scales
 from ..mesh import Mesh
 from ..options import DEFAULT_HODGE0
 from ..operators.laplacians import free_dofs, resolve_hodge0
@@ -75,8 +75,9 @@ def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absol
 def compute_signatures(
     mesh: Mesh,
     k: int = 100,
-    ts: int | np.ndarray = 100,
+    ts: np.ndarray | None = None,
     *,
+    n_times: int = 100,
     bc0: str = "neumann",
     bc1: str = "absolute",
     hodge0: str = DEFAULT_HODGE0,
@@ -89,12 +90,12 @@ def compute_signatures(
 ) -> dict[str, np.ndarray]:
     """Spectra of Delta0 and Delta1, HKS and GHKS (raw, normalized, per vertex) as numpy arrays.
 
-    ``ts`` is a count or an explicit array. A count gives each signature that many time scales
-    by the Sun et al. rule on its own spectrum: ``ts`` for the GHKS from Delta1, ``hks_ts`` for
-    the HKS from Delta0 (as pyFM and Sun et al. do; 0.2 used Delta1's grid for both, which put
-    its ``hks_scaled`` 22 % away from pyFM's); ``shared_times=True`` gives the HKS Delta1's
-    grid, so that the two can be compared at the same t. An array serves both. Computed in float64
-    (x64 switched on for these calls only). Keys: see :data:`OUTPUT_KEYS`.
+    ``ts``: a (t,) array of time scales for both signatures; or None, and ``n_times`` time
+    scales for each by the Sun et al. rule on its own spectrum (:func:`jghks.time_scales`):
+    ``ts`` for the GHKS from Delta1, ``hks_ts`` for the HKS from Delta0 (as pyFM and Sun et al.
+    do); ``shared_times=True`` gives the HKS Delta1's grid, so that the two can be compared at
+    the same t. Computed in float64 (x64 switched on for these calls only). Keys: see
+    :data:`OUTPUT_KEYS`.
 
     Every parameter is checked before any solve, with one ValueError each: k in
     [1, degrees of freedom], time scales positive and finite, option values known, and the
@@ -112,14 +113,14 @@ def compute_signatures(
     padding changes no value beyond round-off.
     """
     say = progress or (lambda msg: None)
-    ts = _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk)
+    _check_parameters(mesh, k, bc0, bc1, hodge0, hodge1_stiffness, chunk)
+    ts, n_times = check_times(ts, n_times)
     if not isinstance(shared_times, (bool, np.bool_)):
         raise ValueError(f"shared_times must be True or False, got {shared_times!r}")
-    n_times = ts if np.ndim(ts) == 0 else len(ts)
     need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
                                 chunk=chunk, limit=memory_limit, name=mesh.name)
     say(f"memory estimate {resources.gib(need)}")
-    if np.ndim(ts) == 0 and bc1 == "absolute" and k <= mesh.betti1:
+    if ts is None and bc1 == "absolute" and k <= mesh.betti1:
         raise ValueError(_all_zero_message(mesh, k))  # known from the topology: do not solve
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
@@ -131,14 +132,13 @@ def compute_signatures(
         say(f"signatures: kernels on {mesh.n_faces} faces")
         t = time.perf_counter()
         warmer.wait(mesh)
-    if np.ndim(ts) == 0 and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
+    if ts is None and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
         raise ValueError(_all_zero_message(mesh, k1))
     with x64():
         # padded to the size bucket: meshes of similar size share one compiled program
         inputs = pad_inputs(mesh, s0, s1, k=k, buckets=buckets, dtype=jnp.float64)
-        res = signatures_padded(inputs, None if np.ndim(ts) == 0 else jax.device_put(ts),
-                                n_times=int(ts) if np.ndim(ts) == 0 else None,
-                                shared_times=shared_times, chunk=chunk)
+        res = signatures_padded(inputs, *time_grids(inputs, ts, n_times, shared_times),
+                                chunk=chunk)
         if np.any(np.asarray(res.ts) <= 0) or np.any(np.asarray(res.hks_ts) <= 0):
             raise ValueError("time scales must be positive")
         out = {
@@ -191,7 +191,8 @@ def mesh_arrays(mesh: Mesh) -> dict[str, np.ndarray]:
             "face_map": np.arange(mesh.n_faces) if mesh.face_map is None else mesh.face_map}
 
 
-def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets = Buckets(),
+def signatures_batch(items: Iterable, ts=None, *, n_times: int = 100, k: int = 100,
+                     buckets: Buckets = Buckets(),
                      chunk: int | None = DEFAULT_CHUNK, dtype=None, shared_times: bool = False,
                      **spectra_options) -> list[Signatures]:
     """HKS and GHKS of many meshes, one :class:`jghks.Signatures` each (NumPy arrays of the
@@ -201,18 +202,15 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
         items: :class:`jghks.Mesh` objects (their spectra are solved here, k pairs each, with
             ``spectra_options`` as in :func:`jghks.api.compute.spectra`), or
             ``(mesh, spectrum0, spectrum1)`` triples.
-        ts: a count (each mesh gets that many time scales by the Sun et al. rule on its own
-            spectra: the GHKS on Delta1's, the HKS on Delta0's, or both on Delta1's with
-            ``shared_times``) or one (t,) array shared by every mesh (what matching needs).
+        ts: one (t,) array of time scales shared by every mesh (what matching needs); or
+            None, and each mesh gets ``n_times`` time scales by the Sun et al. rule on its own
+            spectra (the GHKS on Delta1's, the HKS on Delta0's, or both on Delta1's with
+            ``shared_times``).
         k: eigenpairs per spectrum; spectra with fewer (tiny meshes) are padded to k.
         buckets: the size buckets (:class:`jghks.Buckets`).
         dtype: float type of the computation (default: JAX's default, float32 unless x64).
     """
-    n_times = None
-    if np.ndim(ts) == 0:
-        n_times, ts = int(ts), None
-    else:
-        ts = jax.device_put(np.asarray(ts, host_dtype(dtype)))
+    ts, n_times = check_times(ts, n_times)
     items = [item if isinstance(item, (tuple, list)) else as_mesh(item) for item in items]
     items = [(as_mesh(item[0]), *item[1:]) if isinstance(item, (tuple, list)) else item
              for item in items]
@@ -222,7 +220,7 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
     # (only when there are spectra to solve: given spectra leave nothing to overlap with)
     solving = any(isinstance(item, Mesh) for item in items)
     with Warmer([m for m, item in zip(meshes, items) if solving and _k_of(item, k) == k], k=k,
-                n_times=n_times or len(ts), buckets=buckets, dtype=dtype, chunk=chunk,
+                n_times=n_times, buckets=buckets, dtype=dtype, chunk=chunk,
                 x64=host_dtype(dtype) == np.float64) as warmer:
         for mesh, item in zip(meshes, items):
             if isinstance(item, Mesh):
@@ -232,7 +230,7 @@ def signatures_batch(items: Iterable, ts=100, *, k: int = 100, buckets: Buckets 
             inputs = pad_inputs(mesh, s0, s1, k=max(k, s0.k, s1.k), buckets=buckets,
                                 dtype=dtype)
             warmer.wait(mesh)
-            out.append(signatures_padded(inputs, ts, n_times=n_times, shared_times=shared_times,
+            out.append(signatures_padded(inputs, *time_grids(inputs, ts, n_times, shared_times),
                                          chunk=chunk))
     return out
 
@@ -258,11 +256,10 @@ _OPTIONS = {
 }
 
 
-def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk,
-                      hks_only: bool = False):
-    """One clear ValueError per bad parameter, before anything is solved; returns ts checked
-    (an int count or a sorted float64 array). ``hks_only``: Delta0 alone (no Delta1 check;
-    hodge0='whitney', the P1 mass, allowed)."""
+def _check_parameters(mesh, k, bc0, bc1, hodge0, hodge1_stiffness, chunk,
+                      hks_only: bool = False) -> None:
+    """One clear ValueError per bad parameter, before anything is solved. ``hks_only``: Delta0
+    alone (no Delta1 check; hodge0='whitney', the P1 mass, allowed)."""
     for opt, value in (("bc0", bc0), ("bc1", bc1), ("hodge0", hodge0),
                        ("hodge1_stiffness", hodge1_stiffness)):
         if value not in _OPTIONS[opt] and not (hks_only and opt == "hodge0"
@@ -290,10 +287,18 @@ def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk,
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer))
                               or chunk < 1):
         raise ValueError(f"chunk must be None or a whole number >= 1, got {chunk!r}")
+
+
+def check_times(ts, n_times) -> tuple[np.ndarray | None, int]:
+    """``(ts, t)``: the (t,) time scales ``ts`` checked and sorted (float64), or None with
+    ``t = n_times`` checked, when the Sun et al. rule is to make them from the spectra."""
+    if ts is None:
+        if isinstance(n_times, bool) or not isinstance(n_times, (int, np.integer)) or n_times < 1:
+            raise ValueError(f"n_times must be a whole number >= 1, got {n_times!r}")
+        return None, int(n_times)
     if np.ndim(ts) == 0:
-        if isinstance(ts, bool) or not isinstance(ts, (int, np.integer)) or ts < 1:
-            raise ValueError(f"ts must be a count >= 1 or an array of time scales, got {ts!r}")
-        return int(ts)
+        raise ValueError(f"ts is an array of time scales, got the number {ts!r}; for that many "
+                         f"time scales by the Sun et al. rule pass n_times={ts!r}")
     arr = np.asarray(ts, dtype=np.float64)
     if arr.ndim != 1 or len(arr) == 0:
         raise ValueError(f"ts must be a non-empty 1-D array of time scales, got shape {arr.shape}")
@@ -301,6 +306,19 @@ def _check_parameters(mesh, k, ts, bc0, bc1, hodge0, hodge1_stiffness, chunk,
     if bad.any():
         raise ValueError(f"time scales must be positive and finite; {bad.sum()} are not "
                          f"(first: {arr[bad][:3].tolist()})")
-    return np.sort(arr)
+    return np.sort(arr), len(arr)
+
+
+def time_grids(item, ts, n_times: int, shared_times: bool = False):
+    """The (t,) time scales of the GHKS and of the HKS for one (padded) item: ``ts`` for both,
+    or, with ``ts`` None, ``n_times`` by the Sun et al. rule (:func:`jghks.time_scales`, zero
+    modes skipped) on the Delta1 spectrum and on the Delta0 one (Delta1's for both with
+    ``shared_times``). The one place where a count becomes time scales; padded pairs repeat
+    the largest eigenvalue, so the rule gives the unpadded spectrum's grid."""
+    if ts is not None:
+        grid = jax.device_put(np.asarray(ts, item.spec1.evecs.dtype))
+        return grid, grid
+    g = time_scales(item.spec1.evals, n_times)
+    return g, (g if shared_times else time_scales(item.spec0.evals, n_times))
 
 

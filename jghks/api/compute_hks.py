@@ -19,23 +19,24 @@ from ..mesh.container import takes_mesh
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectrum0
 from . import resources
-from .compute import _check_parameters, mesh_arrays, provenance
+from .compute import _check_parameters, check_times, mesh_arrays, provenance
 
 
 @takes_mesh
-def compute_hks(mesh: Mesh, k: int = 100, ts: int | np.ndarray = 100, *, bc0: str = "neumann",
+def compute_hks(mesh: Mesh, k: int = 100, ts: np.ndarray | None = None, *, n_times: int = 100,
+                bc0: str = "neumann",
                 hodge0: str = DEFAULT_HODGE0, progress: Callable[[str], None] | None = None,
                 memory_limit: float | None = None) -> dict[str, np.ndarray]:
     """Delta0 spectrum and HKS (raw and scaled) as numpy arrays, in float64.
 
-    ``ts``: a count (that many time scales by the Sun et al. rule on the Delta0 spectrum, as
-    pyFM's ``auto_HKS``) or an explicit array. Keys: ``evals0``, ``hks_ts``, ``hks``,
+    ``ts``: a (t,) array of time scales, or None and ``n_times`` of them by the Sun et al. rule
+    on the Delta0 spectrum (as pyFM's ``auto_HKS``). Keys: ``evals0``, ``hks_ts``, ``hks``,
     ``hks_scaled``, ``verts``, ``faces``, ``areas``, ``vertex_map``, ``face_map``,
     ``metadata`` (those of :func:`jghks.compute_signatures` that do not need Delta1).
     """
     say = progress or (lambda msg: None)
-    ts = _check_parameters(mesh, k, ts, bc0, "absolute", hodge0, "whitney", None, hks_only=True)
-    n_times = ts if np.ndim(ts) == 0 else len(ts)
+    _check_parameters(mesh, k, bc0, "absolute", hodge0, "whitney", None, hks_only=True)
+    ts, n_times = check_times(ts, n_times)
     need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
                                 chunk=None, limit=memory_limit, name=mesh.name)
     say(f"memory estimate {resources.gib(need)}")
@@ -47,7 +48,7 @@ def compute_hks(mesh: Mesh, k: int = 100, ts: int | np.ndarray = 100, *, bc0: st
     t0, t = time.perf_counter() - t, time.perf_counter()
     with x64():
         evals, evecs = jax.device_put(s0.evals), jax.device_put(s0.evecs)
-        hks_ts = time_scales(evals, int(ts)) if np.ndim(ts) == 0 else jax.device_put(ts)
+        hks_ts = time_scales(evals, n_times) if ts is None else jax.device_put(ts)
         out = {"evals0": s0.evals, "hks_ts": np.asarray(hks_ts),
                "hks": np.asarray(hks(evals, evecs, hks_ts)),
                "hks_scaled": np.asarray(hks_scaled(evals, evecs, hks_ts)), **mesh_arrays(mesh)}

@@ -10,11 +10,7 @@ kernels take. The one place where host data meets JAX:
 - :mod:`~jghks.bridge.descriptors`: :func:`mesh_descriptors` for matching;
 - :mod:`~jghks.bridge.compile_cache`: JAX's persistent compile cache, opt-in
   (:func:`jghks.enable_compile_cache`).
-"""
 
-from .geometry import (
-    face_frames as face_frames,
-    face_geometry as face_geometry,
-    whitney_barycenter as whitney_barycenter,
-)
-from .padding import Buckets as Buckets, pad_geometry as pad_geometry, pad_spectrum as pad_spectrum
+Nothing is imported here: the command line reads :mod:`~jghks.bridge.compile_cache` before JAX
+is imported (JAX reads its cache settings at import), so this package must not import JAX.
+"""

@@ -109,23 +109,16 @@ def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool
                                 like(f, 3), like(f), like(f, 3, kind=np.int32), like(v),
                                 like(SLOT_WIDTH, v + n_extra, kind=np.int32),
                                 like(SLOT_WIDTH, v + n_extra), like(n_extra, kind=np.int32))
-        time_scales.lower(like(k), n_times).compile()  # the rule's program too (shape k)
+        time_scales.lower(like(k), n_times).compile()  # the count rule's program (shape k)
         ts = like(n_times)
         program.all_signatures.lower(spec(v, 0), spec(e, 1), geometry, ts, ts,
                                     chunk=chunk).compile()
 
 
-def signatures_padded(item: Padded, ts=None, *, n_times: int | None = None,
-                      shared_times: bool = False, chunk: int | None = DEFAULT_CHUNK
+def signatures_padded(item: Padded, ts, hks_ts=None, *, chunk: int | None = DEFAULT_CHUNK
                       ) -> Signatures:
-    """Run the bucket's program on one padded item; the result comes to the host (NumPy) and
-    is cut to the real mesh there (a cut on the device would compile per mesh size).
-
-    ``ts`` (an array) serves both signatures; ``n_times``: each gets that many time scales by
-    the Sun et al. rule on its own spectrum, or both the Delta1 spectrum's (``shared_times``)."""
-    hks_ts = ts
-    if ts is None:  # the rule runs on its own: its program is one for every bucket (shape k)
-        ts = time_scales(item.spec1.evals, n_times)
-        hks_ts = ts if shared_times else time_scales(item.spec0.evals, n_times)
+    """Run the bucket's program on one padded item with the (t,) time scales ``ts`` of the GHKS
+    and ``hks_ts`` of the HKS (None: ``ts``); the result comes to the host (NumPy) and is cut
+    to the real mesh there (a cut on the device would compile per mesh size)."""
     out = program.all_signatures(item.spec0, item.spec1, item.geometry, ts, hks_ts, chunk=chunk)
     return program.unpad(jax.device_get(out), item.n_verts, item.n_faces)

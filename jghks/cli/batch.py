@@ -139,7 +139,7 @@ def _remove_stale_temporaries(store: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
+def run_batch(inputs, store, *, k: int = 100, ts=None, n_times: int = 100, bc0: str = "neumann",
               bc1: str = "absolute", hodge0: str = DEFAULT_HODGE0,
               hodge1_stiffness: str = "whitney", shared_times: bool = False,
               repair: bool = False, largest_component: bool = False, float64: bool = False,
@@ -169,8 +169,11 @@ def run_batch(inputs, store, *, k: int = 100, ts=100, bc0: str = "neumann",
     leaves this process's JAX configuration alone.
     """
     t_start = time.perf_counter()
-    options = {"k": int(k),
-               "ts": int(ts) if np.ndim(ts) == 0 else [float(x) for x in np.ravel(ts)],
+    from ..api.compute import check_times
+
+    ts, n_times = check_times(ts, n_times)
+    options = {"k": int(k), "ts": None if ts is None else [float(x) for x in ts],
+               "n_times": n_times,
                "bc0": bc0, "bc1": bc1, "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness,
                "shared_times": shared_times}
     for flag, value in (("shared_times", shared_times), ("repair", repair),
@@ -289,7 +292,7 @@ def _counts(report: BatchReport) -> str:
 
 
 # ---------------------------------------------------------------------- command line
-def add_parser(sub, add_operator_options, add_input_options, parse_times) -> None:
+def add_parser(sub, add_operator_options, add_input_options, add_time_options) -> None:
     """The ``jghks batch`` sub-command (called by :func:`jghks.cli.main.build_parser`)."""
     p = sub.add_parser(
         "batch", help="compute HKS and GHKS of many meshes into a store folder (cached, "
@@ -308,8 +311,7 @@ def add_parser(sub, add_operator_options, add_input_options, parse_times) -> Non
                    help="the HKS on the GHKS's time scales (default: its own, from Delta0)")
     p.add_argument("--float64", action="store_true",
                    help="entries' big arrays in float64 (default float32)")
-    p.add_argument("--times", type=parse_times, default=100,
-                   help="number of time scales or a comma-separated list (default 100)")
+    add_time_options(p)
     p.add_argument("--workers", type=int, default=2,
                    help="local worker processes (default 2; 0 = in this process)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -346,7 +348,8 @@ def _cmd_batch(args) -> int:
     terminated = False
     try:
         report = run_batch(
-            args.inputs, args.output, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1,
+            args.inputs, args.output, k=args.k, ts=args.ts, n_times=args.times, bc0=args.bc0,
+            bc1=args.bc1,
             hodge0=args.hodge0, hodge1_stiffness=args.hodge1_stiffness,
             shared_times=args.shared_times, repair=args.repair,
             largest_component=args.largest_component, float64=args.float64,

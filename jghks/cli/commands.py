@@ -117,13 +117,15 @@ def _compute(mesh: Mesh, args) -> dict:
     if getattr(args, "hks_only", False):
         from ..api.compute_hks import compute_hks
 
-        return compute_hks(mesh, k=args.k, ts=args.times, bc0=args.bc0, hodge0=args.hodge0,
+        return compute_hks(mesh, k=args.k, ts=args.ts, n_times=args.times, bc0=args.bc0,
+                           hodge0=args.hodge0,
                            progress=progress, memory_limit=getattr(args, "memory_limit", None))
     if args.hodge0 == "whitney":
         raise ValueError("--hodge0 whitney (the P1 mass, LaPy's lump=False) is for the HKS "
                          "alone: add --hks-only, or use --hodge0 mixed, dec or barycentric")
     return compute_signatures(
-        mesh, k=args.k, ts=args.times, bc0=args.bc0, bc1=args.bc1, hodge0=args.hodge0,
+        mesh, k=args.k, ts=args.ts, n_times=args.times, bc0=args.bc0, bc1=args.bc1,
+        hodge0=args.hodge0,
         hodge1_stiffness=args.hodge1_stiffness, shared_times=args.shared_times,
         progress=progress,
         memory_limit=getattr(args, "memory_limit", None),
@@ -240,7 +242,7 @@ def run_demo(args) -> int:
     for name in DEFAULT_MESHES:
         mesh = packaged_mesh(name)
         progress(mesh.summary())
-        args.times = 100
+        args.times, args.ts = 100, None
         result = _compute(mesh, args)
         stem = os.path.join(args.out, os.path.splitext(name)[0])
         _save_npz(result, stem + ".npz")

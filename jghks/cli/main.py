@@ -70,25 +70,43 @@ def _memory_gib(text: str) -> float:
     return value * 2**30
 
 
-def _parse_times(text: str):
-    """'100' -> a count; '0.1,0.5,2' -> explicit time scales."""
+def _parse_count(text: str) -> int:
+    """``--times``: a whole number >= 1 (the count of time scales)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--times is a count of time scales (e.g. 100), got {text!r}; explicit time scales "
+            f"go in --ts (e.g. --ts {text})") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--times must be >= 1, got {text!r}")
+    return n
+
+
+def _parse_ts(text: str):
+    """``--ts``: a comma-separated list of positive, finite time scales (sorted)."""
     import numpy as np
 
     try:
-        if "," not in text and "." not in text and "e" not in text.lower():
-            n = int(text)
-            if n < 1:
-                raise ValueError
-            return n
         ts = np.array([float(x) for x in text.split(",") if x.strip()])
     except ValueError:
         raise argparse.ArgumentTypeError(
-            "--times takes a count (e.g. 100) or a comma-separated list (e.g. 0.1,1,10), "
-            f"got {text!r}"
+            f"--ts takes a comma-separated list of time scales (e.g. 0.1,1,10), got {text!r}"
         ) from None
     if len(ts) == 0 or np.any(ts <= 0) or not np.all(np.isfinite(ts)):
-        raise argparse.ArgumentTypeError("time scales must be positive and finite")
+        raise argparse.ArgumentTypeError("--ts: time scales must be positive and finite")
     return np.sort(ts)
+
+
+def add_time_options(p: argparse.ArgumentParser) -> None:
+    """``--times N`` (the count, by the Sun et al. rule on each spectrum) and ``--ts LIST``
+    (explicit time scales for both signatures, which win over --times)."""
+    p.add_argument("--times", type=_parse_count, default=100, metavar="N",
+                   help="number of time scales, by the Sun et al. rule on each signature's own "
+                        "spectrum (default 100)")
+    p.add_argument("--ts", type=_parse_ts, default=None, metavar="T1,T2,...",
+                   help="explicit time scales (L^2, comma-separated) for both signatures, in "
+                        "place of --times")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -130,9 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_operator_options(p)
     _add_input_options(p)
     _add_memory_option(p)
-    p.add_argument("--times", type=_parse_times, default=100,
-                   help="number of time scales (Sun et al. rule on the Delta1 spectrum) or a "
-                        "comma-separated list (default 100)")
+    add_time_options(p)
     p.add_argument("--shared-times", action="store_true",
                    help="the HKS on the GHKS's time scales (from Delta1) instead of its own "
                         "(the Sun et al. rule on Delta0, as pyFM)")
@@ -188,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from . import batch  # `jghks batch`: its own module (jghks/app/batch.py)
 
-    batch.add_parser(sub, _add_operator_options, _add_input_options, _parse_times)
+    batch.add_parser(sub, _add_operator_options, _add_input_options, add_time_options)
     return ap
 
 

@@ -33,32 +33,26 @@ class Signatures(NamedTuple):
     ghks_integrated_trace: Float[Array, " t"]
 
 
-@partial(jax.jit, static_argnames=("n_times", "chunk"))
-def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"] | None = None,
-               hks_ts: Float[Array, " t"] | None = None, *, n_times: int | None = None,
-               chunk: int | None = sig.DEFAULT_CHUNK) -> Signatures:
+@partial(jax.jit, static_argnames=("chunk",))
+def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"],
+                   hks_ts: Float[Array, " t"] | None = None, *,
+                   chunk: int | None = sig.DEFAULT_CHUNK) -> Signatures:
     """HKS and GHKS of one mesh from its (padded or not) spectra and face geometry.
 
     Args:
         spec0: Delta0 spectrum, evecs (v, k0); spec1: Delta1 spectrum, evecs (e, k1); masks
             (padding) respected.
         geometry: :func:`jghks.face_geometry` (or :func:`pad_geometry` of it).
-        ts: (t,) time scales of the GHKS; or None and ``n_times``: that many by the Sun et al.
-            rule on the Delta1 spectrum (:func:`jghks.time_scales`, zero modes skipped).
-        hks_ts: (t,) time scales of the HKS; None: with ``n_times``, that many by the same rule
-            on the Delta0 spectrum (each signature on its own spectrum's grid, as pyFM and
-            Sun et al. do), with ``ts``, the same ``ts``. Pass ``hks_ts=ts`` to share a grid.
+        ts: (t,) time scales of the GHKS (a count becomes an array by :func:`jghks.time_scales`
+            before this program: ``time_scales(spec1.evals, n)``).
+        hks_ts: (t,) time scales of the HKS (the Sun et al. rule on the Delta0 spectrum is
+            ``time_scales(spec0.evals, n)``, as pyFM does); None: the same ``ts``.
         chunk: faces per block of the GHKS (:func:`jghks.ghks_invariants`).
 
     Pure and shape-polymorphic only through padding: vmap it over stacked padded inputs
     (``jax.vmap(all_signatures, in_axes=(0, 0, 0, None))``) to run a batch as one program.
     """
-    if (ts is None) == (n_times is None):
-        raise ValueError("give either ts (an array) or n_times (a count)")
-    if hks_ts is None:
-        hks_ts = ts if ts is not None else sig.time_scales(spec0.evals, n_times)
-    if ts is None:
-        ts = sig.time_scales(spec1.evals, n_times)
+    hks_ts = ts if hks_ts is None else hks_ts
     dtype = spec1.evecs.dtype
     ts, hks_ts = jnp.asarray(ts, dtype), jnp.asarray(hks_ts, dtype)
     w0, w1 = _weights(spec0), _weights(spec1)

@@ -68,6 +68,7 @@ def corner_dual_areas(areas, l2, cot, kind: str = "mixed"):
 
 def dual_areas(verts, topo: Topology, kind: str = "mixed"):
     """(v,) the diagonal 0-form Hodge star (:func:`jghks.operators.dual_areas`)."""
+    topo = Topology.of(topo, np.shape(verts)[0])
     p = corners(verts, topo)
     areas = face_areas(p)
     per_corner = corner_dual_areas(areas, edge_lengths_sq(p), cotangents(p, areas), kind)
@@ -77,6 +78,7 @@ def dual_areas(verts, topo: Topology, kind: str = "mixed"):
 
 def edge_cotan_weights(verts, topo: Topology):
     """(e,) the DEC 1-form star (cot a + cot b) / 2 (:func:`jghks.operators.dec.edge_cotan_weights`)."""
+    topo = Topology.of(topo, np.shape(verts)[0])
     p = corners(verts, topo)
     cot = cotangents(p, face_areas(p))
     return jax.ops.segment_sum(cot[:, jnp.array([2, 0, 1])].reshape(-1) / 2.0,

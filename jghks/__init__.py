@@ -43,7 +43,7 @@ _PUBLIC = {
 }
 
 #: the stages, reachable as attributes (``jghks.kernels.padded``) once imported or on first use
-_STAGES = ("app", "fmaps", "geodesics", "kernels", "linalg", "matching", "mesh", "operators",
+_STAGES = ("app", "diff", "fmaps", "geodesics", "kernels", "linalg", "matching", "mesh", "operators",
            "spectra")
 _WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
 __all__ = sorted([*_WHERE, *_STAGES, "__version__"], key=str.lower)

@@ -28,6 +28,7 @@ ALLOWED = {
     "geodesics": {"base", "linalg", "mesh", "operators"},
     "spectra": {"base", "linalg", "mesh", "operators"},
     "kernels": {"base"},
+    "diff": {"base", "linalg", "mesh", "operators", "spectra", "kernels"},
     "fmaps": {"base", "kernels"},
     "matching": {"base", "kernels", "fmaps"},
     "app": {"base", "linalg", "mesh", "operators", "geodesics", "spectra", "kernels", "fmaps",

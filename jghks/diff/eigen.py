@@ -79,10 +79,9 @@ def _solve(kvals, mvals, kpat, mpat, k):
     out = (jax.ShapeDtypeStruct((kc,), dtype), jax.ShapeDtypeStruct((n, kc), dtype))
 
     def host(kv, mv):
-        evals, evecs = eigenpairs(kpat.csr(kv), mpat.csr(mv), kc)
-        return evals.astype(dtype), evecs.astype(dtype)
+        return eigenpairs(kpat.csr(kv), mpat.csr(mv), kc)
 
-    return jax.pure_callback(host, out, kvals, mvals, vmap_method="sequential")
+    return host_call(host, out, kvals, mvals)
 
 
 def _fwd(kvals, mvals, kpat, mpat, k):
@@ -100,15 +99,35 @@ def _bwd(kpat, mpat, k, res, cts):
            jax.ShapeDtypeStruct(mvals.shape, mvals.dtype))
 
     def host(kv, mv, lam, phi, g_lam, g_phi):
-        kbar, mbar = value_cotangents(kpat, mpat, kv, mv, lam, phi, g_lam, g_phi)
-        return kbar.astype(out[0].dtype), mbar.astype(out[1].dtype)
+        return value_cotangents(kpat, mpat, kv, mv, lam, phi, g_lam, g_phi)
 
-    kbar, mbar = jax.pure_callback(host, out, kvals, mvals, evals, evecs, gl, gv,
-                                   vmap_method="sequential")
-    return kbar, mbar
+    return host_call(host, out, kvals, mvals, evals, evecs, gl, gv)
 
 
 pencil_eigh.defvjp(_fwd, _bwd)
+
+
+def host_call(host, out, *args):
+    """``jax.pure_callback(host, out, *args)`` (sequential under vmap) with float64 arguments
+    and results handed over as raw bytes: under ``jit``, JAX converts a callback's arguments
+    and results to the x64 setting of the thread that runs the callback, which a local
+    ``jax.enable_x64`` context does not reach (float64 became float32 there)."""
+    raw = [np.dtype(o.dtype) == np.float64 for o in out]
+    specs = tuple(jax.ShapeDtypeStruct(o.shape + (8,), np.uint8) if r else o
+                  for o, r in zip(out, raw))
+    wide = [jnp.asarray(a).dtype == jnp.float64 for a in args]
+    packed = [jax.lax.bitcast_convert_type(a, jnp.uint8) if w else a for a, w in zip(args, wide)]
+
+    def wrapped(*a):
+        a = [np.ascontiguousarray(x).view(np.float64)[..., 0] if w else np.asarray(x)
+             for x, w in zip(a, wide)]
+        res = host(*a)
+        return tuple(np.ascontiguousarray(x, np.float64).view(np.uint8).reshape(o.shape)
+                     if r else np.asarray(x, o.dtype) for x, o, r in zip(res, specs, raw))
+
+    res = jax.pure_callback(wrapped, specs, *packed, vmap_method="sequential")
+    return tuple(jax.lax.bitcast_convert_type(x, jnp.float64) if r else x
+                 for x, r in zip(res, raw))
 
 
 # ---------------------------------------------------------------------- host side

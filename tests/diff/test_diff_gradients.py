@@ -26,8 +26,9 @@ def noisy(mesh, eps=0.03, seed=1):
 def check_gradient(loss, verts, rtol=1e-6, h=1e-6, seed=0):
     """jax.grad (jitted) against central differences (Richardson) along two random directions."""
     verts = jnp.asarray(verts)
-    grad = jax.jit(jax.grad(loss))(verts)
-    value = jax.jit(loss)
+    both = jax.jit(jax.value_and_grad(loss))  # one compile for the gradient and the values
+    grad = both(verts)[1]
+    value = lambda v: both(v)[0]  # noqa: E731
     rng = np.random.default_rng(seed)
     for _ in range(2):
         d = rng.standard_normal(verts.shape)
@@ -137,8 +138,9 @@ def test_jit_and_vmap_over_poses():
         return jnp.sum(jghks.hks(lam, phi, TS)) + jnp.sum(jghks.diff.spectrum1(v, F, 5)[0])
 
     vals, grads = jax.jit(jax.vmap(jax.value_and_grad(loss)))(poses)
+    one = jax.jit(jax.value_and_grad(loss))
     for i in range(3):
-        v, g = jax.value_and_grad(loss)(poses[i])
+        v, g = one(poses[i])
         np.testing.assert_allclose(vals[i], v, rtol=1e-12)
         np.testing.assert_allclose(grads[i], g, rtol=1e-9, atol=1e-12 * abs(g).max())
 

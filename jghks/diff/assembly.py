@@ -28,7 +28,7 @@ def _check_kind(hodge0: str, delta1: bool = False):
         raise ValueError("hodge0='auto' picks a star from the current positions, which is not a "
                          "differentiable choice; pass 'mixed' (the default), 'dec' or "
                          "'barycentric'")
-    allowed = geo.HODGE0_KINDS[:3] if delta1 else geo.HODGE0_KINDS
+    allowed = tuple(k for k in geo.HODGE0_KINDS if not (delta1 and k == "whitney"))
     if hodge0 not in allowed:
         raise ValueError(f"hodge0 must be one of {allowed}, got {hodge0!r}")
 

@@ -15,7 +15,7 @@ import numpy as np
 from ..kernels.frames import SLOT_WIDTH, FaceGeometry, vertex_slots
 from .topology import Topology
 
-HODGE0_KINDS = ("mixed", "barycentric", "dec", "whitney")
+from ..operators.dec import HODGE0_KINDS  # noqa: E402,F401 - the kinds accepted here too
 
 
 def corners(verts, topo: Topology):

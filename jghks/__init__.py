@@ -45,8 +45,8 @@ _PUBLIC = {
 }
 
 #: the stages, reachable as attributes (``jghks.kernels.program``) once imported or on first use
-_STAGES = ("api", "bridge", "cli", "files", "geodesics", "kernels", "linalg", "matching", "mesh",
-           "operators", "options", "spectra")
+_STAGES = ("api", "bridge", "cli", "diff", "files", "geodesics", "kernels", "linalg", "matching",
+           "mesh", "operators", "options", "spectra")
 #: modules reachable as attributes under a short name: ``jghks.fmaps`` is the functional-map
 #: module of the matching stage
 _MODULES = {"fmaps": "jghks.matching.fmaps"}

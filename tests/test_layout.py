@@ -27,6 +27,7 @@ ALLOWED = {
     "spectra": {"base", "linalg", "mesh", "operators"},
     "kernels": {"base"},
     "bridge": HOST | {"kernels"},
+    "diff": HOST | {"kernels", "bridge"},
     "api": HOST | {"kernels", "bridge"},
     "matching": HOST | {"kernels", "bridge", "api"},
     "files": {"base", "kernels"},

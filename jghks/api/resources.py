@@ -114,7 +114,7 @@ def check_fits(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int, *
     available memory; ``limit=float('inf')`` disables the check."""
     if limit is not None and not (isinstance(limit, (int, float)) and limit > 0):
         raise ValueError(f"memory_limit must be a number of bytes > 0 (inf: no check), got "
-                         f"{limit!r}")  # 0.2: nan disabled the check, -1 said "-0.00 GiB"
+                         f"{limit!r}")  # nan or a negative limit is refused, not ignored
     need = estimate_bytes(n_verts, n_edges, n_faces, k, n_times, chunk)
     have = available_bytes() if limit is None else limit
     if have is not None and need > have:

@@ -114,7 +114,7 @@ def _lock(store: Path):
     POSIX only: where there is no ``fcntl`` (Windows) the store is not locked."""
     path = store / ".lock"
     flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)  # never through a link:
-    try:  # 0.2 opened it with "w", which truncated whatever a link there pointed at
+    try:  # mode "w" would truncate whatever a link there points at
         fd = os.open(path, flags, 0o644)
     except OSError as exc:
         raise ValueError(f"{path}: cannot open the store's lock file ({exc.strerror}); a "
@@ -342,7 +342,7 @@ def _cmd_batch(args) -> int:
     if args.workers < 0 or args.threads < 1:
         raise ValueError("--workers must be >= 0 and --threads >= 1")
     # SIGTERM (a scheduler's kill, `kill PID`) is handled like Ctrl-C: workers stopped, index
-    # saved, summary printed, exit 143 (0.2 died at once and left its workers computing)
+    # saved, summary printed, exit 143 (not an instant death that leaves workers computing)
     previous = (signal.signal(signal.SIGTERM, _on_sigterm)
                 if threading.current_thread() is threading.main_thread() else None)
     terminated = False

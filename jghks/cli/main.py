@@ -16,7 +16,7 @@ import sys
 import warnings
 
 # Only what the parser needs is imported here: `jghks --help` must not wait for numpy, scipy
-# and JAX (0.2: 2.4 s); each command imports the stages it runs.
+# and JAX (2.4 s together); each command imports the stages it runs.
 from ..options import (
     BC0_CHOICES, BC1_CHOICES, DEFAULT_BC0, DEFAULT_BC1, DEFAULT_HODGE0, DEFAULT_HODGE1_STIFFNESS,
     HODGE0_OPTIONS, HODGE1_KINDS, OUTPUT_KEYS, QUALITY,

@@ -56,8 +56,8 @@ def init_worker(threads: int, parent: int | None = None) -> None:
 
 
 def _die_with_parent(parent: int, every: float = 0.5) -> None:
-    """A worker ends when its parent dies (SIGKILL of the main process included: 0.2's workers
-    went on computing and writing entries without the lock, then sat idle forever): at once
+    """A worker ends when its parent dies (SIGKILL of the main process included: an orphaned
+    worker would go on writing entries without the lock, then sit idle forever): at once
     on Linux (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), elsewhere within ``every`` seconds (a
     daemon thread that sees the parent pid change). Nothing of a half-done job is written;
     its temporary is removed by the next run.
@@ -235,7 +235,7 @@ def connect(scheduler, timeout: float = CONNECT_TIMEOUT):
     """A ``distributed.Client`` for an address (or the client given), within ``timeout``
     seconds or a ValueError that says what was found there: nothing listening, or something
     that accepts connections but does not answer as a Dask scheduler (an HTTP server, a silent
-    port; 0.2 waited forever there, as ``Client(timeout=)`` alone still does)."""
+    port, where ``Client(timeout=)`` alone waits forever)."""
     import threading
 
     distributed = require_distributed()

@@ -111,8 +111,8 @@ def check_outputs(outputs: dict[str, tuple[str | None, str]], inputs: tuple = ()
     """Refuse, before any work, outputs that could not be written or would destroy something:
     ``outputs`` maps an option name to (path or None, required suffix). Each path must end in
     its suffix, lie in an existing folder this process may write, not be a folder, and be none
-    of the ``inputs`` and no other output (0.2 silently replaced a mesh by a PNG given
-    ``--png in.obj``, and a result by its own figure)."""
+    of the ``inputs`` and no other output (``--png in.obj`` must not replace the mesh, nor a
+    figure its own result)."""
     seen: dict[str, str] = {}
     for name in inputs:
         if name:

@@ -1,4 +1,4 @@
-"""Signatures in the files that viewers and peer libraries read (issue 17 item 1, issue 30 item 3).
+"""Signatures in the files that viewers and peer libraries read.
 
 - :func:`write_vtu`: VTK XML unstructured grid (ParaView, pyvista, meshio) through meshio: point
   arrays ``hks_scaled`` and ``ghks_<inv>_vertex``, cell arrays ``ghks_<inv>_normalized``, each

@@ -105,7 +105,8 @@ def entry_key(path: str | os.PathLike) -> str | None:
 
 def entry_intact(path: str | os.PathLike, record: dict) -> bool:
     """Whether the entry file still has the bytes the index recorded (``entry_sha256``);
-    a record without a hash (0.2 stores) counts as intact when its key reads back."""
+    a record without a hash (stores written before hashes were recorded) counts as intact when
+    its key reads back."""
     want = record.get("entry_sha256")
     try:
         return file_sha256(path) == want if want else entry_key(path) == record.get("key")

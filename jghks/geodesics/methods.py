@@ -85,7 +85,7 @@ def default_method() -> Heat | Potpourri3D:
 def geodesic_distance(mesh: Mesh, sources, t_factor: float | None = None, *,
                       method: Heat | Potpourri3D | None = None) -> np.ndarray:
     """(v,) geodesic distance from each vertex to the nearest source vertex, by ``method``
-    (default :func:`default_method`; ``t_factor``, the 0.2 argument, means ``Heat(t_factor)``)."""
+    (default :func:`default_method`; ``t_factor`` is short for ``method=Heat(t_factor)``)."""
     if t_factor is not None:
         if method is not None:
             raise ValueError("give t_factor (the heat method's) or method, not both")

@@ -59,7 +59,7 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"],
     # Every sum runs on exp(-(lam - lam_min) t), the weights relative to the smallest real
     # eigenvalue, and the raw values are scaled back by exp(-lam_min t) at the end: the ratios
     # (normalized GHKS, scaled HKS) then never divide an underflowed 0 by 0 at large t, where
-    # they tend to the first eigenpair's own ratio (0.2 returned NaN there).
+    # they tend to the first eigenpair's own ratio (not NaN).
     s1, s0 = _smallest(spec1), _smallest(spec0)
     vectors = sig.whitney_by_face(spec1.evecs, geometry)  # (f, 2, k): the fastest layout
     rel = ghks_invariants_sharded(spec1.evals - s1, vectors, ts, w1, chunk=chunk, by_face=True)

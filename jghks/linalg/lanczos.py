@@ -136,8 +136,8 @@ def _deflate(W, G, scale2, V, MV, out_W, out_MW, mass, fresh, rng):
     range), M-orthogonal to the basis V and to the kept ones. Writes the new block into
     ``out_W`` / ``out_MW`` and returns the coupling R with W = Q R up to the dropped part, whose
     norm is below DEFLATE_RTOL times the block's: the Lanczos relation, and with it the
-    residual estimate, stays valid to that accuracy (0.1 replaced the whole block and set
-    R = 0, breaking both)."""
+    residual estimate, stays valid to that accuracy (replacing the whole block and setting
+    R = 0 would break both)."""
     n, b = W.shape
     lam, U = np.linalg.eigh(0.5 * (G + G.T))
     good = lam > DEFLATE_RTOL**2 * scale2

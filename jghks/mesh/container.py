@@ -382,8 +382,8 @@ def takes_mesh(func):
 
 
 def _as_numbers(x, what: str, name: str) -> np.ndarray:
-    """``x`` as a real numeric array, or a ValueError saying what it is (0.2 dropped the
-    imaginary part of complex vertices with a warning and raised TypeError for text faces)."""
+    """``x`` as a real numeric array, or a ValueError saying what it is (complex
+    vertices and text faces are refused, not converted))."""
     try:
         arr = np.asarray(x)
     except (TypeError, ValueError) as exc:

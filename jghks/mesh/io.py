@@ -108,8 +108,8 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
 
 
 def _check_counts(path: str, ext: str, name: str, n_verts: int, n_faces: int) -> None:
-    """Refuse files whose declared structure disagrees with what was read (0.2 computed on
-    such files as if they were whole): OBJ indices of 0 (OBJ counts from 1) or relative
+    """Refuse files whose declared structure disagrees with what was read (a file that is
+    not whole is never computed on as if it were): OBJ indices of 0 (OBJ counts from 1) or relative
     (negative) indices with vertices defined after faces (they resolve against the vertices
     read so far, which the reader does not do); OFF and PLY files shorter than their header's
     vertex and face counts."""

@@ -12,8 +12,8 @@ eigenvalues. The default is therefore the always-positive ``"mixed"`` Voronoi ar
 al. (identical to ``"dec"`` on non-obtuse triangles), for every mesh
 (:data:`DEFAULT_HODGE0`): measured against the closed forms (``experiments/hodge0_choice.py``)
 it is as accurate as ``"dec"`` where that is positive, it never fails, and a data set gets one
-operator for all its meshes (0.1's default ``"auto"`` fell back on every TOSCA and Sumner pose
-and kept ``"dec"`` elsewhere, one warning per call). ``hodge0="dec"`` keeps the paper's choice
+operator for all its meshes (``"auto"`` falls back on every TOSCA and Sumner pose and keeps
+``"dec"`` elsewhere). ``hodge0="dec"`` keeps the paper's choice
 exactly (and refuses when it is not positive definite); ``"auto"`` is still accepted: ``"dec"``
 where positive, else ``"mixed"`` with a :class:`HodgeFallbackWarning`, once per mesh.
 """

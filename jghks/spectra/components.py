@@ -1,8 +1,8 @@
 """Meshes of several connected components: the Laplacians are block diagonal, one block per
 component, so each component is solved on its own and the spectra are merged.
 
-0.1 solved them together: the Delta0 part alone asked the iterative solver for k + beta0
-pairs, so a mesh of 1000 disjoint triangles took 14 minutes for k = 5. Apart, the small
+Solved together, the Delta0 part alone would ask the iterative solver for k + beta0 pairs (a
+mesh of 1000 disjoint triangles took 14 minutes for k = 5 that way). Apart, the small
 components go to the dense solver and the cost grows with the mesh, not with beta0 squared.
 """
 

@@ -102,8 +102,7 @@ def certify_delta1(pencil: Pencil, evals, evecs, info, tol=0.0) -> None:
 
 def check_delta1_options(mesh: Mesh, kind: str) -> None:
     """What every Delta1 path accepts, checked once before any work: a diagonal 0-form star
-    (0.1 refused hodge0='whitney' on the direct path but accepted it on the exact sequence, so
-    the operator depended on the mesh size) and the iteration's tol / maxiter."""
+    (on every path alike, so that the operator never depends on the mesh size)."""
     if kind == "whitney":
         raise ValueError(
             f"{mesh.name}: hodge0='whitney' (the P1 mass) is not diagonal, so Delta1's "
@@ -113,8 +112,8 @@ def check_delta1_options(mesh: Mesh, kind: str) -> None:
 
 def check_hint(hint: Spectrum | None, mesh: Mesh, pencil: Pencil) -> None:
     """Refuse a Delta0 ``spectrum0_hint`` that is not this mesh's with the matching boundary
-    condition and star: reusing another pose's spectrum gives wrong Delta1 pairs (0.1 reused a
-    pose pair's silently, relative residual 0.998)."""
+    condition and star: reusing another pose's spectrum would give wrong Delta1 pairs (relative
+    residual 0.998 on a pose pair)."""
     if hint is None:
         return
     bc, bc0, kind = pencil.bc, pencil.bc0, pencil.hodge0

@@ -141,7 +141,7 @@ def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
 
 
 #: Relative width at which the search for the split point stops narrowing a bracket: then a
-#: cluster straddles k and the parts compute all of it (0.1 bisected to 1e-6: 46
+#: cluster straddles k and the parts compute all of it (narrowing to 1e-6 took 46
 #: factorizations on 12 identical spheres, k = 40).
 SPLIT_RTOL = 1e-2
 

@@ -45,19 +45,22 @@ from pathlib import Path
 
 import numpy as np
 
+#: The rows. A "solver" entry is the source of a jghks solver object (the options travel to the
+#: worker process as JSON, which carries no objects; the worker evaluates it with ``jghks``).
 METHODS = {
     "delta0": {
-        "scipy eigsh shift-invert (baseline)": dict(solver="scipy"),
-        "jghks shift-invert, CHOLMOD, margin + count check (default)": dict(solver="shift-invert"),
+        "scipy eigsh shift-invert (baseline)": {"solver": "jghks.PlainEigsh()"},
+        "jghks shift-invert, CHOLMOD, margin + count check (default)":
+            {"solver": "jghks.ShiftInvert()"},
         "jghks shift-invert, SuperLU fallback, margin + count check":
-            dict(solver="shift-invert", factorization="superlu"),
+            {"solver": "jghks.ShiftInvert(factorization='superlu')"},
         "jghks shift-invert, CHOLMOD, ARPACK driver, margin + count check":
-            dict(solver="shift-invert", driver="arpack"),
+            {"solver": "jghks.ShiftInvert(jghks.Arpack())"},
         "jghks shift-invert, CHOLMOD, no margin, no count check":
-            dict(solver="shift-invert", margin=0, check_count=False),
+            {"solver": "jghks.ShiftInvert(margin=0, check_count=False)"},
         # the peers' mass matrix (barycentric lumping): the reference for their eigenvalues
         "jghks shift-invert, hodge0=barycentric (the peers' mass)":
-            dict(solver="shift-invert", hodge0="barycentric"),
+            {"solver": "jghks.ShiftInvert()", "hodge0": "barycentric"},
         "LaPy Solver(lump=True, use_cholmod=True).eigs (CHOLMOD), barycentric mass":
             dict(peer="lapy", use_cholmod=True, hodge0="barycentric"),
         "LaPy Solver(lump=True, use_cholmod=False).eigs (SuperLU), barycentric mass":
@@ -66,17 +69,20 @@ METHODS = {
             dict(peer="pyfm", hodge0="barycentric"),
     },
     "delta1": {
-        "scipy eigsh shift-invert (baseline)": dict(solver="scipy", method="direct"),
-        "jghks direct, CHOLMOD, margin + count check": dict(method="direct",
-                                                            solver="shift-invert"),
+        "scipy eigsh shift-invert (baseline)": {"solver": "jghks.PlainEigsh()",
+                                                "method": "direct"},
+        "jghks direct, CHOLMOD, margin + count check": {"method": "direct",
+                                                        "solver": "jghks.ShiftInvert()"},
         "jghks exact sequence, 2 threads (default)": dict(method="exact-sequence", threads=2),
         "jghks exact sequence, 1 thread": dict(method="exact-sequence", threads=1),
         "jghks Delta0 (k) and Delta1 (k) together, spectra01 as in jghks compute, 2 threads":
             dict(joint=True, threads=2),
         "jghks exact sequence, SuperLU fallback, 1 thread":
-            dict(method="exact-sequence", factorization="superlu", threads=1),
+            {"method": "exact-sequence", "threads": 1,
+             "solver": "jghks.ShiftInvert(factorization='superlu')"},
         "jghks exact sequence, ARPACK driver, 1 thread":
-            dict(method="exact-sequence", driver="arpack", threads=1),
+            {"method": "exact-sequence", "threads": 1,
+             "solver": "jghks.ShiftInvert(jghks.Arpack())"},
     },
 }
 
@@ -150,6 +156,8 @@ def worker(args) -> None:
     lap = jghks.operators.laplacians
     kind = lap.resolve_hodge0(mesh, opts.pop("hodge0", lap.DEFAULT_HODGE0))
     joint = opts.pop("joint", False)
+    if "solver" in opts:  # the object's source, from METHODS (constant strings of this file)
+        opts["solver"] = eval(opts["solver"], {"jghks": jghks})
     laplacian = jghks.laplacian0 if args.problem == "delta0" else jghks.laplacian1
     # Imports are not timed, for any row: the peers import before their timers (solve_peer),
     # and a jghks Spectrum holds JAX arrays, so its first call imported JAX inside the timed
@@ -160,7 +168,7 @@ def worker(args) -> None:
     t = time.perf_counter()
     if "peer" in opts:  # times itself (its mesh object's construction excluded)
         seconds, evals, X = solve_peer(mesh, args.k, opts)
-    elif opts.get("solver") == "scipy":
+    elif isinstance(opts.get("solver"), jghks.PlainEigsh):
         opts.pop("method", None)
         K, M = laplacian(mesh, hodge0=kind)
         evals, X = jghks.eigenpairs(K, M, args.k, **opts)

@@ -11,7 +11,8 @@ matrices included), ``--repeats`` times, interleaved (default, baseline, default
 - *jghks default*: ``spectrum0(mesh, k)`` and ``spectrum1(mesh, k)`` as a user calls them (for
   Delta1 the exact sequence, its Delta0 solve included: nothing reused);
 - *scipy baseline*: the assembled pencil handed to plain ``scipy.sparse.linalg.eigsh`` in
-  shift-invert mode (``eigenpairs(..., solver="scipy")``; for Delta1 the direct operator).
+  shift-invert mode (``eigenpairs(..., solver=jghks.PlainEigsh())``; for Delta1 the direct
+  operator).
 
 The paper's numbers are Matlab ``eigs`` on 2011 hardware; only the ratios Delta1 / Delta0 and
 the order of magnitude are comparable.
@@ -64,14 +65,14 @@ def solve(mesh, problem: str, method: str, k: int) -> dict:
     if problem == "delta0":
         if method == "scipy baseline":
             K, M = jghks.laplacian0(mesh, hodge0=kind)
-            evals, X = jghks.eigenpairs(K, M, k, solver="scipy")
+            evals, X = jghks.eigenpairs(K, M, k, solver=jghks.PlainEigsh())
         else:
             spec = jghks.spectrum0(mesh, k, hodge0=kind)
             evals, X = spec.evals, spec.evecs
     elif problem == "delta1":
         if method == "scipy baseline":
             K, M = jghks.laplacian1(mesh, hodge0=kind)
-            evals, X = jghks.eigenpairs(K, M, k, solver="scipy")
+            evals, X = jghks.eigenpairs(K, M, k, solver=jghks.PlainEigsh())
         else:
             spec = jghks.spectrum1(mesh, k, hodge0=kind)
             evals, X = spec.evals, spec.evecs

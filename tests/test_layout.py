@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 import jghks
+from jghks.matching import fit
 from jghks.mesh import shapes
+from jghks.spectra import solvers
 
 PACKAGE = Path(jghks.__file__).parent
 
@@ -241,8 +243,18 @@ def test_no_old_module_paths_or_keyword_spellings():
     with pytest.raises(TypeError, match="stiffness_star1"):
         jghks.compute_signatures(shapes.square(4), k=4, ts=3, stiffness_star1="dec")
     assert not any(isinstance(f, type) and "Moved" in f.__name__ for f in map(type, sys.meta_path))
+    # the 0.1 solver strings and keywords: refused with the object to use, no translation left
+    assert not hasattr(solvers, "_LEGACY") and not hasattr(solvers, "_NAMES")
+    mesh = shapes.square(4)
+    with pytest.raises(TypeError, match=r"jghks\.ShiftInvert\(\).*removed in 0\.3"):
+        jghks.spectrum0(mesh, 4, solver="shift-invert")
+    with pytest.raises(TypeError, match=r"driver=.*jghks\.Arpack"):
+        jghks.spectrum0(mesh, 4, driver="arpack")
+    # fit_time_weights is the jitted fit itself (0.2's wrapper for the tensor form is gone)
+    assert not hasattr(fit, "_fit") and hasattr(fit.fit_time_weights, "lower")
     changelog = (PACKAGE.parent / "CHANGELOG.md").read_text()
-    for removed in ("stiffness_star1", "--stiffness-star1", "jghks.pipeline", "times="):
+    for removed in ("stiffness_star1", "--stiffness-star1", "jghks.pipeline", "times=",
+                    '"shift-invert"', "check_count", "fit_time_weights(anchors, candidates)"):
         assert removed in changelog
 
 

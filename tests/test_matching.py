@@ -8,7 +8,6 @@ from helpers import x64
 
 import jghks
 from jghks import matching as M
-from jghks.matching import fit as fit_module
 from jghks.kernels import descriptors as desc, signatures as sig
 from jghks.mesh import shapes
 from jghks.geodesics import HeatGeodesics
@@ -62,19 +61,17 @@ def test_loss_decreases_and_jit_equals_eager():
     theta0 = M.params_from_weights(M.uniform_weights(3, data.anchors.dtype))
     sol = M.fit_time_weights(data)
     assert M.matching_loss(sol.value, data) < M.matching_loss(theta0, data)
-    eager = fit_module._fit.__wrapped__(data)  # the same function without the outer jit
+    eager = M.fit_time_weights.__wrapped__(data)  # the same function without the outer jit
     np.testing.assert_allclose(np.asarray(eager.value), np.asarray(sol.value), rtol=1e-6)
     chunked = M.fit_time_weights(data, chunk=64)  # 8 blocks, the last one padded
     np.testing.assert_allclose(np.asarray(chunked.value), np.asarray(sol.value), rtol=1e-6)
 
 
-def test_the_0_2_call_with_a_candidate_tensor_still_fits_with_a_warning():
-    data, _ = synthetic(N=200)
-    dense = data.targets[data.candidates]  # 0.2's (N, m, c) argument
-    new = M.fit_time_weights(data)
-    with pytest.warns(DeprecationWarning, match="TrainingSet"):
-        old = M.fit_time_weights(data.anchors, dense)
-    np.testing.assert_allclose(np.asarray(old.value), np.asarray(new.value), rtol=1e-8)
+def test_the_0_2_call_with_a_candidate_tensor_is_refused():
+    data, _ = synthetic(N=20)
+    dense = data.targets[data.candidates]  # 0.2's (N, m, c) argument, removed in 0.3
+    with pytest.raises(TypeError, match=r"TrainingSet.*removed in 0\.3"):
+        M.fit_time_weights(data.anchors, dense)
 
 
 def test_gradient_matches_finite_differences():

@@ -98,7 +98,7 @@ def test_k_inside_a_cluster_of_identical_parts(twelve_spheres, k):
     mesh, dense = twelve_spheres
     info = jghks.SolveRecord()
     K, M = jghks.laplacian0(mesh)
-    ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
+    ev, X = jghks.eigenpairs(K, M, k, solver=jghks.ShiftInvert(), info=info)
     np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
     check = info.count_check
     assert check["inertia"] == check["expected"] >= k
@@ -107,7 +107,7 @@ def test_k_inside_a_cluster_of_identical_parts(twelve_spheres, k):
     if 12 < k and k + 8 <= 48:  # the default margin ends inside the cluster
         assert "tau fell inside a cluster" in check["widened"]
     spec1 = jghks.spectrum1(mesh, k, method="exact-sequence", threads=1)
-    direct = jghks.spectrum1(mesh, k, method="direct", solver="shift-invert")
+    direct = jghks.spectrum1(mesh, k, method="direct", solver=jghks.ShiftInvert())
     np.testing.assert_allclose(spec1.evals, direct.evals, rtol=1e-9, atol=1e-10)
 
 
@@ -119,7 +119,7 @@ def test_sphere_clusters_at_every_l_boundary(k):
     mesh = _sphere3()
     K, M = jghks.laplacian0(mesh)
     dense = _sphere3_dense()
-    ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert")
+    ev, X = jghks.eigenpairs(K, M, k, solver=jghks.ShiftInvert())
     np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
     R = K @ X - (M @ X) * ev
     assert np.abs(R).max() < 1e-8 * abs(K).max()
@@ -227,8 +227,9 @@ def test_hodge0_whitney_is_refused_for_delta1_on_every_path():
     assert jghks.spectrum0(large, 10, hodge0="whitney").info.hodge0 == "whitney"
 
 
-def test_tol_and_maxiter_reach_the_lanczos_driver(monkeypatch):
-    """0.1: tol and maxiter were ARPACK's only; the default Lanczos driver ignored them."""
+def test_tol_and_restarts_reach_the_lanczos_driver(monkeypatch):
+    """0.1: tol and maxiter were ARPACK's only; the default Lanczos driver ignored them. They
+    are now Lanczos(tol, max_restarts), what 0.2 made of the keywords tol and maxiter."""
     seen = []
     real = lanczos.largest_eigenpairs
 
@@ -239,20 +240,32 @@ def test_tol_and_maxiter_reach_the_lanczos_driver(monkeypatch):
     monkeypatch.setattr(lanczos, "largest_eigenpairs", recording)
     mesh = shapes.square(30, jitter=0.1, seed=4)
     K, M = jghks.laplacian0(mesh, hodge0="mixed")
-    jghks.eigenpairs(K, M, 20, solver="shift-invert", tol=1e-9, maxiter=50)
+    tight = jghks.ShiftInvert(jghks.Lanczos(tol=1e-9, max_restarts=50))
+    jghks.eigenpairs(K, M, 20, solver=tight)
     assert seen and set(seen) == {(1e-9, 50)}
     seen.clear()
-    jghks.spectrum1(mesh, 20, hodge0="mixed", method="exact-sequence", tol=1e-9, maxiter=50,
-                    threads=1)
+    jghks.spectrum1(mesh, 20, hodge0="mixed", method="exact-sequence",
+                    solver=jghks.Auto(sparse=tight), threads=1)
     assert seen and set(seen) == {(1e-9, 50)}  # the face iteration and the Delta0 part
     seen.clear()
-    jghks.eigenpairs(K, M, 20, solver="shift-invert")
+    jghks.eigenpairs(K, M, 20, solver=jghks.ShiftInvert())
     assert set(seen) == {(1e-12, 30)}  # the defaults
-    for bad in ({"tol": -1.0}, {"tol": float("nan")}, {"maxiter": 0}, {"maxiter": 2.5}):
-        with pytest.raises(ValueError, match="tol must be|maxiter must be"):
-            jghks.eigenpairs(K, M, 20, solver="shift-invert", **bad)
-        with pytest.raises(ValueError, match="tol must be|maxiter must be"):
-            jghks.spectrum1(mesh, 20, hodge0="mixed", **bad)
+    # bad values are refused by the objects, when they are made (0.1's keywords tol, maxiter)
+    nan = float("nan")
+    for bad in (lambda: jghks.Lanczos(tol=-1.0), lambda: jghks.Lanczos(tol=nan),
+                lambda: jghks.Arpack(tol=-1.0), lambda: jghks.Arpack(tol=nan),
+                lambda: jghks.PlainEigsh(tol=-1.0), lambda: jghks.PlainEigsh(tol=nan),
+                lambda: jghks.Arpack(maxiter=0), lambda: jghks.Arpack(maxiter=2.5),
+                lambda: jghks.PlainEigsh(maxiter=0), lambda: jghks.PlainEigsh(maxiter=2.5),
+                lambda: jghks.Lanczos(max_restarts=-1), lambda: jghks.Lanczos(max_restarts=2.5)):
+        with pytest.raises(ValueError, match="tol must be|maxiter must be|max_restarts must be"):
+            bad()
+    # and the 0.1 keywords themselves are refused on every path, naming the object to use
+    for removed in ({"tol": 1e-9}, {"maxiter": 50}):
+        with pytest.raises(TypeError, match=r"removed in 0\.3.*jghks\.Lanczos"):
+            jghks.eigenpairs(K, M, 20, solver=jghks.ShiftInvert(), **removed)
+        with pytest.raises(TypeError, match=r"removed in 0\.3.*jghks\.Lanczos"):
+            jghks.spectrum1(mesh, 20, hodge0="mixed", **removed)
 
 
 def _soup_of_triangles(n, seed=0):
@@ -379,7 +392,7 @@ def test_slivers_and_k_near_the_number_of_unknowns():
     for k in (10, strip.n_verts - 30, strip.n_verts - 2):
         info = jghks.SolveRecord()
         try:
-            ev, _ = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
+            ev, _ = jghks.eigenpairs(K, M, k, solver=jghks.ShiftInvert(), info=info)
         except (jghks.SolverError, ValueError) as exc:
             assert "\n" not in str(exc) and ("k + margin" in str(exc) or "cluster" in str(exc))
             continue
@@ -403,7 +416,7 @@ def test_sphere_clusters_at_large_l_boundaries(k):
     """The same at l = 12, 15 and 17 (k up to 290) on a finer sphere."""
     K, M, dense = _sphere4()
     info = jghks.SolveRecord()
-    ev, X = jghks.eigenpairs(K, M, k, solver="shift-invert", info=info)
+    ev, X = jghks.eigenpairs(K, M, k, solver=jghks.ShiftInvert(), info=info)
     np.testing.assert_allclose(ev, dense[:k], rtol=1e-9, atol=1e-10)
     assert info.residual_max < 1e-8
 
@@ -426,9 +439,22 @@ def test_solver_objects_validate_once_and_mean_the_same_on_every_path():
     K, M = jghks.laplacian0(mesh)
     with pytest.raises(TypeError, match="inside the solver object"):
         jghks.eigenpairs(K, M, 10, solver=jghks.ShiftInvert(), driver="arpack")
+    # 0.1's strings are refused on every path (removed in 0.3), naming the object to use
+    for name, obj in (("auto", "Auto"), ("shift-invert", "ShiftInvert"), ("dense", "Dense"),
+                      ("scipy", "PlainEigsh")):
+        for call in (lambda name=name: jghks.eigenpairs(K, M, 10, solver=name),
+                     lambda name=name: jghks.spectrum0(mesh, 10, solver=name),
+                     lambda name=name: jghks.spectrum1(mesh, 10, solver=name),
+                     lambda name=name: jghks.spectra01(mesh, 10, 10, solver=name)):
+            with pytest.raises(TypeError,
+                               match=rf"use solver=jghks\.{obj}\(\).*removed in 0\.3"):
+                call()
     info_a, info_b, info_c = jghks.SolveRecord(), jghks.SolveRecord(), jghks.SolveRecord()
     ev_a, _ = jghks.eigenpairs(K, M, 30, solver=jghks.ShiftInvert(jghks.Arpack()), info=info_a)
-    ev_b, _ = jghks.eigenpairs(K, M, 30, solver="shift-invert", driver="arpack", info=info_b)
+    # the same object inside Auto (the path of 0.1's "auto" string with the ARPACK driver)
+    ev_b, _ = jghks.eigenpairs(K, M, 30, info=info_b,
+                               solver=jghks.Auto(dense_max=10, sparse=jghks.ShiftInvert(
+                                   jghks.Arpack())))
     ev_c, _ = jghks.eigenpairs(K, M, 30, solver=jghks.ShiftInvert(jghks.Lanczos(block=4)),
                                info=info_c)
     assert info_a.driver == info_b.driver == "arpack" and info_c.driver == "lanczos"

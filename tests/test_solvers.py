@@ -24,7 +24,7 @@ MESHES = _meshes()
 
 def _plain(mesh, k, bc):
     K, M = jghks.laplacian1(mesh, bc=bc)
-    return jghks.eigenpairs(K, M, k, solver="scipy")[0]
+    return jghks.eigenpairs(K, M, k, solver=jghks.PlainEigsh())[0]
 
 
 def _residual(mesh, spec, bc):
@@ -54,7 +54,7 @@ def test_exact_sequence_equals_plain_scipy(name, bc):
 
 def test_direct_path_equals_plain_and_uses_cholmod_when_available():
     mesh = MESHES["jittered square (non-Delaunay, boundary)"]
-    direct = jghks.spectrum1(mesh, 30, method="direct", solver="shift-invert")
+    direct = jghks.spectrum1(mesh, 30, method="direct", solver=jghks.ShiftInvert())
     assert direct.info.factorization == ("cholmod" if factor.have_cholmod() else "superlu")
     np.testing.assert_allclose(direct.evals, _plain(mesh, 30, "absolute"), rtol=1e-8)
 
@@ -64,12 +64,13 @@ def test_backends_agree(backend):
     if backend == "cholmod" and not factor.have_cholmod():
         pytest.skip("cholespy not installed")
     mesh = MESHES["torus (two harmonic forms)"]
-    spec = jghks.spectrum1(mesh, 30, factorization=backend)
+    spec = jghks.spectrum1(mesh, 30,
+                           solver=jghks.Auto(sparse=jghks.ShiftInvert(factorization=backend)))
     assert spec.info.factorization == backend
     np.testing.assert_allclose(spec.evals, _plain(mesh, 30, "absolute"), rtol=1e-8, atol=1e-12)
-    s0 = jghks.spectrum0(mesh, 30, factorization=backend, solver="shift-invert")
+    s0 = jghks.spectrum0(mesh, 30, solver=jghks.ShiftInvert(factorization=backend))
     K, M = jghks.laplacian0(mesh)
-    np.testing.assert_allclose(s0.evals, jghks.eigenpairs(K, M, 30, solver="scipy")[0],
+    np.testing.assert_allclose(s0.evals, jghks.eigenpairs(K, M, 30, solver=jghks.PlainEigsh())[0],
                                rtol=1e-8, atol=1e-12)
 
 
@@ -81,21 +82,21 @@ def test_without_cholespy_everything_falls_back_to_superlu(monkeypatch):
     assert spec.info.factorization == "superlu"
     np.testing.assert_allclose(spec.evals, _plain(mesh, 20, "absolute"), rtol=1e-8)
     with pytest.raises(ValueError, match="cholespy"):
-        jghks.spectrum1(mesh, 20, factorization="cholmod")
+        jghks.spectrum1(mesh, 20, solver=jghks.ShiftInvert(factorization="cholmod"))
 
 
 def test_dirichlet_and_neumann_fast_equal_plain():
     mesh = MESHES["jittered square (non-Delaunay, boundary)"]
     for bc in ("neumann", "dirichlet"):
         K, M = jghks.laplacian0(mesh, bc=bc)
-        fast = jghks.spectrum0(mesh, 40, bc=bc, solver="shift-invert").evals
-        np.testing.assert_allclose(fast, jghks.eigenpairs(K, M, 40, solver="scipy")[0],
+        fast = jghks.spectrum0(mesh, 40, bc=bc, solver=jghks.ShiftInvert()).evals
+        np.testing.assert_allclose(fast, jghks.eigenpairs(K, M, 40, solver=jghks.PlainEigsh())[0],
                                    rtol=1e-8, atol=1e-12)
 
 
 def test_reusing_a_delta0_spectrum_gives_the_same_result():
     mesh = MESHES["torus (two harmonic forms)"]
-    s0 = jghks.spectrum0(mesh, 31, solver="shift-invert")
+    s0 = jghks.spectrum0(mesh, 31, solver=jghks.ShiftInvert())
     a = jghks.spectrum1(mesh, 30, spectrum0_hint=s0)
     b = jghks.spectrum1(mesh, 30)
     assert a.info.delta0["reused"] and not b.info.delta0["reused"]
@@ -115,7 +116,7 @@ def test_real_meshes_with_zero_modes(rel):
         fast = jghks.spectrum1(mesh, mesh.betti1 + 20)
         kind = fast.info.hodge0
     K, M = jghks.laplacian1(mesh, hodge0=kind)
-    plain = jghks.eigenpairs(K, M, mesh.betti1 + 20, solver="scipy")[0]
+    plain = jghks.eigenpairs(K, M, mesh.betti1 + 20, solver=jghks.PlainEigsh())[0]
     np.testing.assert_allclose(fast.evals, plain, rtol=1e-8, atol=1e-10 * plain.max())
     assert fast.n_zero() == mesh.betti1
     assert _residual(mesh, fast, "absolute") < 1e-8
@@ -125,8 +126,8 @@ def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works():
     mesh = MESHES["jittered square (non-Delaunay, boundary)"]
     K, M = jghks.laplacian0(mesh)
     a_info, b_info = jghks.SolveRecord(), jghks.SolveRecord()
-    a = jghks.eigenpairs(K, M, 40, solver="shift-invert", driver="lanczos", info=a_info)
-    b = jghks.eigenpairs(K, M, 40, solver="shift-invert", driver="arpack", info=b_info)
+    a = jghks.eigenpairs(K, M, 40, solver=jghks.ShiftInvert(jghks.Lanczos()), info=a_info)
+    b = jghks.eigenpairs(K, M, 40, solver=jghks.ShiftInvert(jghks.Arpack()), info=b_info)
     assert a_info.driver == "lanczos" and b_info.driver == "arpack"
     np.testing.assert_allclose(a[0], b[0], rtol=1e-10, atol=1e-12)
     # eigenvectors agree up to sign (the eigenvalues here are simple)

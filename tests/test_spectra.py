@@ -198,8 +198,8 @@ def test_millimetres_and_kilometres():
     spot = jghks.load_mesh(DATA / "sphere.obj")
     mm = jghks.Mesh.from_arrays(spot.verts * 1e6, spot.faces)
     km = jghks.Mesh.from_arrays(spot.verts, spot.faces)
-    a = jghks.spectrum1(mm, 20, solver="shift-invert").evals
-    b = jghks.spectrum1(km, 20, solver="shift-invert").evals
+    a = jghks.spectrum1(mm, 20, solver=jghks.ShiftInvert()).evals
+    b = jghks.spectrum1(km, 20, solver=jghks.ShiftInvert()).evals
     np.testing.assert_allclose(a * 1e12, b, rtol=1e-9)
 
 
@@ -207,8 +207,8 @@ def test_millimetres_and_kilometres():
 def test_spectrum_is_mass_orthonormal_with_fixed_signs():
     m = shapes.torus(16, 8)
     for spec, (K, M) in (
-        (jghks.spectrum0(m, 12, solver="shift-invert"), jghks.laplacian0(m)),
-        (jghks.spectrum1(m, 12, solver="shift-invert"), jghks.laplacian1(m)),
+        (jghks.spectrum0(m, 12, solver=jghks.ShiftInvert()), jghks.laplacian0(m)),
+        (jghks.spectrum1(m, 12, solver=jghks.ShiftInvert()), jghks.laplacian1(m)),
     ):
         X = spec.evecs
         np.testing.assert_allclose(X.T @ (M @ X), np.eye(12), atol=1e-10)
@@ -224,7 +224,7 @@ def test_shift_invert_agrees_with_dense():
     K, M = jghks.laplacian1(m, bc="relative")
     dense = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)[:25]
     info = jghks.SolveRecord()
-    sparse, _ = jghks.eigenpairs(K, M, 25, solver="shift-invert", info=info)
+    sparse, _ = jghks.eigenpairs(K, M, 25, solver=jghks.ShiftInvert(), info=info)
     np.testing.assert_allclose(sparse, dense, rtol=1e-9)
     assert info.count_check["inertia"] == info.count_check["expected"]
 
@@ -258,7 +258,7 @@ def test_k_limits():
     with pytest.raises(ValueError, match="k must be"):
         jghks.spectrum0(m, 0)
     with pytest.raises(ValueError, match="shift-invert needs"):
-        jghks.spectrum0(m, 10, solver="shift-invert")
+        jghks.spectrum0(m, 10, solver=jghks.ShiftInvert())
 
 
 def test_hodge0_fallback_is_never_silent_and_warns_once_per_mesh():

@@ -18,7 +18,6 @@ Evaluation is :mod:`jghks.matching.evaluate`.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from functools import partial
 from typing import NamedTuple
@@ -135,7 +134,16 @@ def training_set(pairs: Sequence[tuple], n_anchors: int = 256, n_negatives: int 
 CHUNK_ELEMENTS = 1 << 22
 
 
+def _described(x) -> str:
+    return f"an array of shape {tuple(x.shape)}" if hasattr(x, "shape") else type(x).__name__
+
+
 def _checked(data) -> TrainingSet:
+    if not (isinstance(data, (tuple, list)) and len(data) == 3):
+        raise TypeError(
+            "expected a TrainingSet (jghks.matching.training_set: anchors, candidate ids into "
+            f"targets, targets), got {_described(data)}; 0.2's fit_time_weights(anchors, "
+            "candidates) with an (N, m, c) candidate tensor was removed in 0.3 (CHANGELOG.md)")
     A, idx, Y = (jnp.asarray(x) for x in data)
     if A.ndim != 2 or Y.ndim != 2 or A.shape[1] != Y.shape[1]:
         raise ValueError(f"anchors (N, c) and targets (R, c) expected, got {A.shape}, {Y.shape}")
@@ -193,24 +201,9 @@ def matching_loss(theta, data: TrainingSet, reg: float = 1e-3, chunk: int | None
     return total / N + reg * jnp.sum(w * w)
 
 
-def fit_time_weights(data: TrainingSet, *args, **kwargs):
-    """:func:`_fit` (the fit); also takes 0.2's ``fit_time_weights(anchors, candidates, ...)``
-    with candidates an (N, m, c) descriptor tensor, with a DeprecationWarning (until 0.3)."""
-    if not isinstance(data, TrainingSet) and args and np.ndim(args[0]) == 3:
-        warnings.warn("fit_time_weights(anchors, candidates) with an (N, m, c) candidate tensor "
-                      "is deprecated and will be removed in jghks 0.3: pass the TrainingSet of "
-                      "jghks.matching.training_set (candidate ids into a target table)",
-                      DeprecationWarning, stacklevel=2)
-        A, C = jnp.asarray(data), jnp.asarray(args[0])
-        n, m, c = C.shape
-        ids = jnp.arange(n * m, dtype=jnp.int32).reshape(n, m)
-        data, args = TrainingSet(A, ids, C.reshape(n * m, c)), args[1:]
-    return _fit(data, *args, **kwargs)
-
-
 @partial(jax.jit, static_argnames=("max_steps", "chunk"))
-def _fit(data: TrainingSet, w0=None, reg: float = 1e-3, rtol: float = 1e-7,
-         atol: float = 1e-9, max_steps: int = 256, chunk: int | None = None):
+def fit_time_weights(data: TrainingSet, w0=None, reg: float = 1e-3, rtol: float = 1e-7,
+                     atol: float = 1e-9, max_steps: int = 256, chunk: int | None = None):
     """Fit channel weights by minimizing :func:`matching_loss` with optimistix BFGS.
 
     Args:

@@ -63,4 +63,5 @@ def certify(info: dict, K, M: sp.spmatrix, evals: np.ndarray, X: np.ndarray,
         j = int(np.argmax(res))
         raise SolverError(f"pair {j} (eigenvalue {evals[j]:.6g}) has relative residual "
                           f"{res[j]:.2g} > {limit:.0e}: the solve did not converge to it; "
-                          "use method='direct' or solver='dense', and please report the mesh")
+                          "use method='direct' or solver=jghks.Dense(), and please report the "
+                          "mesh")

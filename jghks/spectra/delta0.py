@@ -33,7 +33,7 @@ def spectrum0(
 def solve0(mesh: Mesh, pencil: Pencil, k: int, **solver_options) -> Spectrum:
     """k smallest eigenpairs of the Delta0 ``pencil`` of ``mesh`` (built once by the caller)."""
     info = SolveRecord.of(pencil)
-    solver = pop_solver(solver_options)  # what is left: blas_threads
+    solver = pop_solver(solver_options, "spectrum0")  # what is left: blas_threads
     if mesh.n_components > 1:  # block diagonal: each component apart, then merged
         return by_component(mesh, k, pencil, lambda sub, kc: spectrum0(
             sub, kc, bc=pencil.bc, hodge0=pencil.hodge0, solver=solver, **solver_options), info)

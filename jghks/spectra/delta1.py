@@ -60,7 +60,7 @@ def solve1(mesh: Mesh, pencil: Pencil, k: int, *, method: str = "auto",
     """k smallest eigenpairs of the Delta1 ``pencil`` of ``mesh`` (built once by the caller);
     the options of :func:`spectrum1`."""
     bc, kind, hodge1_stiffness = pencil.bc, pencil.hodge0, pencil.hodge1_stiffness
-    solver = pop_solver(solver_options)  # what is left: threads, blas_threads
+    solver = pop_solver(solver_options, "spectrum1")  # what is left: threads, blas_threads
     check_hint(spectrum0_hint, mesh, pencil)
     keep = pencil.keep
     info = SolveRecord.of(pencil)
@@ -103,7 +103,8 @@ def certify_delta1(pencil: Pencil, evals, evecs, info, tol=0.0) -> None:
 def check_delta1_options(mesh: Mesh, kind: str) -> None:
     """What every Delta1 path accepts, checked once before any work: a diagonal 0-form star
     (0.1 refused hodge0='whitney' on the direct path but accepted it on the exact sequence, so
-    the operator depended on the mesh size) and the iteration's tol / maxiter."""
+    the operator depended on the mesh size). The iteration's tol and restarts are checked by the
+    solver objects when they are made."""
     if kind == "whitney":
         raise ValueError(
             f"{mesh.name}: hodge0='whitney' (the P1 mass) is not diagonal, so Delta1's "
@@ -153,7 +154,7 @@ def spectra01(mesh: Mesh, k0: int, k1: int, *, bc: str = DEFAULT_BC1, hodge0: st
     """
     kind = laplacians.resolve_hodge0(mesh, hodge0)
     check_delta1_options(mesh, kind)
-    solver = pop_solver(solver_options)
+    solver = pop_solver(solver_options, "spectra01")
     if solver_options:
         raise TypeError(f"spectra01: unknown options {sorted(solver_options)}")
     pencil = laplacians.laplacian1(mesh, bc=bc, hodge0=kind)

@@ -303,7 +303,8 @@ def _pairs_below(K, M, expected, tau, *, solver: ShiftInvert, info,
             break
     raise SolverError(
         f"the eigensolver found {found} eigenvalues below {tau:.6g} where the inertia count "
-        f"says {expected}; raise margin, or use method='direct'."
+        f"says {expected}; raise the margin (solver=jghks.ShiftInvert(margin=...)), or use "
+        "method='direct'."
     )
 
 

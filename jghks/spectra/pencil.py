@@ -30,6 +30,7 @@ from .certify import certify
 from .inertia import EarlyCount, cluster_start, count_below, real_gap
 from .solvers import (
     Arpack, Auto, Dense, Lanczos, PlainEigsh, ShiftInvert, Solver, as_solver, iteration_tol,
+    refuse_removed,
 )
 from .record import SolveRecord, as_record
 from .spectrum import SolverError, check_k
@@ -105,15 +106,10 @@ def eigenpairs(
     mass: sp.spmatrix,
     k: int,
     *,
-    solver: str | Solver = "auto",
+    solver: Solver = Auto(),
     blas_threads: int | None = 1,
     info: SolveRecord | None = None,
-    margin: int | None = None,
-    check_count: bool | None = None,
-    tol: float | None = None,
-    maxiter: int | None = None,
-    factorization: str | None = None,
-    driver: str | None = None,
+    **removed,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The k smallest eigenpairs of ``stiffness @ x = lam * mass @ x`` (both symmetric, the mass
     positive definite, the stiffness positive semi-definite).
@@ -125,9 +121,9 @@ def eigenpairs(
             :class:`ShiftInvert`), :class:`ShiftInvert` (a sparse factorization, block Lanczos
             or ARPACK, margin and count check), :class:`Dense` (LAPACK) or :class:`PlainEigsh`
             (plain ``scipy.sparse.linalg.eigsh``, the benchmark baseline). The 0.1 strings
-            ``"auto"``, ``"shift-invert"``, ``"dense"``, ``"scipy"`` with the keywords
-            ``margin``, ``check_count``, ``tol``, ``maxiter``, ``factorization`` and ``driver``
-            still work (:func:`jghks.spectra.solvers.as_solver`).
+            (``"shift-invert"``, ...) and the keywords beside them (``margin``,
+            ``check_count``, ``tol``, ``maxiter``, ``factorization``, ``driver``) were removed
+            in 0.3 and are refused with the object to use instead.
         blas_threads: BLAS threads during the solve (None: leave as is). The default 1 is
             deliberate: on a shared 2-core machine 2 threads made some processes' solves 2-40x
             slower for their whole life, while 1 thread costs at most about 1.5x.
@@ -139,8 +135,10 @@ def eigenpairs(
         mass-orthonormal with a deterministic sign.
     """
     info = as_record(info)
-    solver = as_solver(solver, driver=driver, factorization=factorization, margin=margin,
-                       check_count=check_count, tol=tol, maxiter=maxiter)
+    if removed:  # only to name where a 0.1 keyword went; anything else is Python's error
+        refuse_removed(removed, "eigenpairs")
+        raise TypeError(f"eigenpairs() got unexpected keyword arguments {sorted(removed)}")
+    solver = as_solver(solver)
     if blas_threads is None:
         evals, evecs = _eigenpairs(stiffness, mass, k, solver, info)
     else:
@@ -238,7 +236,7 @@ def shift_invert(
     if nev >= n - 1:
         raise ValueError(
             f"shift-invert needs k + margin < n - 1 (k={k}, margin={margin}, n={n}); use "
-            "solver='dense' or a smaller k."
+            "solver=jghks.Dense() or a smaller k."
         )
     lanczos_driver = isinstance(iteration, Lanczos)
     driver = "lanczos" if lanczos_driver else "arpack"
@@ -285,8 +283,8 @@ def shift_invert(
             except spla.ArpackNoConvergence as exc:
                 raise SolverError(
                     f"ARPACK did not converge for {nev} eigenpairs ({len(exc.eigenvalues)} "
-                    "converged); raise maxiter, loosen tol, or use solver='dense' on a small "
-                    "mesh."
+                    "converged); raise jghks.Arpack(maxiter=...), loosen its tol, or use "
+                    "solver=jghks.Dense() on a small mesh."
                 ) from exc
         info.driver = used
         evals, evecs = clean(evals, evecs, M, info, K)
@@ -305,7 +303,7 @@ def shift_invert(
                     f"the {k}th eigenvalue {evals[k - 1]:.6g} lies inside a cluster of at least "
                     f"{cluster} eigenvalues that {nev} pairs do not get past"
                     + (f" (retried with margins {', '.join(map(str, widened))})" if widened
-                       else "") + "; use solver='dense' on a small mesh, or another k.")
+                       else "") + "; use solver=jghks.Dense() on a small mesh, or another k.")
             margin = min(n - 2 - k, max(2 * margin, margin + 2 * cluster))
             nev = k + margin
             widened.append(margin)
@@ -345,8 +343,8 @@ def shift_invert(
     raise SolverError(
         f"the eigensolver ({used}) skipped eigenvalues: the inertia count says {found} lie below "
         f"{tau:.6g}, where it computed {j} (at a gap of relative width "
-        f"{(evals[j] - evals[j - 1]) / max(evals[j], scale):.2g}). Raise margin, or use "
-        "solver='dense' on a small mesh."
+        f"{(evals[j] - evals[j - 1]) / max(evals[j], scale):.2g}). Raise the margin "
+        "(solver=jghks.ShiftInvert(margin=...)), or use solver=jghks.Dense() on a small mesh."
     )
 
 

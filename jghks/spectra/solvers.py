@@ -4,9 +4,10 @@ lineax's solvers): what to run and its knobs, validated once when the object is 
     jghks.spectrum1(mesh, 100, solver=jghks.ShiftInvert(iteration=jghks.Lanczos(tol=1e-10)))
     jghks.eigenpairs(K, M, 20, solver=jghks.Dense())
 
-The strings of 0.1 (``solver="shift-invert"``, ``driver="arpack"``, ``factorization=``,
-``margin=``, ``check_count=``, ``tol=``, ``maxiter=``) still work: :func:`as_solver` turns them
-into these objects.
+The 0.1 strings in place of an object (``"auto"``, ``"shift-invert"``, ``"dense"``,
+``"scipy"``) and the keywords beside it (``driver``, ``factorization``, ``margin``,
+``check_count``, ``tol``, ``maxiter``) were removed in 0.3: :func:`as_solver` and
+:func:`pop_solver` refuse them, naming the object to use.
 """
 
 from __future__ import annotations
@@ -169,43 +170,51 @@ class Auto:
 
 
 Solver = Auto | ShiftInvert | Dense | PlainEigsh
-_NAMES = ("auto", "shift-invert", "dense", "scipy")
+
+#: The 0.1 strings and the solver objects that replace them (for the refusal's message).
+_STRINGS = {"auto": "jghks.Auto()", "shift-invert": "jghks.ShiftInvert()",
+            "dense": "jghks.Dense()", "scipy": "jghks.PlainEigsh()"}
+
+#: The 0.1 keywords beside ``solver=`` and where each one went (for the refusal's message).
+_REMOVED = {
+    "driver": "jghks.ShiftInvert(iteration=jghks.Lanczos() or jghks.Arpack())",
+    "factorization": "jghks.ShiftInvert(factorization=...)",
+    "margin": "jghks.ShiftInvert(margin=...)",
+    "check_count": "jghks.ShiftInvert(check_count=...)",
+    "tol": "jghks.ShiftInvert(jghks.Lanczos(tol=...)), jghks.Arpack(tol=...) or "
+           "jghks.PlainEigsh(tol=...)",
+    "maxiter": "jghks.ShiftInvert(jghks.Lanczos(max_restarts=...)), jghks.Arpack(maxiter=...) "
+               "or jghks.PlainEigsh(maxiter=...)",
+}
+
+_OBJECTS = ("solver must be a solver object: jghks.Auto(), jghks.ShiftInvert(), jghks.Dense() or "
+            "jghks.PlainEigsh()")
 
 
-def as_solver(solver="auto", *, driver=None, factorization=None, margin=None, check_count=None,
-              tol=None, maxiter=None) -> Solver:
-    """The solver object for ``solver`` (an object, returned as it is, or one of the 0.1
-    strings with their keyword options)."""
-    legacy = {"driver": driver, "factorization": factorization, "margin": margin,
-              "check_count": check_count, "tol": tol, "maxiter": maxiter}
+def as_solver(solver) -> Solver:
+    """``solver``, checked to be a solver object (returned as it is). A 0.1 string is refused
+    with the object that replaces it."""
     if isinstance(solver, (Auto, ShiftInvert, Dense, PlainEigsh)):
-        given = sorted(k for k, v in legacy.items() if v is not None)
-        if given:
-            raise TypeError(f"pass {', '.join(given)} inside the solver object ({solver!r}), "
-                            "not beside it")
         return solver
-    if solver not in _NAMES:
-        raise ValueError(f"solver must be a solver object (Auto, ShiftInvert, Dense, "
-                         f"PlainEigsh) or one of {_NAMES}, got {solver!r}")
-    tol = 0.0 if tol is None else tol
-    _check_tol(tol, f"solver={solver!r}")
-    _check_count(maxiter, f"solver={solver!r}", "maxiter")
-    if solver == "dense":
-        return Dense()
-    if solver == "scipy":
-        return PlainEigsh(float(tol), maxiter)
-    driver = "lanczos" if driver is None else driver
-    if driver == "lanczos":
-        iteration = Lanczos(tol=float(tol) if tol > 0 else Lanczos.tol,
-                            max_restarts=Lanczos.max_restarts if maxiter is None else maxiter)
-    elif driver == "arpack":
-        iteration = Arpack(float(tol), maxiter)
-    else:
-        raise ValueError(f"driver must be 'lanczos' or 'arpack', got {driver!r}")
-    sparse = ShiftInvert(iteration, "auto" if factorization is None else factorization,
-                         None if margin is None else int(margin),
-                         True if check_count is None else bool(check_count))
-    return sparse if solver == "shift-invert" else Auto(sparse=sparse)
+    if isinstance(solver, str):
+        hint = _STRINGS.get(solver)
+        raise TypeError(f"{_OBJECTS}, got the string {solver!r}"
+                        + (f" (use solver={hint})" if hint else "")
+                        + "; the strings of 0.1 were removed in 0.3 (CHANGELOG.md)")
+    raise TypeError(f"{_OBJECTS}, got {solver!r}")
+
+
+def refuse_removed(options, what: str) -> None:
+    """A TypeError when ``options`` (keyword names) holds a 0.1 solver keyword, naming where
+    each one went."""
+    given = [key for key in _REMOVED if key in options]
+    if given:
+        where = "; ".join(f"{key}= -> solver={_REMOVED[key]}" for key in given)
+        many = len(given) > 1
+        raise TypeError(f"{what}: the keyword{'s' if many else ''} "
+                        f"{', '.join(k + '=' for k in given)} beside solver= "
+                        f"{'were' if many else 'was'} removed in 0.3 (CHANGELOG.md); pass "
+                        f"{'them' if many else 'it'} inside the solver object: {where}")
 
 
 def sparse_part(solver: Solver, what: str) -> ShiftInvert:
@@ -226,11 +235,9 @@ def iteration_tol(solver: Solver) -> float:
     return float(getattr(sparse, "tol", 0.0))
 
 
-_LEGACY = ("driver", "factorization", "margin", "check_count", "tol", "maxiter")
-
-
-def pop_solver(options: dict) -> Solver:
-    """Take ``solver`` and the 0.1 solver keywords out of ``options`` (a ``**kwargs`` dict; what
-    is left are thread settings) and return the solver object: validated once, at entry."""
-    legacy = {key: options.pop(key) for key in _LEGACY if key in options}
-    return as_solver(options.pop("solver", "auto"), **legacy)
+def pop_solver(options: dict, what: str = "spectrum") -> Solver:
+    """Take ``solver`` out of ``options`` (a ``**kwargs`` dict; what is left are thread
+    settings) and return the solver object (default :class:`Auto`), validated once, at entry; a
+    0.1 keyword (``driver``, ``tol``, ...) is refused."""
+    refuse_removed(options, what)
+    return as_solver(options.pop("solver", Auto()))

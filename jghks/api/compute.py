@@ -22,6 +22,7 @@ from ..options import DEFAULT_HODGE0
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
+from .zero_modes import refuse_all_zero0
 from ..options import (
     BC0_CHOICES, BC1_CHOICES, GHKS_INVARIANTS, HODGE0_DIAGONAL, HODGE1_KINDS,
     OUTPUT_KEYS as OUTPUT_KEYS,
@@ -120,6 +121,8 @@ def compute_signatures(
     say(f"memory estimate {resources.gib(need)}")
     if np.ndim(ts) == 0 and bc1 == "absolute" and k <= mesh.betti1:
         raise ValueError(_all_zero_message(mesh, k))  # known from the topology: do not solve
+    if np.ndim(ts) == 0 and not shared_times:  # the HKS's own rule, on Delta0: likewise
+        refuse_all_zero0(mesh, k, bc0)
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
     # the kernels' program compiles on the other core while the host solves the spectra

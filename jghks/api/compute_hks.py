@@ -19,6 +19,7 @@ from ..mesh.container import takes_mesh
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectrum0
 from . import resources
+from .zero_modes import refuse_all_zero0
 from .compute import _check_parameters, mesh_arrays, provenance
 
 
@@ -39,6 +40,8 @@ def compute_hks(mesh: Mesh, k: int = 100, ts: int | np.ndarray = 100, *, bc0: st
     need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
                                 chunk=None, limit=memory_limit, name=mesh.name)
     say(f"memory estimate {resources.gib(need)}")
+    if np.ndim(ts) == 0:
+        refuse_all_zero0(mesh, k, bc0)  # known from the topology: do not solve
     hodge0 = hodge0 if hodge0 == "whitney" else resolve_hodge0(mesh, hodge0)
     k0 = min(k, len(free_dofs(mesh, 0, bc0)))
     t = time.perf_counter()
@@ -47,7 +50,7 @@ def compute_hks(mesh: Mesh, k: int = 100, ts: int | np.ndarray = 100, *, bc0: st
     t0, t = time.perf_counter() - t, time.perf_counter()
     with x64():
         evals, evecs = jax.device_put(s0.evals), jax.device_put(s0.evecs)
-        hks_ts = time_scales(evals, int(ts)) if np.ndim(ts) == 0 else jax.device_put(ts)
+        hks_ts = time_scales(evals, int(ts), scale=s0.info.scale) if np.ndim(ts) == 0 else jax.device_put(ts)
         out = {"evals0": s0.evals, "hks_ts": np.asarray(hks_ts),
                "hks": np.asarray(hks(evals, evecs, hks_ts)),
                "hks_scaled": np.asarray(hks_scaled(evals, evecs, hks_ts)), **mesh_arrays(mesh)}

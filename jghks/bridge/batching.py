@@ -12,7 +12,7 @@ import numpy as np
 from ..kernels import padded
 from ..kernels.frames import SLOT_WIDTH, FaceGeometry, face_geometry, host_dtype, n_extra_slots
 from ..kernels.padded import Buckets, Signatures
-from ..kernels.signatures import DEFAULT_CHUNK, time_scales
+from ..kernels.signatures import DEFAULT_CHUNK, time_scales, time_scales_rule
 from ..mesh import Mesh
 from ..spectra import Spectrum
 from ..mesh.container import takes_mesh
@@ -107,7 +107,7 @@ def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool
                                 like(f, 3), like(f), like(f, 3, kind=np.int32), like(v),
                                 like(SLOT_WIDTH, v + n_extra, kind=np.int32),
                                 like(SLOT_WIDTH, v + n_extra), like(n_extra, kind=np.int32))
-        time_scales.lower(like(k), n_times).compile()  # the rule's program too (shape k)
+        time_scales_rule.lower(like(k), n_times, 1e-8, like()).compile()  # the rule's program too (shape k)
         ts = like(n_times)
         padded.all_signatures.lower(spec(v, 0), spec(e, 1), geometry, ts, ts,
                                     chunk=chunk).compile()
@@ -123,7 +123,15 @@ def signatures_padded(item: Padded, ts=None, *, n_times: int | None = None,
     the Sun et al. rule on its own spectrum, or both the Delta1 spectrum's (``shared_times``)."""
     hks_ts = ts
     if ts is None:  # the rule runs on its own: its program is one for every bucket (shape k)
-        ts = time_scales(item.spec1.evals, n_times)
-        hks_ts = ts if shared_times else time_scales(item.spec0.evals, n_times)
+        ts = time_scales(item.spec1.evals, n_times, scale=_scale(item.spec1))
+        hks_ts = ts if shared_times else time_scales(item.spec0.evals, n_times,
+                                                     scale=_scale(item.spec0))
     out = padded.all_signatures(item.spec0, item.spec1, item.geometry, ts, hks_ts, chunk=chunk)
     return padded.unpad(jax.device_get(out), item.n_verts, item.n_faces)
+
+
+def _scale(spec):
+    """The pencil's scale that ``spec`` was solved with (zero modes are judged against it), as
+    a 0-d array of its eigenvalues' type; None when its record has none."""
+    scale = spec.info.scale if spec.info is not None else None
+    return None if scale is None else np.asarray(scale, spec.evals.dtype)

@@ -15,6 +15,7 @@ The heat-kernel sums are written as one matrix product over the (t, k) weights
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from typing import NamedTuple
 
@@ -54,15 +55,45 @@ def heat_trace(evals: Float[Array, " k"], ts: Float[Array, " t"],
 
 
 @partial(jax.jit, static_argnames=("n",))
-def time_scales(evals: Float[Array, " k"], n: int = 100, rtol: float = 1e-8
-                ) -> Float[Array, " n"]:
-    """(n,) time scales log-spaced between 4 ln 10 / lam_max and 4 ln 10 / lam_min (Sun et al.
-    2009), lam_min the smallest eigenvalue above ``rtol * lam_max`` (zero modes are skipped),
-    lam_max the largest given. Units L^2."""
-    lam_max = jnp.max(evals)
-    lam_min = jnp.min(jnp.where(evals > rtol * lam_max, evals, jnp.inf))
+def time_scales_rule(evals: Float[Array, " k"], n: int = 100, rtol: float = 1e-8,
+                     scale: Float[Array, ""] | float | None = None) -> Float[Array, " n"]:
+    """:func:`time_scales` without the check on concrete inputs (the pure, traceable rule).
+
+    An all-zero spectrum (no eigenvalue above ``rtol * scale``) gives n NaN: the rule has no
+    time scale to give, and NaN is what a traced caller can check (``jnp.isnan(ts).any()``)."""
+    lam_top = jnp.max(evals)
+    zero = rtol * (lam_top if scale is None else jnp.asarray(scale, lam_top.dtype))
+    nonzero = evals > zero
+    lam_max = jnp.max(jnp.where(nonzero, evals, -jnp.inf))
+    lam_min = jnp.min(jnp.where(nonzero, evals, jnp.inf))
     c = 4.0 * jnp.log(jnp.asarray(10.0, dtype=jnp.result_type(evals)))
-    return jnp.exp(jnp.linspace(jnp.log(c / lam_max), jnp.log(c / lam_min), n))
+    ts = jnp.exp(jnp.linspace(jnp.log(c / lam_max), jnp.log(c / lam_min), n))
+    return jnp.where(jnp.any(nonzero), ts, jnp.nan)
+
+
+def time_scales(evals: Float[Array, " k"], n: int = 100, rtol: float = 1e-8,
+                scale: Float[Array, ""] | float | None = None) -> Float[Array, " n"]:
+    """(n,) time scales log-spaced between 4 ln 10 / lam_max and 4 ln 10 / lam_min (Sun et al.
+    2009), over the nonzero eigenvalues: zero modes, those at or below ``rtol * scale``, are
+    skipped. ``scale`` is the pencil's own (:attr:`jghks.operators.pencil.Pencil.scale`, about
+    the first nonzero eigenvalue; the spectra record it as ``Spectrum.info.scale``); without
+    it, the largest eigenvalue given, which is itself round-off when every pair is a zero
+    mode (k <= beta0), so give it where known. Units L^2.
+
+    An all-zero spectrum has no time scale to give: on concrete inputs that is a ValueError;
+    under ``jax.jit``/``vmap`` (traced inputs, nothing can be raised) the result is all NaN,
+    which the caller can check (:func:`time_scales_rule`)."""
+    out = time_scales_rule(evals, n, rtol, scale)
+    # checked on the host (device_get): no device program compiled for the check
+    if not isinstance(out, jax.core.Tracer) and n > 0 and math.isnan(jax.device_get(out)[0]):
+        if any(math.isnan(e) for e in jax.device_get(evals).ravel().tolist()):
+            raise ValueError("time_scales: the eigenvalues contain NaN")
+        raise ValueError(
+            f"time_scales: all {jnp.shape(evals)[0]} eigenvalues are zero modes (none above "
+            f"{rtol:g} times the {'given scale' if scale is not None else 'largest'}): the "
+            "time-scale rule needs a nonzero eigenvalue; compute more eigenpairs than the "
+            "kernel dimension (beta0 for Delta0, beta1 for Delta1) or give time scales.")
+    return out
 
 
 # ---------------------------------------------------------------------- Whitney vectors

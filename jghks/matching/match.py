@@ -35,7 +35,8 @@ def shared_grids(s0, s1, n_times: int = 16):
     """(HKS times, GHKS times, WKS energies and sigma, GWKS energies and sigma) from one shape's
     Delta0 and Delta1 spectra."""
     e0, e1 = jnp.asarray(s0.evals), jnp.asarray(s1.evals)
-    return (sig.time_scales(e0, n_times), sig.time_scales(e1, n_times),
+    return (sig.time_scales(e0, n_times, scale=s0.info.scale),
+            sig.time_scales(e1, n_times, scale=s1.info.scale),
             wave.wks_energies(e0, 100), wave.wks_energies(e1, n_times))
 
 

@@ -34,6 +34,8 @@ class SolveRecord(MutableMapping):
         residuals: ||K x - lam M x|| / (||K|| ||x||) of every returned pair; residual_max: max.
         min_eval_raw, min_eval_raw_relative: the smallest computed eigenvalue before clipping
             round-off negatives to zero, absolute and relative to the largest.
+        scale: the pencil's scale (:attr:`jghks.operators.pencil.Pencil.scale`, about the first
+            nonzero eigenvalue): what zero modes are judged against (:func:`jghks.time_scales`).
         extra: everything path-specific (nested dicts).
     """
 
@@ -55,6 +57,7 @@ class SolveRecord(MutableMapping):
     residual_max: float | None = None
     min_eval_raw: float | None = None
     min_eval_raw_relative: float | None = None
+    scale: float | None = None
     extra: dict = dataclasses.field(default_factory=dict)
 
     # ------------------------------------------------------------------ mapping protocol
@@ -98,7 +101,7 @@ class SolveRecord(MutableMapping):
         return cls(operator=pencil.operator, bc=pencil.bc, hodge0=pencil.hodge0,
                    hodge0_requested=pencil.hodge0_requested, mesh_sha256=pencil.mesh_sha256,
                    hodge1_stiffness=pencil.hodge1_stiffness if degree1 else None,
-                   hodge1_mass="whitney" if degree1 else None, **fields)
+                   hodge1_mass="whitney" if degree1 else None, scale=_scale(pencil), **fields)
 
     def copy(self) -> SolveRecord:
         return SolveRecord(**{name: getattr(self, name) for name in _RECORD_FIELDS},
@@ -107,6 +110,13 @@ class SolveRecord(MutableMapping):
     def to_dict(self) -> dict:
         """A plain, JSON-ready dict (nested records converted too)."""
         return {key: _plain(value) for key, value in self.items()}
+
+
+def _scale(pencil) -> float | None:
+    try:
+        return float(pencil.scale)
+    except (ValueError, AttributeError):  # a bad mass: the solve says so, in its own words
+        return None
 
 
 _RECORD_FIELDS = frozenset(f.name for f in dataclasses.fields(SolveRecord) if f.name != "extra")

@@ -26,6 +26,8 @@ from ..mesh.container import as_mesh
 from ..operators.dec import dual_areas
 
 K_EIG, K_FIT, K_ZOOM = 128, 35, 110
+#: The fewest eigenpairs match_meshes works with: the constant and three more.
+MIN_K_EIG = 4
 #: The energy used by :func:`match_meshes` (chosen on training pairs: experiments/README.md).
 ENERGY = fm.Energy(descr=1.0, lap=0.1, dcomm=0.1, orient=0.1)
 FAMILIES = ("wks", "hks", "gwks", "ghks")
@@ -105,17 +107,49 @@ def match_meshes(mesh1, mesh2, descriptors=("hks",), *, zoomout: bool = True,
     The default, the HKS alone, was the most accurate on 12 TOSCA test pairs (mean error 0.021
     of sqrt(area) after ZoomOut, against 0.032 with HKS+GHKS, 0.022 with fitted WKS+GWKS and
     0.036 for pyFM: experiments/README.md).
-    Meshes of similar size and scale (e.g. both of unit area); their Delta0 and Delta1 spectra
-    (``k_eig`` pairs) are solved here."""
+    Both shapes are scaled to unit area first (the descriptors' time scales and the
+    functional map's eigenvalues are then comparable: a copy twice the size matches as the
+    copy does); their Delta0 and Delta1 spectra (``k_eig`` pairs) are solved here.
+
+    Refused with a ValueError: ``k_eig`` below :data:`MIN_K_EIG` (the constant and three more,
+    the fewest that place a vertex in 3-D; ``k_eig=1`` mapped every vertex to vertex 0), or a
+    mesh with no more vertices than the functional map's basis (min(K_FIT, k_eig)): the basis is
+    then complete and the map rests on descriptors that a tiny mesh does not separate."""
     from ..api.compute import spectra
 
     mesh1, mesh2 = as_mesh(mesh1), as_mesh(mesh2)
     unknown = set(descriptors) - set(FAMILIES)
     if unknown or not descriptors:
         raise ValueError(f"descriptors must be among {FAMILIES}, got {descriptors!r}")
+    _check_sizes(mesh1, mesh2, k_eig)
+    mesh1, mesh2 = unit_area(mesh1), unit_area(mesh2)
     with x64():
         s = [spectra(m, k_eig) for m in (mesh1, mesh2)]
         grids = shared_grids(*s[0])
         p1, p2 = (Prepared(m, s0, s1, grids) for m, (s0, s1) in zip((mesh1, mesh2), s))
         k_zoom = min(K_ZOOM, k_eig, len(p1.evals0), len(p2.evals0)) if zoomout else None
         return point_map(p1, p2, tuple(descriptors), k_zoom=k_zoom)[1]
+
+
+def unit_area(mesh):
+    """``mesh`` scaled about the origin to total area 1 (the same vertices and faces, so a
+    point map of the scaled meshes is one of the originals)."""
+    area = mesh.total_area
+    if not (np.isfinite(area) and area > 0):
+        raise ValueError(f"{mesh.name} has total area {area!r}: it cannot be scaled to unit area")
+    return type(mesh).from_arrays(np.asarray(mesh.verts, np.float64) / np.sqrt(area),
+                                  mesh.faces, name=mesh.name)
+
+
+def _check_sizes(mesh1, mesh2, k_eig) -> None:
+    """One ValueError when ``k_eig`` or the meshes' sizes cannot give a point map."""
+    if isinstance(k_eig, bool) or not isinstance(k_eig, (int, np.integer)) or k_eig < MIN_K_EIG:
+        raise ValueError(f"match_meshes: k_eig must be a whole number >= {MIN_K_EIG} (the "
+                         f"constant and three more eigenfunctions), got {k_eig!r}")
+    k = min(K_FIT, int(k_eig))
+    for which, mesh in (("mesh1", mesh1), ("mesh2", mesh2)):
+        if mesh.n_verts <= k:
+            raise ValueError(
+                f"match_meshes: {which} ({mesh.name}) has {mesh.n_verts} vertices; a functional "
+                f"map of {k} basis functions needs more than {k} on each mesh (lower k_eig, "
+                f"at least {MIN_K_EIG}, or use finer meshes)")

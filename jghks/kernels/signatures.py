@@ -159,21 +159,44 @@ def _safe_sqrt(x):
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
 
 
-def _invariants3(a, b, c) -> Invariants:
-    """Invariants of [[a, b], [b, c]] (closed form: see :func:`invariants`)."""
+def _invariants3(a, b, c, terms: int = 1) -> Invariants:
+    """Invariants of [[a, b], [b, c]] (closed form: see :func:`invariants`), its entries each a
+    sum of ``terms`` products (the heat kernel's k eigenpairs).
+
+    The larger eigenvalue m + r has no cancellation (m, r >= 0 for a PSD tensor); the smaller is
+    det / larger, not m - r, which cancels when the tensor is nearly rank one (large t) and went
+    below zero in float32. The determinant a c - b^2 of a PSD tensor is >= 0, but its computed
+    entries each carry round-off of up to about ``terms`` eps of their size, so a c - b^2 can
+    come out slightly negative. A value in [-tol, 0) with
+
+        tol = (terms + 2) eps (|a c| + b^2)    (eps of the dtype: 1.2e-7 in float32)
+
+    is round-off of a zero and is set to 0 (then so is the smaller eigenvalue); anything more
+    negative is a tensor that is truly indefinite (negative weights) and is kept as computed,
+    as are m -/+ r for it."""
     half = 0.5 * (a - c)
     r = _safe_sqrt(half * half + b * b)
     m = 0.5 * (a + c)
-    return Invariants(smaller=m - r, larger=m + r, trace=a + c, det=a * c - b * b)
+    larger = m + r
+    raw_det = a * c - b * b
+    eps = jnp.finfo(jnp.result_type(raw_det)).eps
+    tol = (terms + 2) * eps * (jnp.abs(a * c) + b * b)
+    det = jnp.where((raw_det < 0) & (raw_det >= -tol), 0.0, raw_det).astype(raw_det.dtype)
+    psd = (det >= 0) & (larger > 0)
+    smaller = jnp.where(psd, det / jnp.where(psd, larger, 1.0), m - r)
+    return Invariants(smaller=smaller, larger=larger, trace=a + c, det=det)
 
 
 @jax.jit
 def invariants(K: Float[Array, "... 2 2"]) -> Invariants:
     """Smaller and larger eigenvalue, trace and determinant of symmetric 2x2 tensors (..., 2, 2).
 
-    Closed form: with m = tr/2 and r = hypot((a - c)/2, b), the eigenvalues are m -/+ r. r is
-    computed from the entries directly (not as sqrt(m^2 - det)), so it stays accurate when the
-    two eigenvalues are close, as on round surfaces.
+    Closed form: with m = tr/2 and r = hypot((a - c)/2, b), the larger eigenvalue is m + r and
+    the smaller det / (m + r) (equal to m - r, without its cancellation when the tensor is
+    nearly rank one). r is computed from the entries directly (not as sqrt(m^2 - det)), so it
+    stays accurate when the two eigenvalues are close, as on round surfaces. A determinant
+    below zero by no more than round-off is 0 (the bound: :func:`_invariants3`), so a PSD
+    tensor's invariants are >= 0 in float32 too.
     """
     return _invariants3(K[..., 0, 0], 0.5 * (K[..., 0, 1] + K[..., 1, 0]), K[..., 1, 1])
 
@@ -234,7 +257,7 @@ def _invariant_blocks(W, vectors, chunk, face_axis: int) -> Invariants:
             P = jnp.concatenate([x * x, x * y, y * y], axis=0)
             S = jax.lax.dot_general(W, P, (((1,), (1,)), ((), ())))
         c = x.shape[face_axis]
-        return jnp.stack(_invariants3(S[:, :c], S[:, c:2 * c], S[:, 2 * c:]))
+        return jnp.stack(_invariants3(S[:, :c], S[:, c:2 * c], S[:, 2 * c:], terms=W.shape[1]))
 
     if chunk is None or chunk >= f:
         return Invariants(*block(vectors))

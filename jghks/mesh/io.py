@@ -86,6 +86,9 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
                else _not_text(head) if ext in (".obj", ".off") else None)
     if damaged:
         raise ValueError(f"{name}: could not be read as {ext[1:].upper()}: {damaged}")
+    cut = _cut_in_last_line(path, ext, head)
+    if cut:
+        raise ValueError(f"{name}: {cut}")
     try:
         loaded = trimesh.load(
             path, process=False, maintain_order=True, skip_materials=True, force="mesh"
@@ -105,6 +108,27 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
         verts, inverse = np.unique(verts, axis=0, return_inverse=True)
         faces = inverse.reshape(-1)[faces]
     return RawMesh(verts, faces, name, n_poly, n_file or len(faces))
+
+
+def _cut_in_last_line(path: str, ext: str, head: bytes) -> str | None:
+    """Why a text file (OBJ, OFF, ASCII PLY) looks cut inside its last line: it ends without a
+    newline, in the middle of a number. A cut there leaves every count right and turns the last
+    index 1216 into 121 (or drops a corner), which no later check sees; a whole file ends its
+    last line (every exporter here does), or ends it with a word. None when it is not so."""
+    if ext == ".stl" or (ext == ".ply" and b"format ascii" not in head.split(b"end_header")[0]):
+        return None
+    with open(path, "rb") as fh:
+        fh.seek(max(os.path.getsize(path) - 64, 0))
+        tail = fh.read()
+    if not tail or tail.endswith((b"\n", b"\r")):
+        return None
+    last = tail.splitlines()[-1]
+    if b"#" in last or not last[-1:] or last[-1:] not in b"0123456789.":
+        return None
+    shown = last[-24:].decode(errors="replace")
+    return (f"the file ends inside a number, without a final newline (last line ...{shown!r}): "
+            "it looks cut short (truncated), and the number may be cut too; re-export or "
+            "re-download it (if it is whole, end it with a newline).")
 
 
 def _check_counts(path: str, ext: str, name: str, n_verts: int, n_faces: int) -> None:

@@ -69,3 +69,62 @@ def test_whole_file_without_final_newline_after_a_word_still_reads(tmp_path):
     _off(path, mesh)
     path.write_bytes(path.read_bytes() + b"# end")  # a comment, no newline: not a cut number
     assert jghks.load_mesh(path).n_faces == mesh.n_faces
+
+
+# ------------------------------------------------------------------ items 8 and 11: the store
+@pytest.fixture(scope="module")
+def store_with_failed(tmp_path_factory):
+    d = tmp_path_factory.mktemp("store")
+    _obj(d / "s.obj", icosphere(1))
+    store = d / "store"
+    assert jghks.run_batch([str(d / "s.obj")], str(store), k=5, ts=4, workers=0,
+                           progress=False).exit_status == 0
+    # a second option set fails (k <= beta0): the entry file of the first is left
+    jghks.run_batch([str(d / "s.obj")], str(store), k=1, ts=4, workers=0, progress=False)
+    return d, store
+
+
+def test_load_signatures_refuses_entry_the_index_calls_failed(store_with_failed):
+    _, store = store_with_failed
+    assert jghks.list_signatures(store)["s"]["status"] == "failed"
+    with pytest.raises(ValueError, match="failed"):
+        jghks.load_signatures(store, "s")
+
+
+@pytest.mark.parametrize("name", ["../../other/x", "../s", "/etc/passwd", "a/../../s", ""])
+def test_load_signatures_stays_inside_the_store(store_with_failed, name):
+    d, store = store_with_failed
+    (d / "other").mkdir(exist_ok=True)
+    np.savez(d / "other" / "x.npz", metadata=np.array("{}"))
+    with pytest.raises(ValueError, match="name"):
+        jghks.load_signatures(store, name)
+
+
+def test_load_signatures_of_a_non_npz_entry(tmp_path):
+    store = tmp_path / "store"
+    (store / "entries").mkdir(parents=True)
+    (store / "entries" / "x.npz").write_bytes(b"\x80\x04not a zip at all" * 10)
+    with pytest.raises(ValueError) as info:
+        jghks.load_signatures(store, "x")
+    assert "pickle" not in str(info.value) and "npz" in str(info.value)
+
+
+def test_run_batch_takes_one_path_as_one_input(tmp_path):
+    from jghks.cli.batch import find_meshes
+
+    _obj(tmp_path / "x.obj", icosphere(1))
+    assert [n for n, _ in find_meshes(str(tmp_path / "x.obj"))] == ["x"]
+    assert [n for n, _ in find_meshes(tmp_path / "x.obj")] == ["x"]
+
+
+def test_symlinked_subfolder_warned(tmp_path):
+    from jghks.cli.batch import find_meshes
+
+    (tmp_path / "in").mkdir()
+    (tmp_path / "real").mkdir()
+    _obj(tmp_path / "in" / "a.obj", icosphere(1))
+    _obj(tmp_path / "real" / "b.obj", icosphere(1))
+    (tmp_path / "in" / "linked").symlink_to(tmp_path / "real", target_is_directory=True)
+    with pytest.warns(UserWarning, match="linked"):
+        names = [n for n, _ in find_meshes([tmp_path / "in"])]
+    assert names == ["a"]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -86,9 +87,13 @@ def find_meshes(inputs) -> list[tuple[str, Path]]:
     hidden files skipped), sorted by name. A file's name is its stem; in a folder, its path
     relative to that folder without the suffix (``sub/cat0``)."""
     found: dict[str, Path] = {}
+    if isinstance(inputs, (str, bytes, os.PathLike)):  # one path, not its characters
+        inputs = [inputs]
+    inputs = [os.fsdecode(item) if isinstance(item, bytes) else item for item in inputs]
     for item in inputs:
         p = Path(item)
         if p.is_dir():
+            _warn_symlinked_folders(p)
             files = sorted(f for f in p.rglob("*") if f.is_file()
                            and f.suffix.lower() in MESH_SUFFIXES
                            and not any(part.startswith(".") for part in f.relative_to(p).parts))
@@ -106,6 +111,18 @@ def find_meshes(inputs) -> list[tuple[str, Path]]:
         raise ValueError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in "
                          f"{', '.join(map(str, inputs))}")
     return sorted(found.items())
+
+
+def _warn_symlinked_folders(root: Path) -> None:
+    """Warn about the linked sub-folders of an input folder: the search does not follow them
+    (a link may lead back up, or out of the input), so their meshes are not in the batch."""
+    for folder, dirs, _ in os.walk(root):
+        for d in dirs:
+            path = Path(folder) / d
+            if path.is_symlink() and not d.startswith(".") and path.is_dir():
+                warnings.warn(f"{path}: a linked folder, not followed: its meshes are not in the "
+                              "batch (give it as an input of its own to include them)",
+                              UserWarning, stacklevel=3)
 
 
 # ---------------------------------------------------------------------- the batch

@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -39,8 +40,23 @@ ENTRIES = "entries"
 
 
 def entry_path(store: str | os.PathLike, name: str) -> Path:
-    """Where the result of mesh ``name`` lives (``name`` may contain ``/`` for subfolders)."""
+    """Where the result of mesh ``name`` lives (``name`` may contain ``/`` for subfolders).
+
+    A name is a relative path inside the store's entries: empty, absolute names and ``.`` or
+    ``..`` parts are refused (``"../../other/x"`` read a file outside the store)."""
+    check_name(name)
     return Path(store) / ENTRIES / (name + ".npz")
+
+
+def check_name(name) -> None:
+    """ValueError unless ``name`` is an entry name: a non-empty relative path of ``/``-separated
+    parts, none of them empty, ``.`` or ``..`` (so that every entry lies inside the store)."""
+    parts = name.split("/") if isinstance(name, str) else None
+    if (not parts or name.startswith("/") or "\\" in name or "\0" in name
+            or any(part in ("", ".", "..") for part in parts)):
+        raise ValueError(f"{name!r} is not an entry name: entry names are relative paths inside "
+                         "the store, like 'cat0' or 'sub/cat0' (no '..', '.', empty or leading "
+                         "'/' parts); list them with jghks.list_signatures(store)")
 
 
 def options_key(options: dict) -> str:
@@ -168,6 +184,15 @@ def load_signatures(store: str | os.PathLike, name: str, keys=None) -> dict:
         shown = ", ".join(names[:10]) + (" ..." if len(names) > 10 else "")
         raise ValueError(f"{store}: no entry {name!r} (computed: {shown or 'none'})")
     record = read_index(store)["entries"].get(name, {})
+    if record.get("status", "done") != "done":  # the file is left from an earlier run
+        raise ValueError(
+            f"{store}: the index records the last run of {name!r} as {record['status']} "
+            f"({record.get('error', 'no message')}); the entry file there is left from an earlier "
+            "run with other options or another version, so it is not returned. Re-run `jghks "
+            "batch` on this store with the options you want (--retry-failed to recompute).")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not an .npz entry (not a zip archive: damaged or replaced); "
+                         "re-run `jghks batch` on this store to recompute it")
     if record.get("entry_sha256") and file_sha256(path) != record["entry_sha256"]:
         raise ValueError(f"{path}: the entry's bytes differ from what the batch wrote (damaged "
                          "or replaced); re-run `jghks batch` on this store to recompute it")

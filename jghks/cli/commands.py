@@ -174,6 +174,9 @@ def _read_result(path: str, command: str) -> dict:
     missing = {"verts", "faces"} - set(result)
     if missing or not {"ts", "hks_ts"} & set(result):
         raise ValueError(f"{path}: not a jghks result (missing {sorted(missing) or ['ts']})")
+    from ..files.contents import check_consistent
+
+    check_consistent(result, os.path.basename(str(path)))
     return result
 
 

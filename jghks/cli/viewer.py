@@ -8,6 +8,9 @@ quantity panel selects which one is shown. Tested headless with polyscope's mock
 
 from __future__ import annotations
 
+import os
+import sys
+
 import numpy as np
 
 from ..options import GHKS_INVARIANTS
@@ -66,11 +69,17 @@ def view(result: dict, name: str = "mesh", backend: str | None = None,
          frames: int | None = None) -> Viewer:
     """Open the viewer (``frames``: draw that many frames and return, for scripts and tests;
     default: the interactive window until it is closed)."""
+    _check_display(backend)  # before polyscope is imported: its exit handler fails uninitialized
     try:
         import polyscope
     except ImportError:
         raise ImportError("jghks view needs polyscope: pip install 'jghks[view]'") from None
-    polyscope.init(backend) if backend else polyscope.init()
+    polyscope.set_use_prefs_file(False)  # no .polyscope.ini / imgui.ini left in the folder
+    try:
+        polyscope.init(backend) if backend else polyscope.init()
+    except RuntimeError as exc:
+        raise ValueError(_NO_DISPLAY.format(why=f"no window could open: "
+                                            f"{' '.join(str(exc).split())[:160]}")) from None
     viewer = Viewer(result, name)
     polyscope.set_user_callback(viewer.callback)
     if frames is None:
@@ -79,3 +88,17 @@ def view(result: dict, name: str = "mesh", backend: str | None = None,
         for _ in range(frames):
             polyscope.frame_tick()
     return viewer
+
+
+_NO_DISPLAY = ("jghks view needs a display ({why}); `jghks render RESULT.npz -o figure.png` "
+               "writes the signatures to a PNG instead")
+
+
+def _check_display(backend: str | None) -> None:
+    """ValueError when a window backend is asked for on a Linux machine without a display
+    (neither DISPLAY nor WAYLAND_DISPLAY is set): the viewer cannot open, and says what can."""
+    if backend not in (None, "auto", "openGL3_glfw") or not sys.platform.startswith("linux"):
+        return
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ValueError(_NO_DISPLAY.format(why="DISPLAY is not set"))
+

@@ -179,3 +179,62 @@ def pick_times(ts: np.ndarray, n: int) -> np.ndarray:
         return np.arange(len(ts))
     targets = np.linspace(np.log(ts[0]), np.log(ts[-1]), n)
     return np.array([int(np.argmin(np.abs(np.log(ts) - x))) for x in targets])
+
+
+def check_consistent(result: dict, name: str = "result") -> None:
+    """ValueError ``"<name> is not a consistent jghks result (<why>)"`` unless the arrays of a
+    result agree with one another: ``verts`` (v, 3) finite numbers, ``faces`` (f, 3) integers
+    in [0, v), time scales 1-D, non-empty, finite and positive, and every signature of the
+    shape its time scales and the mesh give it (:data:`jghks.options.OUTPUT_KEYS`). What
+    `render` and `view` check before drawing (a file edited or written by something else
+    failed deep inside them, as an internal error)."""
+    def refuse(why):
+        raise ValueError(f"{name} is not a consistent jghks result ({why})")
+
+    verts, faces = np.asarray(result["verts"]), np.asarray(result["faces"])
+    if verts.ndim != 2 or verts.shape[1] != 3 or not np.issubdtype(verts.dtype, np.number):
+        refuse(f"verts must be (v, 3) numbers, got {verts.dtype} {verts.shape}")
+    if not np.all(np.isfinite(verts)):
+        refuse("verts has non-finite coordinates")
+    if faces.ndim != 2 or faces.shape[1] != 3 or not np.issubdtype(faces.dtype, np.integer):
+        refuse(f"faces must be (f, 3) integers, got {faces.dtype} {faces.shape}")
+    v, f = len(verts), len(faces)
+    if f == 0 or v == 0:
+        refuse(f"{v} vertices and {f} faces")
+    if faces.min() < 0 or faces.max() >= v:
+        refuse(f"face indices span [{faces.min()}, {faces.max()}] but there are {v} vertices")
+    lengths = {}
+    for key in ("ts", "hks_ts"):
+        if key in result:
+            ts = np.asarray(result[key])
+            if ts.ndim != 1 or len(ts) == 0 or not np.issubdtype(ts.dtype, np.number):
+                refuse(f"{key} must be a non-empty 1-D array of time scales, got {ts.shape}")
+            if not np.all(np.isfinite(ts) & (ts > 0)):
+                refuse(f"{key} has time scales that are not positive and finite")
+            lengths[key] = len(ts)
+    t, t0 = lengths.get("ts", lengths.get("hks_ts")), lengths.get("hks_ts", lengths.get("ts"))
+    for key, value in result.items():
+        if key in ("metadata", "ts", "hks_ts", "evals0", "evals1", "verts", "faces"):
+            continue
+        want = _expected_shape(key, t, t0, v, f)
+        shape = np.shape(value)
+        if want is not None and shape != want:
+            refuse(f"{key} has shape {shape}, but {want} for {t} time scales, {v} vertices and "
+                   f"{f} faces")
+        if want is not None and not np.issubdtype(np.asarray(value).dtype, np.number):
+            refuse(f"{key} holds {np.asarray(value).dtype}, not numbers")
+
+
+def _expected_shape(key: str, t, t0, v: int, f: int):
+    """The shape ``key`` has in a consistent result; None for keys of no known shape."""
+    if key in ("hks", "hks_scaled"):
+        return (t0, v)
+    if key in ("areas", "face_map"):
+        return (f,)
+    if key == "vertex_map":
+        return (v,)
+    if key == "ghks_integrated_trace":
+        return (t,)
+    if key.startswith("ghks_"):
+        return (t, v) if key.endswith("_vertex") else (t, f)
+    return None

@@ -63,3 +63,49 @@ def test_inconsistent_result_refused(result, tmp_path, monkeypatch, capsys, case
     assert main(argv) == 2, what
     (line,) = _errors(capsys.readouterr().err)
     assert "x.npz is not a consistent jghks result (" in line, (what, line)
+
+
+# ------------------------------------------------------------------ item 13: options, words
+@pytest.mark.parametrize("argv", [
+    ["render", "R", "-o", "x.png", "--panels", "0"],
+    ["render", "R", "-o", "x.png", "--panels", "-2"],
+    ["render", "R", "-o", "x.png", "--azimuth", "nan"],
+    ["render", "R", "-o", "x.png", "--elevation", "inf"],
+    ["compute", "M", "-o", "x.npz", "--quality-time", "nan"],
+    ["compute", "M", "-o", "x.npz", "--quality-time", "-3"],
+    ["compute", "M", "-o", "x.npz", "--quality-time", "0"],
+])
+def test_bad_numbers_refused_by_the_parser(result, tmp_path, capsys, argv):
+    mesh = tmp_path / "m.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    argv = [str(result[0]) if a == "R" else str(mesh) if a == "M" else
+            str(tmp_path / a) if a.startswith("x.") else a for a in argv]
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "error:" in err and not (tmp_path / "x.png").exists()
+
+
+def test_memory_limit_refusal_names_the_limit():
+    from jghks.api import resources
+
+    with pytest.raises(ValueError) as info:
+        resources.check_fits(10**6, 3 * 10**6, 2 * 10**6, 100, 100, limit=2**20)
+    msg = str(info.value)
+    assert "limit" in msg and "available" not in msg
+
+
+@pytest.mark.parametrize("text, want", [
+    ("Merge coincident vertices first: jghks.load_mesh(path, repair=True), or trimesh's",
+     "Merge coincident vertices first: --repair, or trimesh's"),
+    ("keep one of the 2 components (largest_component(), --largest-component)",
+     "keep one of the 2 components (--largest-component)"),
+    ("fix it: jghks.load_mesh(path, repair=True) (on the command line: --repair).",
+     "fix it: --repair."),
+    ("use hodge0='mixed' or bc1='relative'", "use --hodge0 mixed or --bc1 relative"),
+])
+def test_cli_words_do_not_garble(text, want):
+    from jghks.cli.messages import cli_words
+
+    assert cli_words(text) == want

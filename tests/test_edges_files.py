@@ -128,3 +128,29 @@ def test_symlinked_subfolder_warned(tmp_path):
     with pytest.warns(UserWarning, match="linked"):
         names = [n for n, _ in find_meshes([tmp_path / "in"])]
     assert names == ["a"]
+
+
+# ------------------------------------------------------------------ item 13: readers
+def test_utf8_bom_keeps_the_first_vertex(tmp_path):
+    mesh = icosphere(1)
+    path = tmp_path / "bom.obj"
+    _obj(path, mesh, bom=True)
+    got = jghks.load_mesh(path)
+    assert got.n_verts == mesh.n_verts
+    np.testing.assert_allclose(got.verts, mesh.verts, atol=1e-6)
+
+
+def test_face_index_beyond_the_vertices_in_words(tmp_path):
+    path = tmp_path / "far.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n")
+    with pytest.raises(ValueError) as info:
+        jghks.load_mesh(path)
+    msg = str(info.value)
+    assert "vert" in msg and "index" in msg and "out of bounds for axis" not in msg
+
+
+def test_faces_of_two_corners_refused(tmp_path):
+    path = tmp_path / "two.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4\n")
+    with pytest.raises(ValueError, match="fewer than 3"):
+        jghks.load_mesh(path)

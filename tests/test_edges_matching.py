@@ -47,3 +47,19 @@ def test_tetrahedron_with_sphere_refused():
     with pytest.raises(ValueError, match="vertices") as info:
         jghks.match_meshes(_tetrahedron(), icosphere(2))
     assert "broadcast" not in str(info.value)
+
+
+def test_fit_that_does_not_converge_warns():
+    import jax.numpy as jnp
+
+    from jghks import matching as M
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(50, 3))
+    C = np.concatenate([X[:, None] + 0.5 * rng.normal(size=(50, 1, 3)),
+                        X[:, None] + 3 * rng.normal(size=(50, 7, 3))], axis=1)
+    data = M.TrainingSet(jnp.asarray(X), jnp.arange(400, dtype=jnp.int32).reshape(50, 8),
+                         jnp.asarray(C).reshape(400, 3))
+    with pytest.warns(UserWarning, match="converge"):
+        sol = M.fit_time_weights(data, max_steps=1)
+    assert not M.converged(sol)

@@ -120,7 +120,10 @@ def check_fits(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int, *
     if have is not None and need > have:
         raise ValueError(
             f"{name}: k={k} with {n_times} time scales on {n_verts} vertices / {n_faces} faces "
-            f"needs about {gib(need)} but {gib(have)} is available; lower k or the number of "
-            "time scales, or simplify the mesh (memory_limit= / --memory-limit overrides)."
+            f"needs about {gib(need)} but "
+            + (f"{gib(have)} is available" if limit is None else
+               f"the memory limit given is {gib(have)} (memory_limit= / --memory-limit)")
+            + "; lower k or the number of time scales, or simplify the mesh"
+            + (" (memory_limit= / --memory-limit overrides)." if limit is None else ".")
         )
     return need

@@ -12,6 +12,7 @@ Errors are reported as one line on stderr, never a traceback. Exit status:
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import warnings
 
@@ -68,6 +69,35 @@ def _memory_gib(text: str) -> float:
         raise argparse.ArgumentTypeError(f"--memory-limit takes a positive number of GiB, "
                                          f"got {text!r}")
     return value * 2**30
+
+
+def _number(option: str, positive: bool = False):
+    """An argparse type: a finite number (``positive``: > 0), refused in the option's words."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (math.isfinite(value) and (value > 0 or not positive)):
+            raise argparse.ArgumentTypeError(
+                f"{option} takes a {'positive ' if positive else ''}finite number, got {text!r}")
+        return value
+
+    return parse
+
+
+def _count(option: str):
+    """An argparse type: a whole number >= 1."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{option} takes a whole number >= 1, got {text!r}")
+        return value
+
+    return parse
 
 
 def _parse_times(text: str):
@@ -150,7 +180,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quality", choices=QUALITY,
                    default=None, help="the PLY's vertex quality and colour (default trace; hks "
                                       "with --hks-only)")
-    p.add_argument("--quality-time", type=float, default=None, metavar="T",
+    p.add_argument("--quality-time", type=_number("--quality-time", positive=True), default=None,
+                   metavar="T",
                    help="time scale of --quality (nearest one; default the middle one)")
     p.add_argument("--png", help="also render a figure (see `jghks render`)")
     p.add_argument("--rows", default="trace,det,hks", help="rows of the --png figure")
@@ -162,11 +193,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rows", default="trace,det,hks",
                    help="comma-separated rows among trace, det, smaller, larger, hks "
                         "(default trace,det,hks)")
-    p.add_argument("--panels", type=int, default=5, help="time scales shown (default 5)")
+    p.add_argument("--panels", type=_count("--panels"), default=5,
+                   help="time scales shown (default 5)")
     p.add_argument("--scale", choices=["auto", "row", "panel"], default="auto",
                    help="colour scale shared per row, per panel, or auto (default)")
-    p.add_argument("--azimuth", type=float, default=None, help="camera azimuth about +y, deg")
-    p.add_argument("--elevation", type=float, default=15.0, help="camera elevation, deg")
+    p.add_argument("--azimuth", type=_number("--azimuth"), default=None,
+                   help="camera azimuth about +y, deg")
+    p.add_argument("--elevation", type=_number("--elevation"), default=15.0,
+                   help="camera elevation, deg")
     p.add_argument("--title", default=None)
     p.set_defaults(run=commands.run_render)
 

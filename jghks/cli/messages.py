@@ -9,10 +9,13 @@ import re
 _CLI_WORDS = (
     (re.compile(r"jghks\.load_mesh\(path, repair=True\) \(on the command line: --repair\)"),
      "--repair"),
-    (re.compile(r"\b(?:load_mesh\()?repair=True\)?"), "--repair"),
-    (re.compile(r"\blargest_component\(\)"), "--largest-component"),
+    (re.compile(r"(?:\bjghks\.)?\bload_mesh\([^()]*\brepair=True\)"), "--repair"),
+    (re.compile(r"\brepair=True\b"), "--repair"),
+    (re.compile(r"(?:\bjghks\.)?\blargest_component\(\)"), "--largest-component"),
     (re.compile(r"\b(hodge0|bc0|bc1|hodge1_stiffness)=(['\"])([\w.+-]+)\2"),
      lambda m: f"--{m[1].replace('_', '-')} {m[3]}"),
+    # a message that gave both spellings now gives one twice: "(--x, --x)" -> "(--x)"
+    (re.compile(r"\((--[\w-]+(?: [\w.+-]+)?), \1\)"), r"(\1)"),
 )
 
 

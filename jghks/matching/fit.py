@@ -205,7 +205,12 @@ def fit_time_weights(data: TrainingSet, *args, **kwargs):
         n, m, c = C.shape
         ids = jnp.arange(n * m, dtype=jnp.int32).reshape(n, m)
         data, args = TrainingSet(A, ids, C.reshape(n * m, c)), args[1:]
-    return _fit(data, *args, **kwargs)
+    solution = _fit(data, *args, **kwargs)
+    if not isinstance(solution.result, jax.core.Tracer) and not converged(solution):
+        warnings.warn(f"fit_time_weights did not converge ({solution.result}): the weights are "
+                      "the last iterate; raise max_steps, or loosen rtol/atol (check with "
+                      "jghks.matching.converged(solution))", UserWarning, stacklevel=2)
+    return solution
 
 
 @partial(jax.jit, static_argnames=("max_steps", "chunk"))

@@ -89,9 +89,18 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
     cut = _cut_in_last_line(path, ext, head)
     if cut:
         raise ValueError(f"{name}: {cut}")
+    if ext == ".obj":
+        _scan_obj(path, name)
+    source, kind = path, None
+    if head.startswith(_BOM) and ext != ".stl":  # trimesh read the BOM into the first line
+        import io
+
+        with open(path, "rb") as fh:
+            source, kind = io.BytesIO(fh.read()[len(_BOM):]), ext[1:]
     try:
         loaded = trimesh.load(
-            path, process=False, maintain_order=True, skip_materials=True, force="mesh"
+            source, file_type=kind, process=False, maintain_order=True, skip_materials=True,
+            force="mesh"
         )
         verts = np.asarray(loaded.vertices, dtype=np.float64)
         faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
@@ -108,6 +117,51 @@ def read_raw(path: str | os.PathLike) -> RawMesh:
         verts, inverse = np.unique(verts, axis=0, return_inverse=True)
         faces = inverse.reshape(-1)[faces]
     return RawMesh(verts, faces, name, n_poly, n_file or len(faces))
+
+
+_BOM = b"\xef\xbb\xbf"  # a UTF-8 byte order mark, which some Windows tools write first
+
+
+def _scan_obj(path: str, name: str) -> None:
+    """Refuse OBJ files whose faces cannot be what was meant, before trimesh reads them (it
+    drops or misreads such faces, or fails in numpy's words): indices of 0 (OBJ counts from
+    1), indices beyond the vertices (counted as the file defines them), relative (negative)
+    indices with vertices defined after faces (they resolve against the vertices read so far,
+    which the reader does not do), and face lines of fewer than 3 corners (dropped silently)."""
+    n_verts, seen_face, late_vertex, relative, zero = 0, False, False, False, False
+    short, beyond = [], []  # line numbers
+    with open(path, "rb") as fh:
+        for number, line in enumerate(fh, 1):
+            line = line.removeprefix(_BOM) if number == 1 else line
+            if line.startswith((b"f ", b"f\t")):
+                seen_face = True
+                refs = [t.split(b"/")[0] for t in line.split(b"#")[0].split()[1:]]
+                if len(refs) < 3:
+                    short.append(number)
+                zero |= any(r == b"0" for r in refs)
+                relative |= any(r.startswith(b"-") for r in refs)
+                try:
+                    if any(abs(int(r)) > n_verts for r in refs):
+                        beyond.append(number)
+                except ValueError:
+                    pass  # trimesh's reader says what is wrong with a non-number
+            elif line.startswith((b"v ", b"v\t")):
+                n_verts += 1
+                late_vertex |= seen_face
+    if zero:
+        raise ValueError(f"{name}: face indices of 0: OBJ counts vertices from 1 (this file "
+                         "looks 0-based); add 1 to every face index.")
+    if relative and late_vertex:
+        raise ValueError(f"{name}: relative (negative) face indices with vertices defined "
+                         "after faces; write absolute indices (e.g. re-export the file).")
+    if short:
+        raise ValueError(f"{name}: {len(short)} face lines with fewer than 3 corners (first at "
+                         f"line {short[0]}): a face needs 3 vertices or more; fix or remove "
+                         "those lines.")
+    if beyond and not late_vertex:
+        raise ValueError(f"{name}: face index beyond the {n_verts} vertices of the file in "
+                         f"{len(beyond)} face lines (first at line {beyond[0]}): the face list "
+                         "does not match the vertex list.")
 
 
 def _cut_in_last_line(path: str, ext: str, head: bytes) -> str | None:
@@ -138,23 +192,7 @@ def _check_counts(path: str, ext: str, name: str, n_verts: int, n_faces: int) ->
     read so far, which the reader does not do); OFF and PLY files shorter than their header's
     vertex and face counts."""
     if ext == ".obj":
-        seen_face, late_vertex, relative, zero = False, False, False, False
-        with open(path, "rb") as fh:
-            for line in fh:
-                if line.startswith((b"f ", b"f\t")):
-                    seen_face = True
-                    refs = [t.split(b"/")[0] for t in line.split()[1:]]
-                    zero |= any(r == b"0" for r in refs)
-                    relative |= any(r.startswith(b"-") for r in refs)
-                elif line.startswith((b"v ", b"v\t")) and seen_face:
-                    late_vertex = True
-        if zero:
-            raise ValueError(f"{name}: face indices of 0: OBJ counts vertices from 1 (this file "
-                             "looks 0-based); add 1 to every face index.")
-        if relative and late_vertex:
-            raise ValueError(f"{name}: relative (negative) face indices with vertices defined "
-                             "after faces; write absolute indices (e.g. re-export the file).")
-        return
+        return  # checked before reading (_scan_obj)
     declared = _declared_counts(path, ext)  # n_faces: as the file stores them (polygons once)
     if declared is not None and (n_verts < declared[0] or n_faces < declared[1]):
         raise ValueError(

@@ -114,27 +114,30 @@ def test_public_entry_points(label, call):
 
 # ------------------------------------------------------------------ the command line
 def _obj(path, mesh):
-    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in np.asarray(mesh.verts, float)]
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in np.asarray(mesh.verts, float)]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in mesh.faces]
     path.write_text("\n".join(lines) + "\n")
 
 
+# (command, mesh, options, expected exit status): 0 a finite result, 2 a one-line refusal
 CLI = [
-    ("check", "sphere", []), ("check", "spheres", []), ("check", "triangle", []),
-    ("spectra", "sphere", ["-k", "1"]), ("spectra", "sphere", ["-k", "42"]),
-    ("spectra", "sphere", ["-k", "43"]), ("spectra", "triangle", ["-k", "3"]),
-    ("compute", "sphere", ["-k", "1"]), ("compute", "sphere", ["-k", "1", "--hks-only"]),
-    ("compute", "spheres", ["-k", "3", "--hks-only"]), ("compute", "spheres", ["-k", "5"]),
-    ("compute", "sphere", ["-k", "0"]), ("compute", "triangle", ["-k", "3"]),
-    ("compute", "tiny", ["-k", "6"]), ("compute", "huge", ["-k", "6"]),
+    ("check", "sphere", [], 0), ("check", "spheres", [], 0), ("check", "triangle", [], 0),
+    ("spectra", "sphere", ["-k", "1"], 0), ("spectra", "sphere", ["-k", "42"], 0),
+    ("spectra", "sphere", ["-k", "43"], 2), ("spectra", "triangle", ["-k", "3"], 0),
+    ("compute", "sphere", ["-k", "1"], 2), ("compute", "sphere", ["-k", "1", "--hks-only"], 2),
+    ("compute", "spheres", ["-k", "2", "--hks-only"], 2),
+    ("compute", "spheres", ["-k", "3", "--hks-only"], 0), ("compute", "spheres", ["-k", "5"], 0),
+    ("compute", "sphere", ["-k", "0"], 2), ("compute", "triangle", ["-k", "3"], 0),
+    ("compute", "tiny", ["-k", "6"], 2),  # 1/area beyond float32: refused, --float64 says how
+    ("compute", "tiny", ["-k", "6", "--float64"], 0), ("compute", "huge", ["-k", "6"], 0),
 ]
 MESHES = {"sphere": lambda: _sphere(), "spheres": lambda: _spheres(2), "triangle": _triangle,
           "tiny": lambda: _sphere(1e-30), "huge": lambda: _sphere(1e30)}
 
 
-@pytest.mark.parametrize("command, mesh, extra", CLI,
-                         ids=[f"{c}-{m}-{' '.join(e)}" for c, m, e in CLI])
-def test_command_line(tmp_path, capsys, command, mesh, extra):
+@pytest.mark.parametrize("command, mesh, extra, expected", CLI,
+                         ids=[f"{c}-{m}-{' '.join(e)}" for c, m, e, _ in CLI])
+def test_command_line(tmp_path, capsys, command, mesh, extra, expected):
     path = tmp_path / f"{mesh}.obj"
     _obj(path, MESHES[mesh]())
     out = tmp_path / "o.npz"
@@ -142,6 +145,7 @@ def test_command_line(tmp_path, capsys, command, mesh, extra):
                                            if command == "compute" else [])
     code = main(argv)
     err = capsys.readouterr().err
+    assert code == expected, (argv, code, err[-300:])
     assert "Traceback" not in err
     errors = [line for line in err.splitlines() if line.startswith("jghks:")]
     if code == 0:

@@ -75,7 +75,14 @@ def compact(result: dict, keys=PRIMARY, dtype=np.float32) -> dict:
     for key in keys:
         value = np.asarray(full[key])
         if value.dtype.kind == "f" and key not in SMALL:
-            value = value.astype(dtype, copy=False)
+            cast = value.astype(dtype, copy=False)
+            if np.isfinite(value).all() and not np.isfinite(cast).all():
+                raise ValueError(
+                    f"{key} has values up to {np.abs(value).max():.3g}, beyond "
+                    f"{np.dtype(dtype).name}'s range: the mesh's size is extreme (the ratios "
+                    "scale like 1 / area); write the file in float64 (--float64, "
+                    "float64=True) or rescale the mesh to unit size")
+            value = cast
         out[key] = value
     return out
 

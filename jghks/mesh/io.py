@@ -159,7 +159,8 @@ def _scan_obj(path: str, name: str) -> None:
                          f"line {short[0]}): a face needs 3 vertices or more; fix or remove "
                          "those lines.")
     if beyond and not late_vertex:
-        raise ValueError(f"{name}: face index beyond the {n_verts} vertices of the file in "
+        raise ValueError(f"{name}: could not be read as OBJ: face index beyond the {n_verts} "
+                         f"vertices of the file in "
                          f"{len(beyond)} face lines (first at line {beyond[0]}): the face list "
                          "does not match the vertex list.")
 

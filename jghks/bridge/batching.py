@@ -12,7 +12,7 @@ import numpy as np
 from ..kernels import program
 from ..kernels.frames import FaceGeometry
 from ..kernels.program import Signatures
-from ..kernels.signatures import DEFAULT_CHUNK, time_scales
+from ..kernels.signatures import DEFAULT_CHUNK, time_scales_rule
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh
 from ..spectra import Spectrum
@@ -109,7 +109,7 @@ def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool
                                 like(f, 3), like(f), like(f, 3, kind=np.int32), like(v),
                                 like(SLOT_WIDTH, v + n_extra, kind=np.int32),
                                 like(SLOT_WIDTH, v + n_extra), like(n_extra, kind=np.int32))
-        time_scales.lower(like(k), n_times).compile()  # the count rule's program (shape k)
+        time_scales_rule.lower(like(k), n_times, 1e-8, like()).compile()  # the count rule
         ts = like(n_times)
         program.all_signatures.lower(spec(v, 0), spec(e, 1), geometry, ts, ts,
                                     chunk=chunk).compile()

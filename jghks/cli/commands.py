@@ -211,7 +211,7 @@ def run_render(args) -> int:
                              "larger, hks)")
     result = results.complete(result, [_render_key(row, result) for row in rows])
     figures.render(result, args.output, rows=rows, n_panels=args.panels, scale=args.scale,
-               azimuth=args.azimuth, elevation=args.elevation, title=args.title)
+               azimuth=args.azimuth, elevation=args.elevation, title=args.title, up=args.up)
     progress(f"wrote {args.output}")
     return 0
 
@@ -229,10 +229,8 @@ def _render_key(row: str, result: dict) -> str:
     return vertex
 
 
-DEMO_ROWS = {
-    "spot_low_resolution.obj": ("trace", "det", "hks"),
-    "hand_lowres.obj": ("smaller", "larger", "trace", "det", "hks"),
-}
+#: The rows of both demo figures (one layout for both meshes).
+DEMO_ROWS = ("smaller", "larger", "trace", "det", "hks")
 
 
 def run_demo(args) -> int:
@@ -247,7 +245,7 @@ def run_demo(args) -> int:
         stem = os.path.join(args.out, os.path.splitext(name)[0])
         _save_npz(result, stem + ".npz")
         progress(f"rendering {stem}.png")
-        figures.render(result, stem + ".png", rows=DEMO_ROWS[name],
+        figures.render(result, stem + ".png", rows=DEMO_ROWS,
                    title=f"{name}: GHKS invariants and HKS (k={args.k})")
         print(f"{name}: Delta1 {result['evals1'][:4].round(4).tolist()} ..., "
               f"int tr K1 from {result['ghks_integrated_trace'][0]:.3g} to "

@@ -180,9 +180,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated rows among trace, det, smaller, larger, hks "
                         "(default trace,det,hks)")
     p.add_argument("--panels", type=int, default=5, help="time scales shown (default 5)")
-    p.add_argument("--scale", choices=["auto", "row", "panel"], default="auto",
-                   help="colour scale shared per row, per panel, or auto (default)")
-    p.add_argument("--azimuth", type=float, default=None, help="camera azimuth about +y, deg")
+    p.add_argument("--scale", choices=["row", "figure", "panel", "auto"], default="row",
+                   help="colour scale: one per row (default, one colour bar per row), one for "
+                        "the whole figure, one per panel, or auto (per row unless a row's "
+                        "panels differ by more than 10x)")
+    p.add_argument("--up", choices=["auto", "x", "y", "z"], default="auto",
+                   help="the world axis drawn up (default auto: z for a shape that stands on "
+                        "its lowest z points, such as TOSCA's, else y)")
+    p.add_argument("--azimuth", type=float, default=None,
+                   help="camera azimuth about the up axis, deg")
     p.add_argument("--elevation", type=float, default=15.0, help="camera elevation, deg")
     p.add_argument("--title", default=None)
     p.set_defaults(run=commands.run_render)

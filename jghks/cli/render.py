@@ -347,8 +347,11 @@ def render(
     and 99th percentiles, so that a few extreme faces do not wash out the rest.
 
     ``up`` is the world axis drawn up (``"x"``, ``"y"``, ``"z"``) or ``"auto"``
-    (:func:`up_axis`). Returns the layout: ``{"up", "column_t", "row_t", "limits"}``
-    (``limits[r][c]`` the (lo, hi) of each panel).
+    (:func:`up_axis`). Returns the layout: ``up`` (the axis drawn up), ``column_t`` (the
+    columns' t), ``row_t`` (each row's own t per column), ``limits[r][c]`` (each panel's colour
+    limits), ``titles[r][c]`` (each panel's title), ``panels`` ((row, column, top, left,
+    height, width) in pixels of the PNG), ``colorbars`` (their count), ``size`` (the PNG's
+    height, width).
     """
     import matplotlib
 
@@ -413,11 +416,12 @@ def render(
     pw_px, ph_px = int(round(pw * dpi)), int(round(ph * dpi))
     raster = rasterize(verts, faces, basis, pw_px, ph_px)
     canvas = np.full((H, W, 3), 255, np.uint8)  # every panel's pixels, drawn by one figimage
-    row_t = []
+    row_t, titles, panels, bars = [], [], [], 0
     for r, key in enumerate(rows):
         y = fig_h - top - head - r * (head + ph) - ph  # panel bottom, inches from below
         t_here = grids[r][idx[r]]
         row_t.append(t_here)
+        titles.append([f"t = {t:.3g}" for t in col_t])
         for c in range(n_c):
             x = lab + c * slot
             lo, hi = limits[r][c]
@@ -425,7 +429,8 @@ def render(
             i0, j0 = H - int(round(y * dpi)) - ph_px, int(round(x * dpi))
             img = raster_image(raster, vals[r][c], faces, norm, cmap)
             canvas[i0:i0 + ph_px, j0:j0 + pw_px] = np.rint(img * 255).astype(np.uint8)
-            fig.text((x + pw / 2) / fig_w, (y + ph + 0.05) / fig_h, f"t = {col_t[c]:.3g}",
+            panels.append((r, c, i0, j0, ph_px, pw_px))
+            fig.text((x + pw / 2) / fig_w, (y + ph + 0.05) / fig_h, titles[r][c],
                      ha="center", va="bottom", fontsize=9)
             if abs(t_here[c] / col_t[c] - 1) > 0.01:
                 fig.text((x + pw) / fig_w, y / fig_h, f"(here t = {t_here[c]:.3g})",
@@ -439,11 +444,12 @@ def render(
                 digits = 3 + max(0, int(np.ceil(np.log10(max(abs(lo), abs(hi)) / (hi - lo)))))
                 cb = fig.colorbar(sm, cax=cax, format=FormatStrFormatter(f"%.{min(digits, 9)}g"))
                 cb.ax.tick_params(labelsize=7)
+                bars += 1
                 if c == n_c - 1:
                     cb.set_label(UNITS.get(key, ""), fontsize=8, labelpad=2)
         fig.text(0.3 / fig_w, (y + 0.5 * ph) / fig_h, LABELS.get(key, key), rotation=90,
                  ha="center", va="center", fontsize=10)
-    fig.figimage(canvas, 0, 0, origin="upper", zorder=0)
+    fig.figimage(canvas, 0, 0, origin="upper", zorder=-1)  # under the bars
     if title:
         fig.suptitle(title, fontsize=11, y=1 - 0.12 / fig_h, va="top")
     tmp, commit, discard = atomic_path(path, suffix=".png", clean_stale=True)
@@ -453,4 +459,5 @@ def render(
     finally:
         discard()
         plt.close(fig)
-    return {"up": up_name, "column_t": col_t, "row_t": row_t, "limits": limits}
+    return {"up": up_name, "column_t": col_t, "row_t": row_t, "limits": limits,
+            "titles": titles, "panels": panels, "colorbars": bars, "size": (H, W)}

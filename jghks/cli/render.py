@@ -151,12 +151,27 @@ class Raster:
     """The mesh seen by one camera on a (height, width) pixel grid, ``ss`` x supersampled."""
 
     shape: tuple[int, int]  # the supersampled grid
+    coverage: np.ndarray  # (height, width) fraction of each output pixel's samples covered
     ss: int
     pixels: np.ndarray  # (p,) flat indices of the covered pixels
     face: np.ndarray  # (p,) the nearest face at each
     bary: np.ndarray  # (p, 3) its barycentric coordinates there
     shade: np.ndarray  # (p,) Lambert factor in [0.35, 1]
     box: tuple[float, float, float, float]  # the image's extent in view coordinates
+
+
+def _outward(verts, faces) -> int:
+    """+1 (-1) when the faces make a closed surface oriented outward (inward), every edge
+    shared by two faces that traverse it in opposite directions; 0 otherwise."""
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    n = int(faces.max(initial=0)) + 1
+    directed = e[:, 0] * n + e[:, 1]
+    reverse = e[:, 1] * n + e[:, 0]
+    if len(np.unique(directed)) != len(directed) or not np.all(np.isin(reverse, directed)):
+        return 0
+    volume = np.einsum("fi,fi->f", verts[faces[:, 0]],
+                       np.cross(verts[faces[:, 1]], verts[faces[:, 2]])).sum()
+    return 1 if volume > 0 else -1 if volume < 0 else 0
 
 
 def rasterize(verts, faces, basis, width: int, height: int, ss: int = 2,
@@ -182,6 +197,10 @@ def rasterize(verts, faces, basis, width: int, height: int, ss: int = 2,
     y1 = np.minimum(np.floor(fy.max(axis=1) - 0.5), H - 1).astype(np.int64)
     size = np.maximum(x1 - x0, y1 - y0) + 1
     live = (np.abs(area2) > 1e-12) & (x1 >= x0) & (y1 >= y0)
+    fn = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
+    outward = _outward(verts, faces)
+    if outward:  # a closed, consistently oriented surface: back faces are never the nearest
+        live &= outward * (fn @ towards) > 0
 
     pix, dep, fid, bar = [], [], [], []
     k = 1
@@ -221,7 +240,6 @@ def rasterize(verts, faces, basis, width: int, height: int, ss: int = 2,
 
     # two-sided Lambert on interpolated, area-weighted vertex normals (face normals where the
     # vertex normals cancel, at a fold or a flipped face)
-    fn = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
     vn = np.zeros_like(verts)
     for c in range(3):
         np.add.at(vn, faces[:, c], fn)
@@ -232,7 +250,10 @@ def rasterize(verts, faces, basis, width: int, height: int, ss: int = 2,
     n[weak] = fn[fid[weak]]
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
     light = np.abs(n @ towards)
-    return Raster((H, W), ss, pix, fid, bar, 0.35 + 0.65 * light, box)
+    hit = np.zeros(H * W, np.float32)
+    hit[pix] = 1.0
+    coverage = hit.reshape(H // ss, ss, W // ss, ss).mean(axis=(1, 3))
+    return Raster((H, W), coverage, ss, pix, fid, bar, 0.35 + 0.65 * light, box)
 
 
 def raster_image(raster: Raster, values, faces, norm, cmap) -> np.ndarray:
@@ -240,11 +261,17 @@ def raster_image(raster: Raster, values, faces, norm, cmap) -> np.ndarray:
     face (flat) through ``norm`` and ``cmap``, shaded, averaged over the supersamples."""
     values = np.asarray(values, dtype=float)
     faces = np.asarray(faces)
-    if values.shape[-1] == len(faces):  # per face (as face_values reads it)
-        v = values[raster.face]
-    else:
-        v = np.einsum("pk,pk->p", raster.bary, values[faces[raster.face]])
-    rgb = np.asarray(cmap(norm(v)))[:, :3] * raster.shade[:, None]
+    lut = np.asarray(cmap(np.linspace(0.0, 1.0, 256)))[:, :3].astype(np.float32)
+
+    def colours(x):  # through a 256-entry table: the figure's colour bars have no finer steps
+        u = np.nan_to_num(np.asarray(norm(x), dtype=float), nan=0.0)
+        return lut[np.clip((u * 255 + 0.5).astype(np.int64), 0, 255)]
+
+    if values.shape[-1] == len(faces):  # per face (as face_values reads it): flat
+        rgb = colours(values)[raster.face]
+    else:  # per vertex: interpolated
+        rgb = colours(np.einsum("pk,pk->p", raster.bary, values[faces[raster.face]]))
+    rgb = rgb * raster.shade[:, None].astype(np.float32)
     H, W = raster.shape
     img = np.ones((H * W, 3), dtype=np.float32)
     img[raster.pixels] = rgb
@@ -412,10 +439,9 @@ def render(
     fig_w = lab + n_c * slot + (0.0 if any(per_panel) else cb_w + cb_room)
     fig_h = top + n_r * (head + ph) + 0.1
     fig = plt.figure(figsize=(fig_w, fig_h), dpi=dpi)
-    W, H = int(round(fig_w * dpi)), int(round(fig_h * dpi))
     pw_px, ph_px = int(round(pw * dpi)), int(round(ph * dpi))
     raster = rasterize(verts, faces, basis, pw_px, ph_px)
-    canvas = np.full((H, W, 3), 255, np.uint8)  # every panel's pixels, drawn by one figimage
+    pictures = []  # (top, left, RGB): pasted into the drawn figure, no matplotlib artist
     row_t, titles, panels, bars = [], [], [], 0
     for r, key in enumerate(rows):
         y = fig_h - top - head - r * (head + ph) - ph  # panel bottom, inches from below
@@ -426,10 +452,7 @@ def render(
             x = lab + c * slot
             lo, hi = limits[r][c]
             norm = Normalize(lo, hi, clip=True)
-            i0, j0 = H - int(round(y * dpi)) - ph_px, int(round(x * dpi))
-            img = raster_image(raster, vals[r][c], faces, norm, cmap)
-            canvas[i0:i0 + ph_px, j0:j0 + pw_px] = np.rint(img * 255).astype(np.uint8)
-            panels.append((r, c, i0, j0, ph_px, pw_px))
+            pictures.append((r, c, y + ph, x, raster_image(raster, vals[r][c], faces, norm, cmap)))
             fig.text((x + pw / 2) / fig_w, (y + ph + 0.05) / fig_h, titles[r][c],
                      ha="center", va="bottom", fontsize=9)
             if abs(t_here[c] / col_t[c] - 1) > 0.01:
@@ -449,15 +472,30 @@ def render(
                     cb.set_label(UNITS.get(key, ""), fontsize=8, labelpad=2)
         fig.text(0.3 / fig_w, (y + 0.5 * ph) / fig_h, LABELS.get(key, key), rotation=90,
                  ha="center", va="center", fontsize=10)
-    fig.figimage(canvas, 0, 0, origin="upper", zorder=-1)  # under the bars
     if title:
         fig.suptitle(title, fontsize=11, y=1 - 0.12 / fig_h, va="top")
+    from PIL import Image  # matplotlib's own dependency
+
+    try:
+        fig.canvas.draw()  # titles, labels, colour bars
+        page = np.array(fig.canvas.buffer_rgba())[..., :3]
+    finally:
+        plt.close(fig)
+    cover = raster.coverage[..., None]
+    for r, c, top_in, left_in, img in pictures:  # over the white page where the surface is
+        i0 = max(page.shape[0] - int(round(top_in * dpi)), 0)
+        j0 = int(round(left_in * dpi))
+        panels.append((r, c, i0, j0, ph_px, pw_px))
+        region = page[i0:i0 + ph_px, j0:j0 + pw_px]
+        h, w = region.shape[:2]
+        mixed = cover[:h, :w] * img[:h, :w] * 255 + (1 - cover[:h, :w]) * region
+        region[...] = np.rint(mixed).astype(np.uint8)
     tmp, commit, discard = atomic_path(path, suffix=".png", clean_stale=True)
     try:
-        fig.savefig(tmp, dpi=dpi, format="png", pil_kwargs={"compress_level": 3})
+        Image.fromarray(page).save(tmp, format="PNG", compress_level=3,
+                                   dpi=(dpi, dpi))
         commit()
     finally:
         discard()
-        plt.close(fig)
     return {"up": up_name, "column_t": col_t, "row_t": row_t, "limits": limits,
-            "titles": titles, "panels": panels, "colorbars": bars, "size": (H, W)}
+            "titles": titles, "panels": panels, "colorbars": bars, "size": page.shape[:2]}

@@ -3,16 +3,18 @@ one column per time scale (the same t in every row), one row per signature with 
 scale and colour bar; and the building blocks other figures use (:func:`view_basis`,
 :func:`draw_surface`).
 
-How a surface is drawn: a z-buffer rasterizer written in numpy, then one ``imshow`` per panel on
-matplotlib's Agg canvas. The camera is orthographic; :func:`rasterize` finds, for every pixel of
-a 2x supersampled grid, the nearest face and the barycentric coordinates of the pixel in it, in
-vectorized numpy (faces grouped by the size of their pixel bounding box, no Python loop over
-faces, the nearest fragment per pixel by one ``lexsort``). It runs once per figure: every panel
-shows the same mesh from the same camera, so a panel only gathers its values at the covered
-pixels and maps them to colours. Per-vertex values (the HKS) are interpolated across faces,
-per-face values (GHKS invariants) are flat; the shading is two-sided Lambert on interpolated
-vertex normals. The visibility is exact per pixel (the painter's algorithm of the previous
-``PolyCollection`` renderer drew every face, back ones included, and sorted faces by depth).
+How a surface is drawn: a z-buffer rasterizer written in numpy; matplotlib's Agg draws the page
+(titles, labels, colour bars) and the panels' pixels are pasted into it before Pillow writes
+the PNG (``draw_surface`` shows one with ``imshow`` in a given axes). The camera is
+orthographic; :func:`rasterize` finds, for every pixel of a 2x supersampled grid, the nearest
+face and the pixel's barycentric coordinates in it, in vectorized numpy (faces grouped by the
+size of their pixel bounding box, no Python loop over faces, back faces of a closed oriented
+surface culled, the nearest fragment per pixel by one ``lexsort``). It runs once per figure:
+every panel shows the same mesh from the same camera, so a panel only gathers its values at
+the covered pixels and maps them to colours. Per-vertex values (the HKS) are interpolated
+across faces, per-face values (GHKS invariants) are flat; the shading is two-sided Lambert on
+interpolated vertex normals. The visibility is exact per pixel (the previous renderer, a
+``PolyCollection`` per panel in depth order, drew every face, back ones included).
 
 Why not pyvista/VTK: off-screen rendering does work headless on this project's machine (VTK
 9.7 falls back from X to an EGL window, ``pyvista.OFF_SCREEN``), but pyvista is an optional

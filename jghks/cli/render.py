@@ -57,7 +57,7 @@ LABELS = {
 #: orthonormal for the area inner product (∫ φ² dA = 1, ∫ |v|² dA = 1), so φ² and K1's
 #: eigenvalues are densities per unit area (L^-2) and det K1 is L^-4; the heat trace
 #: Σ exp(-λt) and ∫ tr K1 are dimensionless (λt is). The scaled HKS and the normalized trace
-#: integrate to 1 over the surface (docs METHOD.md §6-8).
+#: integrate to 1 over the surface (docs/method.md §6-8).
 UNITS = {
     "trace": "L⁻²",
     "det": "L⁻⁴",

@@ -35,6 +35,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int
 
 
@@ -203,3 +204,67 @@ def zoomout(C0: Float[Array, "a b"], evecs1: Float[Array, "n1 K1"], evecs2: Floa
     steps = jnp.asarray([sizes[:-1], sizes[1:]]).T
     C, _ = jax.lax.scan(body, C, steps)
     return C, pointwise_map(C, Phi1, Phi2, chunk=chunk)
+
+
+# ---------------------------------------------------------------------- on the host
+def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """(nq,) for each row of ``queries``, the row of ``targets`` nearest in Euclidean distance:
+    NumPy, blocks of ``chunk`` queries, one GEMM per block on [q, 1] . [-2 t, |t|^2]^T (the
+    squared distance less |q|^2, which does not change the argmin), no compilation. (A KD-tree,
+    scipy's cKDTree as pyFM uses, took 2.4-3x this on the 35-110 dimensional embeddings of
+    ZoomOut on a 5k-vertex TOSCA pair: experiments/bench_match.py.)"""
+    t = np.asarray(targets, np.float64)
+    q = np.asarray(queries, np.float64)
+    aug_t = np.ascontiguousarray(np.concatenate([-2.0 * t, np.einsum("ij,ij->i", t, t)[:, None]],
+                                                axis=1).T)
+    out = np.empty(len(q), np.int64)
+    for a in range(0, len(q), chunk):
+        block = q[a:a + chunk]
+        d = block @ aug_t[:-1] + aug_t[-1]
+        out[a:a + chunk] = np.argmin(d, axis=1)
+    return out
+
+
+def pointwise_map_host(C, evecs1, evecs2, rows=None, targets=None) -> np.ndarray:
+    """:func:`pointwise_map` on the host (NumPy): for each vertex y of shape 2 (or each of
+    ``rows``), the vertex x of shape 1 (or of ``targets``) whose C Phi1[x]^T is nearest to
+    Phi2[y]."""
+    C, P1, P2 = (np.asarray(x, np.float64) for x in (C, evecs1, evecs2))
+    q = P2[:, :C.shape[0]] if rows is None else P2[rows, :C.shape[0]]
+    if targets is None:
+        return nearest_rows(q, P1[:, :C.shape[1]] @ C.T)
+    targets = np.asarray(targets)
+    return targets[nearest_rows(q, P1[targets, :C.shape[1]] @ C.T)]
+
+
+def zoomout_host(C0, evecs1, evecs2, mass2, k_final: int, step: int = 5, rows=None,
+                 targets=None) -> tuple[np.ndarray, np.ndarray]:
+    """ZoomOut as :func:`zoomout` (the same sizes k0, k0 + step, ..., k_final), as a loop on the
+    host in NumPy: each step works on the basis' first k columns only (no padding, no compile).
+
+    ``rows``: None, every step as :func:`zoomout` (C = Phi2^T m2 Phi1[T_21], the projection
+    of Phi1[T_21] on basis 2); or vertex ids of shape 2 (e.g. farthest-point samples): the
+    intermediate steps map only those vertices (to any vertex of shape 1) and fit C to them by
+    least squares weighted by the vertex mass, ``min sum_r m_r |Phi2[r] C - Phi1[T(r)]|^2``,
+    as in ZoomOut's accelerated variant (Melzi et al. 2019, on samples); the final map is of
+    every vertex. ``targets``: vertex ids of shape 1 that the intermediate steps map to (None:
+    all); the final map is to every vertex. Returns (C (k_final, k_final), T_21)."""
+    P1, P2 = np.asarray(evecs1, np.float64), np.asarray(evecs2, np.float64)
+    m2 = np.asarray(mass2, np.float64)
+    C = np.asarray(C0, np.float64)
+    k0 = C.shape[0]
+    sizes = [k0, *range(k0 + step, k_final + 1, step)]
+    if sizes[-1] != k_final:
+        sizes.append(k_final)
+    if rows is not None:
+        rows = np.asarray(rows)
+        w = np.sqrt(m2[rows])[:, None]
+    for k_prev, k in zip(sizes[:-1], sizes[1:]):
+        p2p = pointwise_map_host(C, P1[:, :k_prev], P2[:, :k_prev], rows, targets)
+        if rows is None:
+            C = P2[:, :k].T @ (m2[:, None] * P1[p2p, :k])
+        else:  # C = argmin |diag(w) (Phi2[rows] C - Phi1[T])|, by the normal equations (the
+            # weighted samples are close to orthonormal: a well-conditioned k x k system)
+            A = w * P2[rows, :k]
+            C = np.linalg.solve(A.T @ A, A.T @ (w * P1[p2p, :k]))
+    return C, pointwise_map_host(C, P1[:, :k_final], P2[:, :k_final])

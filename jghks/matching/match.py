@@ -13,6 +13,8 @@ spectra, so that the two shapes' descriptors compare):
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -31,39 +33,80 @@ MIN_K_EIG = 4
 #: The energy used by :func:`match_meshes` (chosen on training pairs: experiments/README.md).
 ENERGY = fm.Energy(descr=1.0, lap=0.1, dcomm=0.1, orient=0.1)
 FAMILIES = ("wks", "hks", "gwks", "ghks")
+#: The families made of the Delta1 spectrum (1-forms).
+ONE_FORM = ("gwks", "ghks")
+#: Farthest-point samples per shape that ZoomOut's intermediate steps map (experiments/
+#: bench_match.py: 3x less time than all 5k vertices, the same accuracy on TOSCA).
+ZOOM_SAMPLES = 1000
 
 
-def shared_grids(s0, s1, n_times: int = 16):
+def shared_grids(s0, s1=None, n_times: int = 16):
     """(HKS times, GHKS times, WKS energies and sigma, GWKS energies and sigma) from one shape's
-    Delta0 and Delta1 spectra."""
-    e0, e1 = jnp.asarray(s0.evals), jnp.asarray(s1.evals)
+    Delta0 and Delta1 spectra; without ``s1`` (a Delta0-only match) the two 1-form grids are
+    None."""
+    e0 = jnp.asarray(s0.evals)
+    e1 = None if s1 is None else jnp.asarray(s1.evals)
     return (sig.time_scales(e0, n_times, scale=s0.info.scale),
-            sig.time_scales(e1, n_times, scale=s1.info.scale),
-            wave.wks_energies(e0, 100), wave.wks_energies(e1, n_times))
+            None if s1 is None else sig.time_scales(e1, n_times, scale=s1.info.scale),
+            wave.wks_energies(e0, 100), None if s1 is None else wave.wks_energies(e1, n_times))
+
+
+def needs_delta1(descriptors) -> bool:
+    """Whether the descriptor families need the Delta1 spectrum (the 1-form ones do)."""
+    return any(d in ONE_FORM for d in descriptors)
+
+
+class _Families(Mapping):
+    """A Prepared mesh's descriptor families by name, each computed on first access."""
+
+    def __init__(self, prepared):
+        self._p, self._done = prepared, {}
+
+    def __getitem__(self, name):
+        if name not in FAMILIES:
+            raise KeyError(name)
+        if name not in self._done:
+            self._done[name] = self._p._family(name)
+        return self._done[name]
+
+    def __iter__(self):
+        return iter(FAMILIES)
+
+    def __len__(self):
+        return len(FAMILIES)
 
 
 class Prepared:
-    """One mesh: its Delta0 basis, vertex mass, face geometry and descriptor families (v, c)."""
+    """One mesh: its Delta0 basis, vertex mass, face geometry and descriptor families (v, c).
+
+    The families are computed when first asked for (``families[name]``), each once: an HKS
+    match computes neither the WKS nor the 1-form families. ``s1`` (the Delta1 spectrum) may
+    be None when no 1-form family will be asked for."""
 
     def __init__(self, mesh, s0, s1, grids, hodge0: str = "mixed"):
         self.mesh = mesh
         self.evals0, self.evecs0 = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
         self.mass = jnp.asarray(dual_areas(mesh, hodge0))
-        g = face_geometry(mesh, jnp.float64)
-        self.geometry = g
-        ev1 = jnp.asarray(s1.evals)
-        vec = sig.whitney_vectors(jnp.asarray(s1.evecs), g)
-        areas = jnp.asarray(mesh.areas)
-        ts0, ts1, (en0, sg0), (en1, sg1) = grids
-        gw = wave.gwks_invariants(ev1, vec, en1, sg1)
-        gwks = sig.face_to_vertex(jnp.concatenate(list(gw)), g).T
-        self.families = {
-            "wks": wave.wks(self.evals0, self.evecs0, en0, sg0).T,
-            "hks": dsc.log_transform(dsc.hks_descriptor(self.evals0, self.evecs0, ts0)),
-            "gwks": dsc.log_transform(gwks),
-            "ghks": dsc.log_transform(dsc.ghks_descriptor(ev1, vec, g.faces, areas, ts1,
-                                                          n_verts=mesh.n_verts)),
-        }
+        self.geometry = face_geometry(mesh, jnp.float64)
+        self._s1, self._grids = s1, grids
+        self.families = _Families(self)
+
+    def _family(self, name: str) -> jnp.ndarray:
+        ts0, ts1, (en0, sg0), grid1 = self._grids
+        if name == "wks":
+            return wave.wks(self.evals0, self.evecs0, en0, sg0).T
+        if name == "hks":
+            return dsc.log_transform(dsc.hks_descriptor(self.evals0, self.evecs0, ts0))
+        if self._s1 is None or grid1 is None:
+            raise ValueError(f"the {name!r} descriptors need the Delta1 spectrum and grids")
+        g = self.geometry
+        ev1 = jnp.asarray(self._s1.evals)
+        vec = sig.whitney_vectors(jnp.asarray(self._s1.evecs), g)
+        if name == "gwks":
+            gw = wave.gwks_invariants(ev1, vec, *grid1)
+            return dsc.log_transform(sig.face_to_vertex(jnp.concatenate(list(gw)), g).T)
+        return dsc.log_transform(dsc.ghks_descriptor(ev1, vec, g.faces, jnp.asarray(self.mesh.areas),
+                                                     ts1, n_verts=self.mesh.n_verts))
 
     def descriptors(self, parts) -> jnp.ndarray:
         """(v, c) the families ``parts`` side by side (every other WKS energy), each channel of
@@ -83,9 +126,15 @@ def fmap_inputs(p1: Prepared, p2: Prepared, parts, weights=None, k: int = K_FIT)
 
 
 def point_map(p1: Prepared, p2: Prepared, parts, weights=None, energy: fm.Energy = ENERGY,
-              k: int = K_FIT, k_zoom: int | None = K_ZOOM) -> tuple[np.ndarray, np.ndarray]:
+              k: int = K_FIT, k_zoom: int | None = K_ZOOM,
+              samples: int | None = ZOOM_SAMPLES, zoomed_only: bool = False
+              ) -> tuple[np.ndarray | None, np.ndarray]:
     """(T_21 from the functional map, T_21 after ZoomOut to ``k_zoom``; the first again when
-    ``k_zoom`` is None): for every vertex of mesh 2, the vertex of mesh 1."""
+    ``k_zoom`` is None): for every vertex of mesh 2, the vertex of mesh 1. ZoomOut runs on the
+    host (:func:`jghks.matching.fmaps.zoomout_host`), its intermediate steps from ``samples``
+    farthest points of mesh 2 to as many of mesh 1 (None or at least a mesh's vertex count: all
+    of its vertices; None gives :func:`jghks.matching.fmaps.zoomout`'s result); its last map is
+    of every vertex to every vertex. ``zoomed_only``: the first map is not computed (None)."""
     F1, F2, P1, P2, A, B = fmap_inputs(p1, p2, parts, weights, k)
     g1, g2 = p1.geometry, p2.geometry
     dcomm = (fm.multiplication_operators(P1, p1.mass, F1),
@@ -93,11 +142,28 @@ def point_map(p1: Prepared, p2: Prepared, parts, weights=None, energy: fm.Energy
     orient = (fm.orientation_operators(P1, F1, g1.grads, g1.faces, g1.areas),
               fm.orientation_operators(P2, F2, g2.grads, g2.faces, g2.areas))
     C = fm.functional_map(A, B, p1.evals0[:k], p2.evals0[:k], energy, dcomm, orient)
-    p2p = np.asarray(fm.pointwise_map(C, P1, P2))
+    p2p = fm.pointwise_map_host(C, P1, P2) if k_zoom is None or not zoomed_only else None
     if k_zoom is None:
         return p2p, p2p
-    _, zoomed = fm.zoomout(C, p1.evecs0, p2.evecs0, p2.mass, k_zoom, step=5)
-    return p2p, np.asarray(zoomed)
+
+    def sample(mesh):
+        return (None if samples is None or samples >= mesh.n_verts
+                else farthest_points(mesh.verts, samples))
+
+    _, zoomed = fm.zoomout_host(C, p1.evecs0[:, :k_zoom], p2.evecs0[:, :k_zoom], p2.mass,
+                                k_zoom, step=5, rows=sample(p2.mesh), targets=sample(p1.mesh))
+    return p2p, zoomed
+
+
+def farthest_points(verts, n: int) -> np.ndarray:
+    """(n,) vertex ids by farthest-point sampling in 3-D from vertex 0 (deterministic)."""
+    v = np.asarray(verts, np.float64)
+    ids = np.zeros(n, np.int64)
+    d = np.sum((v - v[0]) ** 2, axis=1)
+    for i in range(1, n):
+        ids[i] = np.argmax(d)
+        np.minimum(d, np.sum((v - v[ids[i]]) ** 2, axis=1), out=d)
+    return ids
 
 
 def match_meshes(mesh1, mesh2, descriptors=("hks",), *, zoomout: bool = True,
@@ -116,6 +182,7 @@ def match_meshes(mesh1, mesh2, descriptors=("hks",), *, zoomout: bool = True,
     mesh with no more vertices than the functional map's basis (min(K_FIT, k_eig)): the basis is
     then complete and the map rests on descriptors that a tiny mesh does not separate."""
     from ..api.compute import spectra
+    from ..spectra import spectrum0
 
     mesh1, mesh2 = as_mesh(mesh1), as_mesh(mesh2)
     unknown = set(descriptors) - set(FAMILIES)
@@ -124,11 +191,14 @@ def match_meshes(mesh1, mesh2, descriptors=("hks",), *, zoomout: bool = True,
     _check_sizes(mesh1, mesh2, k_eig)
     mesh1, mesh2 = unit_area(mesh1), unit_area(mesh2)
     with x64():
-        s = [spectra(m, k_eig) for m in (mesh1, mesh2)]
+        if needs_delta1(descriptors):
+            s = [spectra(m, k_eig) for m in (mesh1, mesh2)]
+        else:  # Delta0 alone: the HKS and WKS need no Delta1
+            s = [(spectrum0(m, k_eig), None) for m in (mesh1, mesh2)]
         grids = shared_grids(*s[0])
         p1, p2 = (Prepared(m, s0, s1, grids) for m, (s0, s1) in zip((mesh1, mesh2), s))
         k_zoom = min(K_ZOOM, k_eig, len(p1.evals0), len(p2.evals0)) if zoomout else None
-        return point_map(p1, p2, tuple(descriptors), k_zoom=k_zoom)[1]
+        return point_map(p1, p2, tuple(descriptors), k_zoom=k_zoom, zoomed_only=True)[1]
 
 
 def unit_area(mesh):

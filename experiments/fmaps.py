@@ -16,7 +16,9 @@ w_orient=1; zoomout_refine nit=15, step=5).
 Errors: geodesic distance on shape 1 (potpourri3d's heat method) between the mapped and the
 true point, at ``--points`` ground-truth points per pair, in units of sqrt(area); "mirror": the
 smaller of the errors against the true and the left-right mirrored ground truth; a pair "flips"
-when the map is closer to the mirror than to the truth on average. Prints tables and writes
+when the map is closer to the mirror than to the truth on average, and is "swapped" when its
+mean error is more than twice its mirror-accepted mean error (limbs exchanged: a part of the
+shape mapped to its mirror image, often the legs, without the whole map flipping). Prints tables and writes
 OUT/fmaps.md, OUT/fmaps.json and figures into experiments/figures/.
 
     python experiments/fmaps.py [--data ../shared/meshes] [--pairs 12] [--points 1000]
@@ -56,6 +58,7 @@ from jghks.matching.match import (
     Prepared,
     fmap_inputs,
     point_map,
+    ZOOM_SAMPLES,
     shared_grids,
 )
 
@@ -132,6 +135,12 @@ def pyfm_map(s1, s2):
             return maps["fmap"], maps["zoomout"]
 
 
+def swapped(err, sym) -> bool:
+    """A pair's map swaps (a part of) left and right: its mean error is more than twice its
+    mean error with the mirror accepted."""
+    return bool(np.mean(err) > 2.0 * np.mean(sym))
+
+
 def errors(p2p_21, s2, rows, dist, dist_sym):
     pred = p2p_21[s2.gt[rows]]
     err = dist[np.arange(len(rows)), pred]
@@ -172,7 +181,8 @@ def summary(errs, syms, flips):
     if syms and all(s is not None for s in syms):
         s = np.concatenate(syms)
         out |= {"mean_err_mirror": float(s.mean()), "within_0.05_mirror": float((s < 0.05).mean()),
-                "auc_mirror": M.curve_area(M.error_curve(s)), "flips": int(sum(flips))}
+                "auc_mirror": M.curve_area(M.error_curve(s)), "flips": int(sum(flips)),
+                "swaps": int(sum(swapped(e_, s_) for e_, s_ in zip(errs, syms)))}
     return out
 
 
@@ -283,7 +293,7 @@ def main(argv=None) -> int:
     results = {m: {z: summary(*acc[m][z]) for z in acc[m]} for m in methods}
     meta = {"test_pairs": test, "train_pairs": train, "points": args.points,
             "partial": args.partial, "seconds": time.perf_counter() - t_start,
-            "energy": ENERGY._asdict()}
+            "energy": ENERGY._asdict(), "zoom_samples": ZOOM_SAMPLES}
     stem = args.name + (f"_{args.partial}" if args.partial else "") + ("_sumner" if args.sumner
                                                                      else "")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -355,14 +365,17 @@ def table(results, meta) -> str:
     lines = [f"Test pairs ({len(meta['test_pairs'])}): "
              + ", ".join(f"{a}-{b}" for a, b in meta["test_pairs"]),
              f"{meta['points']} ground-truth points per pair; errors in sqrt(area).", "",
+             "Flipped: closer to the mirrored ground truth than to the true one on average; "
+             "swapped: mean error more than twice the mirror-accepted one.", "",
              "| method | map | mean err | within 0.05 | AUC | mirror: mean err | within 0.05 | "
-             "AUC | flipped pairs |", "|---|---|---|---|---|---|---|---|---|"]
+             "AUC | flipped pairs | swapped pairs |", "|---|---|---|---|---|---|---|---|---|---|"]
     for m, by in results.items():
         for z, r in by.items():
             lines.append(f"| {m} | {z} | {r['mean_err']:.4f} | {r['within_0.05']:.3f} | "
                          f"{r['auc']:.3f} | {r.get('mean_err_mirror', float('nan')):.4f} | "
                          f"{r.get('within_0.05_mirror', float('nan')):.3f} | "
-                         f"{r.get('auc_mirror', float('nan')):.3f} | {r.get('flips', '-')} |")
+                         f"{r.get('auc_mirror', float('nan')):.3f} | {r.get('flips', '-')} | "
+                         f"{r.get('swaps', '-')} |")
     return "\n".join(lines) + "\n"
 
 

@@ -63,3 +63,17 @@ def test_fit_that_does_not_converge_warns():
     with pytest.warns(UserWarning, match="converge"):
         sol = M.fit_time_weights(data, max_steps=1)
     assert not M.converged(sol)
+
+
+def test_the_default_match_uses_a_one_form_descriptor():
+    """Issue 27 item 3: the HKS alone swapped left and right legs on symmetric shapes; the
+    default pairs it with a 1-form family (whose orientation term tells left from right),
+    and an HKS or WKS match solves Delta0 alone."""
+    import inspect
+
+    from jghks.matching.match import ONE_FORM, match_meshes, needs_delta1
+
+    default = inspect.signature(match_meshes).parameters["descriptors"].default
+    assert any(d in ONE_FORM for d in default)
+    assert needs_delta1(default)
+    assert not needs_delta1(("hks",)) and not needs_delta1(("wks", "hks"))

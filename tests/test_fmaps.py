@@ -167,3 +167,31 @@ def test_match_meshes_recovers_a_relabelled_and_moved_copy(pair):
     assert np.mean(p2p == perm) > 0.99
     with pytest.raises(ValueError, match="descriptors must be among"):
         jghks.match_meshes(a, moved, descriptors=("sift",))
+
+
+def test_host_nearest_rows_is_the_brute_force_argmin():
+    """The blocked GEMM search on the host finds each query's nearest target row."""
+    rng = np.random.default_rng(3)
+    q, t = rng.normal(size=(300, 7)), rng.normal(size=(250, 7))
+    brute = np.argmin(((q[:, None, :] - t[None]) ** 2).sum(-1), axis=1)
+    for chunk in (1, 64, 1000):
+        np.testing.assert_array_equal(fmaps.nearest_rows(q, t, chunk=chunk), brute)
+
+
+def test_host_zoomout_is_the_jax_one_and_its_sampled_steps_reach_the_truth(pair):
+    """zoomout_host on every vertex gives fmaps.zoomout's maps; from 300 farthest-point
+    samples per shape (of 829) its intermediate steps still reach the true map almost
+    everywhere."""
+    from jghks.matching.match import farthest_points
+
+    a, b, perm, s1, m1, s2, m2 = pair
+    E1, E2 = jnp.asarray(s1.evecs), jnp.asarray(s2.evecs)
+    truth = fmaps.map_from_pointwise(jnp.asarray(perm), E1, E2, m2)
+    C, p2p = fmaps.zoomout(truth[:6, :6], E1, E2, jnp.asarray(m2), K, step=4)
+    Ch, ph = fmaps.zoomout_host(truth[:6, :6], E1, E2, m2, K, step=4)
+    np.testing.assert_array_equal(ph, p2p)
+    np.testing.assert_allclose(Ch, C, atol=1e-10)
+    Cs, ps = fmaps.zoomout_host(truth[:6, :6], E1, E2, m2, K, step=4,
+                                rows=farthest_points(b.verts, 300),
+                                targets=farthest_points(a.verts, 300))
+    assert np.mean(ps == perm) > 0.95, np.mean(ps == perm)

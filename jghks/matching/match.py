@@ -166,13 +166,19 @@ def farthest_points(verts, n: int) -> np.ndarray:
     return ids
 
 
-def match_meshes(mesh1, mesh2, descriptors=("hks",), *, zoomout: bool = True,
+#: match_meshes's default descriptors: the HKS with the GHKS (issue 27 item 3).
+DEFAULT_DESCRIPTORS = ("hks", "ghks")
+
+
+def match_meshes(mesh1, mesh2, descriptors=DEFAULT_DESCRIPTORS, *, zoomout: bool = True,
                  k_eig: int = K_EIG) -> np.ndarray:
     """(v2,) for every vertex of ``mesh2``, the vertex of ``mesh1`` it corresponds to: the
     functional map of ``descriptors`` (families of the module docstring) refined by ZoomOut.
-    The default, the HKS alone, was the most accurate on 12 TOSCA test pairs (mean error 0.021
-    of sqrt(area) after ZoomOut, against 0.032 with HKS+GHKS, 0.022 with fitted WKS+GWKS and
-    0.036 for pyFM: experiments/README.md).
+    The default, the HKS with the GHKS: the HKS alone, though the most accurate on the 12
+    TOSCA test pairs of experiments/README.md, swapped left and right legs on symmetric shapes
+    (issue 27: 5 of 12 unseen pairs, mean error 0.086-0.114 of sqrt(area) against 0.013-0.036
+    with the mirror accepted), which HKS+GHKS, like the other 1-form families, did on none;
+    ``("hks",)`` is the faster choice (Delta0 alone) where left and right do not matter.
     Both shapes are scaled to unit area first (the descriptors' time scales and the
     functional map's eigenvalues are then comparable: a copy twice the size matches as the
     copy does); their Delta0 and Delta1 spectra (``k_eig`` pairs) are solved here.

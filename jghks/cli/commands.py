@@ -92,6 +92,13 @@ def run_spectra(args) -> int:
     return 0
 
 
+def _float_type(args):
+    """The float type of the big arrays of every file `compute` writes (.npz, VTU, PLY)."""
+    import numpy as np
+
+    return np.float64 if getattr(args, "float64", False) else np.float32
+
+
 def _save_npz(result: dict, path: str, args=None) -> None:
     """The arrays ``--keys`` asks for (default: the primary ones, :mod:`jghks.files.contents`),
     big ones in float32 unless ``--float64``, uncompressed (zlib took 9.5 s of 14.8 on spot and
@@ -101,8 +108,7 @@ def _save_npz(result: dict, path: str, args=None) -> None:
     from ..files import contents as results
 
     keys = results.parse_keys(getattr(args, "keys", None), "evals1" not in result)
-    dtype = np.float64 if getattr(args, "float64", False) else np.float32
-    data = results.compact(result, keys, dtype)
+    data = results.compact(result, keys, _float_type(args))
     tmp, commit, discard = atomic_path(path, suffix=".npz", clean_stale=True)
     try:
         np.savez(tmp, **data)
@@ -146,13 +152,17 @@ def run_compute(args) -> int:
     progress(mesh.summary())
     t = time.perf_counter()
     result = _compute(mesh, args)
+    dtype = _float_type(args)
+    if args.ply or args.vtu:  # every file checked before any is written
+        exports.check_range(result, dtype)
     _save_npz(result, args.output, args)
     progress(f"wrote {args.output} ({time.perf_counter() - t:.1f} s)")
     if args.ply:
-        exports.write_ply(result, args.ply, quality=quality, quality_time=args.quality_time)
+        exports.write_ply(result, args.ply, quality=quality, quality_time=args.quality_time,
+                          dtype=dtype)
         progress(f"wrote {args.ply} (quality: {quality})")
     if args.vtu:
-        exports.write_vtu(result, args.vtu)
+        exports.write_vtu(result, args.vtu, dtype=dtype)
         progress(f"wrote {args.vtu}")
     if args.png:
         rows = ("hks",) if args.hks_only else tuple(args.rows.split(","))

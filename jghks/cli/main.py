@@ -188,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated keys to write, or 'all' (default: the primary ones, "
                         "from which render and load_signatures derive the rest)")
     p.add_argument("--float64", action="store_true",
-                   help="write the big arrays in float64 (default float32)")
+                   help="write the big arrays of the .npz, --vtu and --ply in float64 "
+                        "(default float32, refused where the values do not fit it)")
     p.add_argument("--ply", help="also write a PLY (MeshLab: the quality and colour "
                                  "of --quality; every signature at 8 time scales as properties "
                                  "named by their keys, e.g. hks_scaled_0)")

@@ -11,6 +11,7 @@ _CLI_WORDS = (
      "--repair"),
     (re.compile(r"(?:\bjghks\.)?\bload_mesh\([^()]*\brepair=True\)"), "--repair"),
     (re.compile(r"\brepair=True\b"), "--repair"),
+    (re.compile(r"\bfloat64=True\b"), "--float64"),
     (re.compile(r"(?:\bjghks\.)?\blargest_component\(\)"), "--largest-component"),
     (re.compile(r"\b(hodge0|bc0|bc1|hodge1_stiffness)=(['\"])([\w.+-]+)\2"),
      lambda m: f"--{m[1].replace('_', '-')} {m[3]}"),

@@ -75,16 +75,44 @@ def compact(result: dict, keys=PRIMARY, dtype=np.float32) -> dict:
     for key in keys:
         value = np.asarray(full[key])
         if value.dtype.kind == "f" and key not in SMALL:
-            cast = value.astype(dtype, copy=False)
-            if np.isfinite(value).all() and not np.isfinite(cast).all():
-                raise ValueError(
-                    f"{key} has values up to {np.abs(value).max():.3g}, beyond "
-                    f"{np.dtype(dtype).name}'s range: the mesh's size is extreme (the ratios "
-                    "scale like 1 / area); write the file in float64 (--float64, "
-                    "float64=True) or rescale the mesh to unit size")
-            value = cast
+            value = to_float(value, dtype, key)
         out[key] = value
     return out
+
+
+def to_float(value, dtype, key: str) -> np.ndarray:
+    """``value`` cast to the float type ``dtype`` of a file (the .npz, a VTU, a PLY), or a
+    ValueError naming ``key`` where that type cannot hold it: finite values that would become
+    inf (overflow), or values that would become 0 or subnormal (underflow) though they are not
+    negligible next to the array's largest (at least ``finfo(dtype).eps`` times it; smaller
+    ones are below the type's round-off of that largest value and may flush to 0). The ratios
+    a file stores scale like 1 / area (det like 1 / area^2), so a mesh of extreme size (the
+    loader accepts coordinates up to 1e+-100) takes them out of float32's range."""
+    value = np.asarray(value)
+    info = np.finfo(dtype)
+    with np.errstate(over="ignore", under="ignore"):
+        cast = value.astype(dtype, copy=False)
+    if cast.dtype == value.dtype:
+        return cast
+    finite = np.isfinite(value)
+    if not np.all(np.isfinite(cast) | ~finite):
+        big = np.abs(value[finite]).max()
+        raise ValueError(
+            f"{key} has values up to {big:.3g}, beyond {info.dtype.name}'s range (at most "
+            f"{info.max:.3g}): the mesh's size is extreme (the ratios scale like 1 / area); "
+            "write the files in float64 (--float64, float64=True) or rescale the mesh to "
+            "unit size")
+    magnitude = np.abs(np.where(finite, value, 0.0))
+    if magnitude.size and magnitude.max() > 0:
+        lost = (magnitude >= magnitude.max() * info.eps) & (np.abs(cast) < info.tiny)
+        if np.any(lost):
+            raise ValueError(
+                f"{key} has values down to {magnitude[lost].min():.3g}, below "
+                f"{info.dtype.name}'s range (they would be stored as 0 or subnormal, under "
+                f"{info.tiny:.3g}): the mesh's size is extreme (the ratios scale like 1 / "
+                "area); write the files in float64 (--float64, float64=True) or rescale the "
+                "mesh to unit size")
+    return cast
 
 
 def complete(data: dict, keys) -> dict:

@@ -42,7 +42,7 @@ import numpy as np
 
 from ..options import GHKS_INVARIANTS, QUALITY
 from .atomic import atomic_path
-from .contents import complete, pick_times
+from .contents import complete, pick_times, to_float
 
 
 def _signature(result: dict, name: str, where: str = "vertex") -> np.ndarray:
@@ -61,13 +61,33 @@ def _times(result: dict) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(result.get("ts", hks_ts)), hks_ts
 
 
+def check_range(result: dict, dtype=np.float32) -> None:
+    """ValueError unless every array a VTU or PLY of ``result`` holds fits ``dtype``
+    (:func:`jghks.files.contents.to_float`): what `jghks compute` checks before writing any
+    file, so that a refused export leaves no .npz behind either."""
+    to_float(result["verts"], dtype, "verts")
+    for name in ("hks", *(GHKS_INVARIANTS if _has_ghks(result) else ())):
+        to_float(_signature(result, name), dtype, _key(name))
+        if name != "hks":
+            to_float(_signature(result, name, "face"), dtype, _key(name, "face"))
+
+
+def _key(name: str, where: str = "vertex") -> str:
+    """The result key of a signature (``hks`` or a GHKS invariant) per vertex or face."""
+    if name == "hks":
+        return "hks_scaled"
+    return f"ghks_{name}_{'vertex' if where == 'vertex' else 'normalized'}"
+
+
 def write_ply(result: dict, path: str | os.PathLike, n_times: int = 8, quality: str = "trace",
-              quality_time: float | None = None) -> None:
+              quality_time: float | None = None, dtype=np.float32) -> None:
     """ASCII PLY of a result: ``quality`` (one of :data:`QUALITY`) at the time scale nearest
     ``quality_time`` (default: the middle one) as the vertex ``quality`` and its colours (and,
     for a GHKS invariant, its per-face values as the face ``quality``), and ``hks_scaled_<i>``,
     ``ghks_<inv>_vertex_<i>`` per vertex and ``ghks_<inv>_normalized_<i>`` per face at
-    ``n_times`` time scales spread in log t; the time scales are header comments ``t_<i>``."""
+    ``n_times`` time scales spread in log t; the time scales are header comments ``t_<i>``.
+    Coordinates and values are PLY ``float`` (``dtype`` float32, refused with a ValueError
+    where they do not fit it) or ``double`` (``dtype`` float64)."""
     if quality not in QUALITY:
         raise ValueError(f"quality must be one of {QUALITY}, got {quality!r}")
     ghks = _has_ghks(result)
@@ -89,22 +109,30 @@ def write_ply(result: dict, path: str | os.PathLike, n_times: int = 8, quality: 
         vcols += [(f"ghks_{inv}_vertex_{i}", v) for i, v in enumerate(_signature(result, inv)[idx])]
         fcols += [(f"ghks_{inv}_normalized_{i}", v)
                   for i, v in enumerate(_signature(result, inv, "face")[idx])]
+    double = np.dtype(dtype) == np.float64
+    verts = to_float(verts, dtype, "verts")
+    where_key = {"quality": _key(quality)}
+    vcols = [(n, to_float(c, dtype, where_key.get(n, n.rsplit("_", 1)[0]))) for n, c in vcols]
+    where_key = {"quality": _key(quality, "face")}
+    fcols = [(n, to_float(c, dtype, where_key.get(n, n.rsplit("_", 1)[0]))) for n, c in fcols]
+    ptype, pfmt = ("double", "%.17g") if double else ("float", "%.9g")
     where = "vertex" if quality == "hks" else "vertex and face"
     header = ["ply", "format ascii 1.0", "comment written by jghks",
               f"comment {where} quality = {_quality_key(quality)} at t = {grid[q_index]:.9g}"]
     header += [f"comment t_{i} = {ts[j]:.9g} (ghks_*), {hks_ts[j]:.9g} (hks_scaled)"
                for i, j in enumerate(idx)]
-    header += [f"element vertex {len(verts)}", "property float x", "property float y",
-               "property float z", "property uchar red", "property uchar green",
+    header += [f"element vertex {len(verts)}", f"property {ptype} x", f"property {ptype} y",
+               f"property {ptype} z", "property uchar red", "property uchar green",
                "property uchar blue"]
-    header += [f"property float {n}" for n, _ in vcols]
+    header += [f"property {ptype} {n}" for n, _ in vcols]
     header += [f"element face {len(faces)}", "property list uchar int vertex_indices"]
-    header += [f"property float {n}" for n, _ in fcols]
+    header += [f"property {ptype} {n}" for n, _ in fcols]
     header += ["end_header"]
-    vdata = np.column_stack([verts, colours, *[c for _, c in vcols]])
-    fdata = np.column_stack([np.full(len(faces), 3), faces, *[c for _, c in fcols]])
-    vfmt = ["%.9g"] * 3 + ["%d"] * 3 + ["%.9g"] * len(vcols)
-    ffmt = ["%d"] * 4 + ["%.9g"] * len(fcols)
+    as64 = lambda c: np.asarray(c, np.float64)  # noqa: E731 - column_stack: one dtype
+    vdata = np.column_stack([as64(verts), colours, *[as64(c) for _, c in vcols]])
+    fdata = np.column_stack([np.full(len(faces), 3), faces, *[as64(c) for _, c in fcols]])
+    vfmt = [pfmt] * 3 + ["%d"] * 3 + [pfmt] * len(vcols)
+    ffmt = ["%d"] * 4 + [pfmt] * len(fcols)
     tmp, commit, discard = atomic_path(path, suffix=".ply", clean_stale=True)
     try:
         with open(tmp, "w", encoding="ascii") as fh:
@@ -132,21 +160,24 @@ def _colours(values: np.ndarray) -> np.ndarray:
     return np.round(matplotlib.colormaps["RdYlBu_r"](scaled)[:, :3] * 255).astype(np.uint8)
 
 
-def write_vtu(result: dict, path: str | os.PathLike) -> None:
+def write_vtu(result: dict, path: str | os.PathLike, dtype=np.float32) -> None:
     """VTK XML unstructured grid of a result (meshio's writer): every time scale of every
     signature, one component per t (point arrays (v, t), cell arrays (f, t)), each component
-    named ``t=<value>`` (``hks_ts`` for ``hks_scaled``, ``ts`` for the GHKS)."""
+    named ``t=<value>`` (``hks_ts`` for ``hks_scaled``, ``ts`` for the GHKS). The arrays are
+    ``dtype`` (float32, refused with a ValueError where the values do not fit it, or
+    float64); the coordinates float64."""
     import meshio
 
     ts, hks_ts = _times(result)
-    point_data = {"hks_scaled": _signature(result, "hks").T.astype(np.float32)}
+    cast = lambda name, where="vertex": to_float(  # noqa: E731
+        _signature(result, name, where).T, dtype, _key(name, where))
+    point_data = {"hks_scaled": cast("hks")}
     cell_data = {}
     names = {"hks_scaled": component_names(hks_ts)}
     if _has_ghks(result):
         for inv in GHKS_INVARIANTS:
-            point_data[f"ghks_{inv}_vertex"] = _signature(result, inv).T.astype(np.float32)
-            cell_data[f"ghks_{inv}_normalized"] = [
-                _signature(result, inv, "face").T.astype(np.float32)]
+            point_data[f"ghks_{inv}_vertex"] = cast(inv)
+            cell_data[f"ghks_{inv}_normalized"] = [cast(inv, "face")]
             names[f"ghks_{inv}_vertex"] = names[f"ghks_{inv}_normalized"] = component_names(ts)
     mesh = meshio.Mesh(np.asarray(result["verts"], np.float64),
                        [("triangle", np.asarray(result["faces"]))], point_data=point_data,
@@ -154,7 +185,8 @@ def write_vtu(result: dict, path: str | os.PathLike) -> None:
     tmp, commit, discard = atomic_path(path, suffix=".vtu", clean_stale=True)
     try:
         meshio.write(tmp, mesh, file_format="vtu", compression=None)
-        _annotate(tmp, {"ts": ts, "hks_ts": hks_ts}, names)
+        _annotate(tmp, {"ts": ts, "hks_ts": hks_ts}, names,
+                  "Float64" if np.dtype(dtype) == np.float64 else "Float32")
         commit()
     finally:
         discard()
@@ -172,7 +204,7 @@ def component_names(ts: np.ndarray) -> list[str]:
 
 
 def _annotate(path: str, field_data: dict[str, np.ndarray],
-              components: dict[str, list[str]]) -> None:
+              components: dict[str, list[str]], vtk_type: str = "Float32") -> None:
     """What meshio's writer leaves out: the time scales as VTK field data (ParaView's "Field
     Data", pyvista's ``field_data``) and the name of each component of the arrays in
     ``components`` (``ComponentName<i>`` attributes of their ``DataArray``, which VTK's XML
@@ -187,7 +219,7 @@ def _annotate(path: str, field_data: dict[str, np.ndarray],
                         1)
     for name, labels in components.items():
         attrs = "".join(f' ComponentName{i}="{label}"' for i, label in enumerate(labels))
-        tag = f'<DataArray type="Float32" Name="{name}"'
+        tag = f'<DataArray type="{vtk_type}" Name="{name}"'
         if text.count(tag) != 1:
             raise RuntimeError(f"meshio's VTU has {text.count(tag)} arrays {name!r}, expected 1")
         text = text.replace(tag, tag + attrs, 1)

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import re
 
+_SLIVERS = ("this mesh may have near-degenerate faces: run jghks check on it (--repair "
+            "flips them)")
+
 #: Python spellings in messages -> the options of this command line.
 _CLI_WORDS = (
     (re.compile(r"jghks\.load_mesh\(path, repair=True\) \(on the command line: --repair\)"),
@@ -12,6 +15,16 @@ _CLI_WORDS = (
     (re.compile(r"(?:\bjghks\.)?\bload_mesh\([^()]*\brepair=True\)"), "--repair"),
     (re.compile(r"\brepair=True\b"), "--repair"),
     (re.compile(r"\bfloat64=True\b"), "--float64"),
+    # the solvers' advice names Python objects the command line has no option for; there a
+    # pencil too ill-conditioned to solve usually means slivers, which `check` reports
+    (re.compile(r"(?:raise jghks\.Arpack\(maxiter=\.\.\.\), loosen its tol, or )?use "
+                r"solver=jghks\.Dense\(\) on a small mesh(?:, or another k)?"
+                r"|[Rr]aise the margin \(solver=jghks\.ShiftInvert\(margin=\.\.\.\)\), or use "
+                r"(?:solver=jghks\.Dense\(\) on a small mesh|method='direct')"),
+     f"{_SLIVERS}, or try another -k"),
+    (re.compile(r"use method='direct' or solver=jghks\.Dense\(\), and please report the mesh"),
+     f"{_SLIVERS}; if it has none, please report the mesh"),
+    (re.compile(r"use solver=jghks\.Dense\(\) or a smaller k"), "use a smaller -k"),
     (re.compile(r"(?:\bjghks\.)?\blargest_component\(\)"), "--largest-component"),
     (re.compile(r"\b(hodge0|bc0|bc1|hodge1_stiffness)=(['\"])([\w.+-]+)\2"),
      lambda m: f"--{m[1].replace('_', '-')} {m[3]}"),

@@ -152,6 +152,15 @@ class Mesh:
                 f"{np.flatnonzero(thin)[:5].tolist()}); cotangent weights are undefined there. "
                 f"{_REPAIR} drops them."
             )
+        sliver = geometry.near_degenerate_faces(v, f)
+        if sliver.any():
+            raise ValueError(
+                f"{name}: {sliver.sum()} near-degenerate (sliver) faces (twice the area below "
+                f"{geometry.NEAR_DEGENERATE_RATIO:g} of the longest edge squared, first: "
+                f"{np.flatnonzero(sliver)[:5].tolist()}); their cotangent weights make the "
+                "Laplacians too ill-conditioned to solve. Run jghks check on the file to see "
+                f"them; {_REPAIR} flips them away."
+            )
         counts = self.edge_face_count
         if counts.max() > 2:
             nm = int((counts > 2).sum())

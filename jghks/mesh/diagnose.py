@@ -37,6 +37,7 @@ class MeshReport:
     duplicate_vertices: int = 0  # extra copies of bitwise-equal positions
     collapsed_faces: int = 0  # faces that repeat a vertex index
     zero_area_faces: int = 0
+    near_degenerate_faces: int = 0  # slivers with an area (zero-area ones not counted again)
     duplicate_faces: int = 0  # extra copies of the same vertex triple
     non_manifold_edges: int = 0
     non_manifold_vertices: int = 0
@@ -72,6 +73,7 @@ class MeshReport:
             (self.unreferenced_vertices, "unreferenced vertices"),
             (self.collapsed_faces, "faces that repeat a vertex"),
             (self.zero_area_faces, "zero-area faces"),
+            (self.near_degenerate_faces, "near-degenerate (sliver) faces"),
             (self.duplicate_faces, "duplicate faces"),
             (self.non_manifold_edges, "non-manifold edges (more than two faces)"),
             (self.non_manifold_vertices, "non-manifold (pinched) vertices"),
@@ -101,7 +103,8 @@ class MeshReport:
             f"{self.out_of_range_faces}, unreferenced vertices {self.unreferenced_vertices}, "
             f"duplicate vertices {self.duplicate_vertices}",
             f"  collapsed faces {self.collapsed_faces}, zero-area faces {self.zero_area_faces}, "
-            f"duplicate faces {self.duplicate_faces}",
+            f"near-degenerate faces {self.near_degenerate_faces}, duplicate faces "
+            f"{self.duplicate_faces}",
             f"  non-manifold edges {self.non_manifold_edges}, non-manifold vertices "
             f"{self.non_manifold_vertices}, misoriented edges {self.misoriented_edges}",
             f"  circumcentric star0 <= 0 at {opt(self.nonpositive_star0)} vertices "
@@ -168,6 +171,9 @@ def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
     thin = np.zeros(len(fv), bool)
     thin[good] = geometry.zero_area_faces(v, fv[good])
     rep.zero_area_faces = int(thin.sum())
+    sliver = np.zeros(len(fv), bool)
+    sliver[good] = geometry.near_degenerate_faces(v, fv[good])
+    rep.near_degenerate_faces = int((sliver & ~thin).sum())
     if len(fv):
         rep.duplicate_faces = len(fv) - len(np.unique(np.sort(fv, axis=1), axis=0))
 

@@ -13,6 +13,13 @@ import numpy as np
 #: i.e. its smallest angle is below about 1e-12 rad; cotangent weights are meaningless there.
 DEGENERATE_RATIO = 1e-12
 
+#: A face is "near-degenerate" (a sliver) when twice its area is below this fraction of its
+#: longest edge squared: its cotangent weights exceed about 1e10 times the mesh's (an angle
+#: near 0 or pi), and a Laplacian with such entries is too ill-conditioned for the solvers'
+#: inertia counts (issue 27 item 6: a vertex 1e-12 above an edge's midpoint). Refused by the
+#: loader; ``repair=True`` flips the sliver's longest edge.
+NEAR_DEGENERATE_RATIO = 1e-10
+
 #: The diagonal 0-form stars (dual cell areas) of :func:`corner_dual_areas`.
 DUAL_AREA_KINDS = ("dec", "barycentric", "mixed")
 
@@ -39,6 +46,21 @@ def zero_area_faces(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(f,) True where a face has zero area (see :data:`DEGENERATE_RATIO`)."""
     twice_area = np.linalg.norm(scaled_normals(verts, faces), axis=1)
     return twice_area <= DEGENERATE_RATIO * np.max(edge_lengths_sq(verts, faces), axis=1)
+
+
+def degeneracy(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(f,) twice each face's area over its longest edge squared (0 for a flat face, at most
+    sqrt(3)/2 for an equilateral one); see :data:`DEGENERATE_RATIO`."""
+    longest = np.max(edge_lengths_sq(verts, faces), axis=1)
+    twice_area = np.linalg.norm(scaled_normals(verts, faces), axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(longest > 0, twice_area / np.where(longest > 0, longest, 1.0), 0.0)
+
+
+def near_degenerate_faces(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(f,) True where a face is a sliver (:data:`NEAR_DEGENERATE_RATIO`), zero-area ones
+    included."""
+    return degeneracy(verts, faces) <= NEAR_DEGENERATE_RATIO
 
 
 def cotangents(verts: np.ndarray, faces: np.ndarray, areas: np.ndarray) -> np.ndarray:

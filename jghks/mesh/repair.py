@@ -23,7 +23,13 @@ The steps, in order (each on the output of the previous one):
    any one edge, so no new edge has more than two faces;
 7. make the orientation consistent per component (flipping the smaller set of faces); a
    non-orientable component (a Moebius strip) is refused: the 1-form signature needs an
-   orientation.
+   orientation;
+8. flip the longest edge of each near-degenerate face (a sliver,
+   :data:`~jghks.mesh.geometry.NEAR_DEGENERATE_RATIO`: a corner almost on the opposite edge)
+   with the face across it, where both new faces are not slivers and the new edge is not
+   already there: the same vertices, faces and surface, no hole. A sliver that no flip fixes
+   (two corners nearly coincide, or its longest edge is on the boundary) is refused, saying
+   what to do.
 
 numpy's ``unique`` and scipy's ``csgraph.connected_components`` do the work; trimesh is used for
 reading and polygon triangulation only (its ``fix_winding`` does not detect non-orientable
@@ -174,12 +180,71 @@ def repair_arrays(
         faces[flip] = faces[flip][:, ::-1]
         note(f"reoriented {int(flip.sum())} faces for a consistent orientation")
 
+    # 8. slivers
+    if geometry.near_degenerate_faces(verts, faces).any():
+        faces, n_flipped, left = flip_slivers(verts, faces)
+        if n_flipped:
+            note(f"flipped {n_flipped} edges of near-degenerate (sliver) faces (the longest "
+                 "edge of each, with the face across it)")
+        if len(left):
+            raise ValueError(
+                f"{name}: {len(left)} near-degenerate (sliver) faces that no edge flip fixes "
+                f"(first: {left[:5].tolist()}): two of their corners nearly coincide, or the "
+                "longest edge is on the boundary; merge those corners or remesh there in a mesh "
+                "editor (e.g. MeshLab's merge close vertices), then load the file again.")
+
     try:
         return Mesh.from_arrays(verts, faces, name=name, vertex_map=vmap, face_map=fmap,
                                 repairs=tuple(log))
     except ValueError as exc:  # e.g. a non-manifold edge whose sheets stay joined elsewhere
         raise ValueError(f"after repair ({'; '.join(log) or 'no changes'}) the mesh is still "
                          f"refused: {exc}") from exc
+
+
+def flip_slivers(verts: np.ndarray, faces: np.ndarray, passes: int = 4):
+    """Step 8 of the repair on a manifold, consistently oriented triangle list: flip the
+    longest edge a -> b of each sliver (v, a, b) with the face (w, b, a) across it into
+    (v, a, w), (v, w, b), where neither is a sliver and the edge v-w is new. Returns the faces
+    (a copy), the number of flips and the indices of the slivers left."""
+    faces = np.array(faces, dtype=np.int64)
+    n_flipped = 0
+    for _ in range(passes):
+        ratio = geometry.degeneracy(verts, faces)
+        bad = np.flatnonzero(ratio <= geometry.NEAR_DEGENERATE_RATIO)
+        if not len(bad):
+            break
+        half = {(int(faces[i, j]), int(faces[i, (j + 1) % 3])): i
+                for i in range(len(faces)) for j in range(3)}
+        touched: set[int] = set()
+        flips = 0
+        for fi in bad[np.argsort(ratio[bad])]:
+            if fi in touched:
+                continue
+            j = int(np.argmax(geometry.edge_lengths_sq(verts, faces[fi:fi + 1])[0]))
+            a, b, v = (int(faces[fi, (j + k) % 3]) for k in range(3))
+            other = half.get((b, a))
+            if other is None or other in touched:
+                continue
+            w = next(int(x) for x in faces[other] if x not in (a, b))
+            if w == v or (v, w) in half or (w, v) in half:
+                continue
+            new = np.array([[v, a, w], [v, w, b]])
+            if (geometry.degeneracy(verts, new) <= geometry.NEAR_DEGENERATE_RATIO).any():
+                continue
+            for i in (fi, other):
+                for k in range(3):
+                    half.pop((int(faces[i, k]), int(faces[i, (k + 1) % 3])), None)
+            faces[fi], faces[other] = new
+            for i in (fi, other):
+                for k in range(3):
+                    half[(int(faces[i, k]), int(faces[i, (k + 1) % 3]))] = i
+            touched.update((int(fi), int(other)))
+            flips += 1
+        n_flipped += flips
+        if not flips:
+            break
+    left = np.flatnonzero(geometry.near_degenerate_faces(verts, faces))
+    return faces, n_flipped, left
 
 
 @takes_mesh

@@ -11,27 +11,35 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import sys
 
 from ..bridge.compile_cache import FOLDER as STORE_FOLDER
-from ..bridge.compile_cache import SETTINGS, usable, use, user_folder
+from ..bridge.compile_cache import SETTINGS, forget_used, prepare, record, use, user_folder
 
-__all__ = ["STORE_FOLDER", "configure_environment", "use", "user_folder"]
+__all__ = ["STORE_FOLDER", "configure_environment", "forget_used", "use", "user_folder"]
+
+
+def _say(message: str) -> None:
+    print(f"[jghks] warning: {message}", file=sys.stderr, flush=True)
 
 
 def configure_environment(environ=os.environ) -> str | None:
     """The ``jghks`` program's cache, set up before JAX is imported (so that ``--help`` and
     commands without JAX import nothing): JAX's own ``JAX_COMPILATION_CACHE_DIR`` and the
     :data:`~jghks.bridge.compile_cache.SETTINGS` in ``environ``, where the user has not set
-    them. Returns the folder in use, or None (off, no home folder, or a folder that cannot be
-    created or written: the programs then compile as without a cache)."""
+    them. Returns the folder in use, or None (off, no home folder, or a folder that
+    :func:`~jghks.bridge.compile_cache.prepare` refuses for the run: the programs then compile
+    as without a cache)."""
     folder = user_folder(environ)
     if folder is None:
         return None
     if "JAX_COMPILATION_CACHE_DIR" in environ:  # the user's own JAX setting wins
         return environ["JAX_COMPILATION_CACHE_DIR"]
-    if not usable(folder):
+    if not prepare(folder, _say):
         return None
+    atexit.register(record, folder)
     environ["JAX_COMPILATION_CACHE_DIR"] = folder
     for name, value in SETTINGS.items():
         environ.setdefault(name.upper(), str(value))

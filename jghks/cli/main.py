@@ -304,8 +304,13 @@ def _run(argv: list[str] | None) -> int:
               file=sys.stderr)
         return EXIT_INTERNAL
     except Exception as exc:  # the last line of defence: one line, never a traceback
-        print(f"jghks: internal error: {type(exc).__name__}: {_one_line(exc)} (please report "
-              "this with the mesh)", file=sys.stderr)
+        cached = compile_cache.forget_used()
+        where = (f"; programs of this run came from the compile cache {', '.join(cached)}: "
+                 "its entries were removed, run again to compile them afresh (if the error comes "
+                 "back, delete that folder or set JGHKS_COMPILE_CACHE=off, and please report "
+                 "this with the mesh)" if cached else " (please report this with the mesh)")
+        print(f"jghks: internal error: {type(exc).__name__}: {_one_line(exc)}{where}",
+              file=sys.stderr)
         return EXIT_INTERNAL
 
 

@@ -137,3 +137,20 @@ def test_a_held_lock_costs_seconds_not_tens(filled, tmp_path):
     _clean(out)
     assert "locked" in out.stderr
     assert held < plain + 8, (held, plain)  # JAX alone waits 10 s per access
+
+
+def test_prepare_refuses_a_linked_folder_and_keeps_real_files(tmp_path):
+    """In process, no JAX: what every cache user (CLI, batch workers, enable_compile_cache)
+    runs before handing a folder to JAX."""
+    from jghks.bridge import compile_cache as cc
+
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "README").write_text("a user's note")
+    alias = tmp_path / "alias"
+    alias.symlink_to(real, target_is_directory=True)
+    said = []
+    assert cc.prepare(str(alias), said.append) is False and "is a link" in said[0]
+    assert cc.prepare(str(real), said.append) is True
+    assert (real / "README").read_text() == "a user's note"
+    assert (real / ".lockfile").is_file() and not (real / ".lockfile").is_symlink()

@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import stat
 import time
 import warnings
 from collections.abc import Callable
@@ -133,7 +132,7 @@ def _scan(folder: str, manifest: dict) -> dict[str, int]:
                 names[entry.name] = entry
     keep = {}
     for name, entry in names.items():
-        if name.endswith(_CACHE) or name.endswith(_ATIME):
+        if name.endswith((_CACHE, _ATIME)):
             suffix, other = (_CACHE, _ATIME) if name.endswith(_CACHE) else (_ATIME, _CACHE)
             if name[: -len(suffix)] + other not in names:  # JAX's eviction fails on these
                 _remove(entry.path)

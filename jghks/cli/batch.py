@@ -215,7 +215,9 @@ def run_batch(inputs, store, *, k: int = 100, ts=None, n_times: int = 100, bc0: 
         records = index["entries"]
         opt_key = st.options_key(st.keyed_options(options, prepare))
         in_process = scheduler is None and workers == 0
-        cache = (str((store / COMPILE_CACHE).resolve()) if compile_cache and not in_process
+        # absolute, not resolved: a STORE/jax-cache that is a link must stay one for
+        # compile_cache.prepare to refuse it (the store never follows a link)
+        cache = (os.path.abspath(store / COMPILE_CACHE) if compile_cache and not in_process
                  else None)
         jobs = []
         for name, path in meshes:

@@ -188,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated keys to write, or 'all' (default: the primary ones, "
                         "from which render and load_signatures derive the rest)")
     p.add_argument("--float64", action="store_true",
-                   help="write the big arrays in float64 (default float32)")
+                   help="write the big arrays of the .npz, --vtu and --ply in float64 "
+                        "(default float32, refused where the values do not fit it)")
     p.add_argument("--ply", help="also write a PLY (MeshLab: the quality and colour "
                                  "of --quality; every signature at 8 time scales as properties "
                                  "named by their keys, e.g. hks_scaled_0)")
@@ -303,8 +304,13 @@ def _run(argv: list[str] | None) -> int:
               file=sys.stderr)
         return EXIT_INTERNAL
     except Exception as exc:  # the last line of defence: one line, never a traceback
-        print(f"jghks: internal error: {type(exc).__name__}: {_one_line(exc)} (please report "
-              "this with the mesh)", file=sys.stderr)
+        cached = compile_cache.forget_used()
+        where = (f"; programs of this run came from the compile cache {', '.join(cached)}: "
+                 "its entries were removed, run again to compile them afresh (if the error comes "
+                 "back, delete that folder or set JGHKS_COMPILE_CACHE=off, and please report "
+                 "this with the mesh)" if cached else " (please report this with the mesh)")
+        print(f"jghks: internal error: {type(exc).__name__}: {_one_line(exc)}{where}",
+              file=sys.stderr)
         return EXIT_INTERNAL
 
 

@@ -26,7 +26,7 @@ from . import resources
 from .zero_modes import all_zero_message1, refuse_all_zero0
 from ..options import (
     BC0_CHOICES, BC1_CHOICES, GHKS_INVARIANTS, HODGE0_DIAGONAL, HODGE1_KINDS,
-    OUTPUT_KEYS as OUTPUT_KEYS,
+    OUTPUT_KEYS as OUTPUT_KEYS, paired_bc0,
 )
 from ..bridge.batching import Warmer, pad_inputs, signatures_padded
 from ..mesh.container import as_mesh, takes_mesh
@@ -53,8 +53,7 @@ def spectra(mesh: Mesh, k: int = 100, *, bc0: str = "neumann", bc1: str = "absol
     say = progress or (lambda msg: None)
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
-    shared = hodge1_stiffness == "whitney" and (bc0, bc1) in (("neumann", "absolute"),
-                                                             ("dirichlet", "relative"))
+    shared = hodge1_stiffness == "whitney" and bc0 == paired_bc0(bc1)
     t = time.perf_counter()
     if shared:  # one joint solve: Delta0 is Delta1's exact part
         say(f"Delta0 and Delta1 spectra: {k0} eigenpairs of {mesh.n_verts} vertices ({bc0}), "

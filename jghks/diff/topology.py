@@ -23,6 +23,7 @@ import functools
 import numpy as np
 
 from ..mesh import topology as _topology
+from ..options import paired_bc0
 
 BCS0 = ("neumann", "dirichlet")
 BCS1 = ("absolute", "relative")
@@ -225,7 +226,7 @@ class Topology:
         if stiffness not in ("whitney", "dec"):
             raise ValueError(f"hodge1_stiffness must be 'whitney' or 'dec', got {stiffness!r}")
         ke = self._keep(1, bc)
-        kv = self.free(0, "neumann" if bc == "absolute" else "dirichlet")
+        kv = self.free(0, paired_bc0(bc))
         ne, nv = len(ke), len(kv)
         new_e, new_v = _renumber(ke, self.n_edges), _renumber(kv, self.n_verts)
         fr, fc, fsg, fsrc = _face_pairs(self.face_edges, self.face_signs)

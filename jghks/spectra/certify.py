@@ -32,19 +32,35 @@ def norm1(K) -> float:
 
 
 def residuals(apply_K: Callable[[np.ndarray], np.ndarray], M: sp.spmatrix, evals: np.ndarray,
-              X: np.ndarray, norm_K: float) -> np.ndarray:
-    """(k,) relative residuals of the columns of X (see the module docstring)."""
-    if X.shape[1] == 0:
+              X: np.ndarray, norm_K: float, block: int | None = None) -> np.ndarray:
+    """(k,) relative residuals of the columns of X (see the module docstring), computed
+    ``block`` columns at a time (default :func:`residual_block`): the products with K and M
+    and their difference are then (n, block) arrays, not (n, k) ones, which bounds the memory
+    of the check on large meshes (it was the peak of a Delta1 solve)."""
+    n, k = X.shape
+    if k == 0:
         return np.zeros(0)
-    MX = M @ X
-    MX *= evals
-    R = apply_K(X)
-    if R is X or not R.flags.writeable:  # an operator that hands back its input (K = I)
-        R = R - MX
-    else:  # in place: two (n, k) arrays, not four (fresh memory is slow on some VMs)
-        R -= MX
+    block = residual_block(n, k) if block is None else max(1, int(block))
     scale = max(norm_K, np.finfo(float).tiny) * np.sqrt(np.einsum("ik,ik->k", X, X))
-    return np.sqrt(np.einsum("ik,ik->k", R, R)) / scale
+    out = np.empty(k)
+    for s in range(0, k, block):
+        Xb = X[:, s:s + block]
+        MX = M @ Xb
+        MX *= evals[s:s + block]
+        R = apply_K(Xb)
+        if R is Xb or not R.flags.writeable:  # an operator that hands back its input (K = I)
+            R = R - MX
+        else:  # in place: two (n, block) arrays, not four
+            R -= MX
+        out[s:s + block] = np.sqrt(np.einsum("ik,ik->k", R, R))
+    return out / scale
+
+
+def residual_block(n: int, k: int, budget: float = 2.0**27) -> int:
+    """Columns per block of :func:`residuals`: all k while an (n, k) float64 array is within
+    ``budget`` bytes (128 MiB: small and medium meshes in one product, as fast as before),
+    else as many as fit, at least 8."""
+    return int(max(8, min(k, budget // (8.0 * max(n, 1)))))
 
 
 def certify(info: dict, K, M: sp.spmatrix, evals: np.ndarray, X: np.ndarray,

@@ -179,6 +179,14 @@ def test_import_loads_no_plotting_dask_or_tqdm():
     assert out.strip() == "[]"
 
 
+def test_import_changes_no_global_jax_config():
+    code = ("import jax, jghks, jghks.cli.main; import jax.numpy as jnp; "
+            "assert not jax.config.jax_enable_x64; assert jnp.ones(1).dtype == jnp.float32; "
+            "print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and "ok" in out.stdout, out.stderr
+
+
 def _module_constants(root: Path) -> dict[str, list[str]]:
     found: dict[str, list[str]] = {}
     for path in root.rglob("*.py"):

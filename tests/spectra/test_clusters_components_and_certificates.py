@@ -2,11 +2,9 @@
 
 import functools
 from pathlib import Path
-
 import numpy as np
 import scipy.linalg
 import pytest
-
 import jghks
 import jghks.mesh.shapes as shapes
 from jghks.linalg import lanczos
@@ -181,37 +179,6 @@ def test_inertia_counts_on_adversarial_pencils_are_right_or_refused():
     K, M = cases[-1]
     with pytest.raises(jghks.SolverError, match="not reliable"):
         jghks.count_below(K, M, 0.0)
-
-
-@pytest.mark.parametrize("n, n_exact, with_mass", [(600, 1, False), (300, 3, False),
-                                                   (300, 1, True), (300, 3, True)])
-def test_block_lanczos_with_exact_eigenvectors_in_the_start_block(n, n_exact, with_mass):
-    """0.1: one deficient column made block Lanczos replace the whole block by random
-    vectors with R = 0, so the residual estimate stopped being a bound (600 x 600, an exact
-    eigenvector in the start block: estimated 1.1e-4, true 5.4e-3, no convergence in 300
-    restarts). Column-wise deflation keeps the Lanczos relation."""
-    import scipy.sparse as sp
-
-    rng = np.random.default_rng(0)
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    lam = np.sort(rng.uniform(0, 1, n))[::-1]
-    if with_mass:  # the generalized form: A = M^-1/2 S M^-1/2 with eigenvectors M^-1/2 Q
-        d = rng.uniform(0.5, 2.0, n)
-        M = sp.diags(d).tocsr()
-        X_true = Q / np.sqrt(d)[:, None]
-        op = lambda B: X_true @ (lam[:, None] * (X_true.T @ B))  # noqa: E731  (inv(K) M-like)
-    else:
-        M, X_true = None, Q
-        A = (Q * lam) @ Q.T
-        op = lambda B: A @ B  # noqa: E731
-    V0 = rng.standard_normal((n, 8))
-    V0[:, :n_exact] = X_true[:, 2:2 + n_exact]
-    theta, X = lanczos.largest_eigenpairs(op, M, 20, 60, V0, tol=1e-12, max_restarts=300)
-    np.testing.assert_allclose(theta, lam[:20], rtol=1e-10)
-    MX = X if M is None else M @ X
-    R = op(MX) - X * theta  # the true residual of the operator X -> op(M X)
-    assert np.linalg.norm(R, axis=0).max() < 1e-9
-    np.testing.assert_allclose(X.T @ MX, np.eye(20), atol=1e-10)
 
 
 def test_hodge0_whitney_is_refused_for_delta1_on_every_path():

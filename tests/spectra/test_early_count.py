@@ -1,14 +1,13 @@
-"""What the solver's second thread does, and the Lanczos buffers: the count check started early
-(jghks.spectra.inertia.EarlyCount) certifies the same pairs as a count after convergence, a
-point that the final eigenvalues do not validate is never used, the restart rotation split over
-two threads is the serial one, and reused memory changes no result."""
+"""What the solver's second thread does: the count check started early
+(jghks.spectra.inertia.EarlyCount) certifies the same pairs as a count after convergence, and a
+point that the final eigenvalues do not validate is never used. (The Lanczos buffers and the
+rotation over two threads: tests/linalg/test_factor_and_lanczos.py.)"""
 
 import numpy as np
 import pytest
-
 import jghks
 import jghks.mesh.shapes as shapes
-from jghks.linalg import factor, lanczos
+from jghks.linalg import factor
 from jghks.spectra import inertia, pencil
 
 
@@ -90,44 +89,3 @@ def test_threads_is_validated_and_one_thread_counts_after_convergence():
     two = jghks.spectrum0(mesh, 40, solver=jghks.ShiftInvert(threads=2))
     assert "early" not in one.info["count_check"]
     np.testing.assert_allclose(two.evals, one.evals, rtol=1e-11, atol=1e-11)
-
-
-def test_lanczos_gives_the_same_pairs_when_the_operator_reuses_its_output():
-    K, M = _pencil()
-    sigma = pencil.default_shift(K, M)
-    solve, _ = factor.factorize(K - sigma * M)
-    s = np.sqrt(M.diagonal())[:, None]
-    v0 = np.random.default_rng(0).standard_normal((K.shape[0], 8))
-    fresh = lambda B: s * solve(s * B)  # noqa: E731
-    th_a, X_a = lanczos.largest_eigenpairs(fresh, None, 40, 81, s * v0)
-    th_b, X_b = lanczos.largest_eigenpairs(pencil._scaled(solve, s), None, 40, 81, s * v0)
-    np.testing.assert_allclose(th_b, th_a, rtol=1e-13)
-    np.testing.assert_allclose(np.abs(X_b.T @ X_a), np.eye(40), atol=1e-9)
-
-
-def test_the_cholmod_solve_writes_into_the_given_memory():
-    if not factor.have_cholmod():
-        pytest.skip("cholespy is not installed")
-    K, M = _pencil()
-    solve, used = factor.factorize(K + M)
-    B = np.random.default_rng(1).standard_normal((K.shape[0], 5))
-    out = np.full_like(B, np.nan)
-    x = solve(B, out=out)
-    assert x is out
-    np.testing.assert_allclose((K + M) @ x, B, atol=1e-10)
-
-
-def test_the_rotation_over_two_threads_equals_the_serial_one():
-    import concurrent.futures
-
-    rng = np.random.default_rng(2)
-    X = np.asfortranarray(rng.standard_normal((5000, 48)))
-    Y = np.asfortranarray(rng.standard_normal((40, 30)))
-    expected = X[:, :40] @ Y
-    serial, split = X.copy(order="F"), X.copy(order="F")
-    lanczos._rotate_in_place(serial, 40, Y, rows=512)
-    with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        lanczos._rotate_in_place(split, 40, Y, rows=512, pool=pool)
-    np.testing.assert_allclose(serial[:, :30], expected, rtol=1e-13, atol=1e-12)
-    np.testing.assert_array_equal(split[:, :30], serial[:, :30])
-    np.testing.assert_array_equal(split[:, 30:], X[:, 30:])  # the rest untouched

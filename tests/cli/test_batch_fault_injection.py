@@ -31,7 +31,7 @@ from jghks.cli import main as cli
 from jghks.files import store as st
 from jghks.mesh import shapes
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ARGS = ["-k", "8", "--times", "6", "--no-progress"]
 ROUNDS = int(os.environ.get("JGHKS_FAULT_ROUNDS", "3"))
 SEED = int(os.environ.get("JGHKS_FAULT_SEED", "20261215"))

@@ -219,7 +219,7 @@ def test_the_docstrings_cite_the_project_s_own_docs():
     import re
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     doc = (root / "docs" / "method.md").read_text()
     sections = set(re.findall(r"^## §(\d+)", doc, flags=re.M))
     cited = set()

@@ -1,18 +1,20 @@
-"""Issue 18: functional maps (jghks.matching.fmaps), ZoomOut, and the wave kernel signatures."""
+"""Issue 18: functional maps (jghks.matching.fmaps) and ZoomOut. (The wave kernel signatures:
+tests/kernels/test_wave.py.)"""
 
 from __future__ import annotations
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import DATA
-
 import jghks
 from jghks.matching import fmaps
 from jghks.kernels import wave
 
+
 pytestmark = pytest.mark.usefixtures("float64")
+
+
 K = 40
 
 
@@ -36,41 +38,6 @@ def pair():
     b = jghks.Mesh.from_arrays(a.verts[perm] * 1.0, np.argsort(perm)[a.faces])
     (s1, m1), (s2, m2) = _basis(a), _basis(b)
     return a, b, perm, s1, m1, s2, m2
-
-
-def test_wks_is_pyfm_s():
-    """The WKS (Aubry et al.; energies and sigma by pyFM's auto_WKS rule) equals pyFM's."""
-    pytest.importorskip("pyFM")
-    from pyFM.mesh import TriMesh
-    from pyFM.signatures.WKS_functions import mesh_WKS
-
-    mesh = jghks.load_mesh(DATA / "torus.obj")
-    peer = TriMesh(mesh.verts, mesh.faces)
-    peer.process(k=K, intrinsic=False, verbose=False)
-    s0, _ = _basis(mesh)
-    np.testing.assert_allclose(_wks(s0, 30), mesh_WKS(peer, 30, k=K), rtol=1e-7)
-
-
-def test_gwks_equals_a_direct_evaluation():
-    """The 1-form wave kernel tensor: sum_i W(e, i) v_i v_i^T / sum_i W(e, i) per face, its
-    invariants against numpy on the Whitney vectors; a zero (harmonic) mode gets weight 0."""
-    mesh = jghks.load_mesh(DATA / "torus.obj")  # beta1 = 2: two harmonic forms
-    s1 = jghks.spectrum1(mesh, 20)
-    g = jghks.face_geometry(mesh, jnp.float64)
-    v = np.asarray(jghks.whitney_vectors(jnp.asarray(s1.evecs), g))  # (k, f, 2)
-    e, sigma = wave.wks_energies(jnp.asarray(s1.evals), 6)
-    inv = wave.gwks_invariants(jnp.asarray(s1.evals), jnp.asarray(v), e, sigma, chunk=100)
-    lam = s1.evals
-    W = np.where(lam > 1e-8 * lam.max(),
-                 np.exp(-(np.asarray(e)[:, None] - np.log(np.maximum(lam, 1e-300))) ** 2
-                        / (2 * float(sigma) ** 2)), 0.0)
-    W /= W.sum(axis=1, keepdims=True)
-    assert np.sum(lam < 1e-8) == 2 and np.all(W[:, lam < 1e-8] == 0)
-    K1 = np.einsum("ei,ifa,ifb->efab", W, v, v)
-    eig = np.linalg.eigvalsh(K1)
-    np.testing.assert_allclose(inv.smaller, eig[..., 0], rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(inv.larger, eig[..., 1], rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(inv.det, np.linalg.det(K1), rtol=1e-7, atol=1e-14)
 
 
 def test_a_relabelled_copy_is_matched_exactly(pair):

@@ -1,10 +1,8 @@
 """The fast eigensolvers against the plain scipy path: equal spectra, every boundary condition."""
 
 import warnings
-
 import numpy as np
 import pytest
-
 import jghks
 import jghks.mesh.shapes as shapes
 from jghks.linalg import factor
@@ -139,26 +137,6 @@ def test_lanczos_and_arpack_drivers_agree_and_the_fallback_works():
     np.testing.assert_allclose(c[0], b[0], rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("ordering", factor.ORDERINGS)
-def test_symmetric_lu_orderings_agree_on_solves_and_inertia(ordering):
-    """Every ordering solves K - tau M and counts the eigenvalues below tau (Sylvester) alike;
-    the count is checked against a dense eigensolve."""
-    import scipy.linalg
-
-    mesh = shapes.square(12, jitter=0.3)
-    K, M = jghks.laplacian0(mesh, hodge0="mixed")
-    lam = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
-    tau = 0.5 * (lam[30] + lam[31])
-    A = (K - tau * M).tocsc()
-    lu = factor.symmetric_lu(A, ordering)
-    b = np.random.default_rng(0).normal(size=(A.shape[0], 3))
-    np.testing.assert_allclose(A @ lu.solve(b), b, atol=1e-9)
-    assert int(np.sum(lu.U.diagonal() < 0)) == 31
-    assert jghks.count_below(K, M, tau) == 31
-    with pytest.raises(ValueError, match="ordering"):
-        factor.symmetric_lu(A, "AMD")
-
-
 # ---------------------------------------------------------------- the split exact sequence
 @pytest.mark.parametrize("name,bc", [("jittered square (non-Delaunay, boundary)", "relative"),
                                      ("torus (two harmonic forms)", "absolute")])
@@ -234,26 +212,6 @@ def test_a_part_that_misses_eigenvalues_is_refused():
     assert len(ev) == n and ev[-1] < tau
     with pytest.raises(jghks.SolverError, match="inertia count says 26"):
         exact_sequence._pairs_below(K, M, n + 1, tau, solver=solver, info={})
-
-
-def test_lanczos_standard_form_for_a_diagonal_mass_equals_the_general_path():
-    from jghks.linalg import lanczos
-    from jghks.spectra import pencil
-
-    mesh = shapes.square(30, jitter=0.3, seed=3)
-    K, M = jghks.laplacian0(mesh, hodge0="mixed")
-    assert pencil.diagonal(M) is not None and pencil.diagonal(K) is None
-    sigma = pencil.default_shift(K, M)
-    solve, _ = factor.factorize(K - sigma * M)
-    v0 = np.random.default_rng(0).standard_normal((K.shape[0], 8))
-    th_a, X_a = pencil.lanczos_pairs(solve, M, 30, 61, v0, None)  # standard form
-    th_b, X_b = lanczos.largest_eigenpairs(solve, M, 30, 61, v0, tol=1e-12)
-    np.testing.assert_allclose(th_a, th_b, rtol=1e-11)
-    for X in (X_a, X_b):
-        np.testing.assert_allclose(X.T @ (M @ X), np.eye(30), atol=1e-10)
-        lam = sigma + 1 / th_a
-        R = K @ X - (M @ X) * lam
-        assert np.abs(R).max() < 1e-9 * abs(K).max()
 
 
 def test_face_operator_is_the_shift_inverted_2_form_pencil():

@@ -21,9 +21,9 @@ from jghks.mesh import Mesh, load_mesh
 from jghks.mesh.shapes import icosphere, square, torus
 from helpers import octahedron, ref_edge_face_count
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 SHARED = Path(
-    os.environ.get("JGHKS_SHARED") or Path(__file__).resolve().parents[1].parent / "shared"
+    os.environ.get("JGHKS_SHARED") or Path(__file__).resolve().parents[2].parent / "shared"
 )
 MESHES = SHARED / "meshes"
 

@@ -11,7 +11,7 @@ import numpy as np
 import jghks
 import jghks.mesh.shapes as shapes
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "experiments"))
 
 import claims  # noqa: E402
 import figures  # noqa: E402

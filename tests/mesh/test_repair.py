@@ -1,25 +1,20 @@
-"""Robustness (issue 7): diagnosis, repair on request, disconnected meshes, parameter errors,
-exit codes. The bad-input zoo is built in code; the real defective meshes are in
+"""Repair on request and diagnosis (issue 7): the bad-input zoo built in code, each defect refused
+by the strict loader and fixed by repair; the real defective meshes are in
 ../shared/meshes/defects (skipped when absent)."""
 
 from __future__ import annotations
-
 import itertools
-import json
 import re
 import warnings
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
 from hypothesis import given, settings, strategies as st
 import scipy.sparse.csgraph as csgraph
-
 import jghks
-from jghks.cli import main as cli
-from jghks.api import compute as pipeline, resources
 from jghks.mesh.shapes import icosphere, square
-from helpers import DATA, run_cli, octahedron, shared_dir
+from helpers import DATA, octahedron, shared_dir
+
 
 SPHERE = str(DATA / "sphere.obj")
 
@@ -37,9 +32,6 @@ def write_obj(path, verts, faces=(), polys=()):
                     for face in list(faces) + list(polys))
     path.write_text(text)
     return path
-
-
-# ---------------------------------------------------------------------------- zoo builders
 
 
 def moebius(n=12, w=0.3):
@@ -108,19 +100,6 @@ def betti1_from_ranks(mesh: jghks.Mesh) -> int:
     return mesh.n_edges - (n - n_comp) - (mesh.n_faces - closed)
 
 
-# ============================================================================ the zoo
-def test_empty_file(tmp_path):
-    p = tmp_path / "empty.obj"
-    p.write_text("")
-    with pytest.raises(ValueError, match="empty.obj"):
-        jghks.load_mesh(p)
-    with pytest.raises(ValueError, match="empty.obj"):
-        jghks.load_mesh(p, repair=True)
-    res = run_cli("check", str(p))
-    assert res.returncode == 2 and "Traceback" not in res.stderr + res.stdout
-    assert "no faces" in res.stdout and "not repairable" in res.stdout
-
-
 def test_only_vertices(tmp_path):
     p = write_obj(tmp_path / "points.obj", np.eye(3))
     with pytest.raises(ValueError, match=r"no triangles|no faces"):
@@ -143,20 +122,6 @@ def test_non_finite_coordinates(value):
         jghks.repair_arrays(v, f)
 
 
-def test_non_finite_in_a_file_is_one_line(tmp_path):
-    v, f = octahedron()
-    p = tmp_path / "nan.obj"
-    write_obj(p, v, f)
-    p.write_text(p.read_text().replace("v 1.0 0.0 0.0", "v nan 0.0 0.0"))
-    for args in (["check", str(p)], ["compute", str(p), "-o", str(tmp_path / "o.npz"),
-                                     "--repair"]):
-        res = run_cli(*args)
-        assert res.returncode == 2, res.stderr
-        assert "Traceback" not in res.stderr
-        assert re.search(r"(?i)nan|infinite|could not be read", res.stderr + res.stdout)
-    assert not (tmp_path / "o.npz").exists()
-
-
 def test_moebius_refused_with_and_without_repair():
     v, f = moebius()
     with pytest.raises(ValueError, match="non-orientable"):
@@ -166,16 +131,6 @@ def test_moebius_refused_with_and_without_repair():
     rep = jghks.check_mesh((v, f))
     assert rep.orientable is False and rep.genus is None and rep.betti1 is None
     assert rep.repairable is False and "non-orientable surface" in rep.problems
-
-
-def test_moebius_on_the_command_line(tmp_path):
-    v, f = moebius()
-    p = write_obj(tmp_path / "moebius.obj", v, f)
-    res = run_cli("check", str(p), "--repair")
-    assert res.returncode == 2 and "not repairable" in res.stdout
-    res = run_cli("compute", str(p), "--repair", "-o", str(tmp_path / "m.npz"))
-    assert res.returncode == 2 and "non-orientable" in res.stderr
-    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
 
 
 def test_pinched_double_cone():
@@ -260,52 +215,6 @@ def test_quad_mesh(tmp_path):
     assert any("triangulated 6 polygons" in r for r in m.repairs)
 
 
-def test_millimetres_and_kilometres_scaling_law():
-    base = icosphere(2)
-    v = np.asarray(base.verts) * [1.0, 0.8, 0.6]  # an ellipsoid: no symmetric degeneracy
-    mm = jghks.Mesh.from_arrays(v * 150.0, base.faces, name="mm")
-    km = jghks.Mesh.from_arrays(v * 150.0e-6, base.faces, name="km")
-    a = jghks.compute_signatures(mm, k=30, ts=8)
-    b = jghks.compute_signatures(km, k=30, ts=8)
-    s2 = 1e-12  # (km / mm)^2
-    np.testing.assert_allclose(b["evals1"] * s2, a["evals1"], rtol=1e-7)
-    np.testing.assert_allclose(b["evals0"][1:] * s2, a["evals0"][1:], rtol=1e-7)
-    np.testing.assert_allclose(b["ts"], a["ts"] * s2, rtol=1e-7)
-    for key in ("hks_scaled", "ghks_trace_normalized", "ghks_det_vertex"):
-        scale = s2 ** 2 if "det" in key else s2  # per-area densities; det is a product of two
-        np.testing.assert_allclose(b[key] * scale, a[key], rtol=1e-6,
-                                   atol=1e-9 * np.abs(a[key]).max())
-    np.testing.assert_allclose(b["ghks_integrated_trace"], a["ghks_integrated_trace"], rtol=1e-7)
-
-
-def test_two_disjoint_spheres():
-    m, a, b = sphere_pair(1.0, 2.0)
-    assert m.n_components == 2
-    k = m.n_verts  # every Delta0 pair: the HKS is exact, no truncation effect
-    res = jghks.compute_signatures(m, k=k, ts=10, shared_times=True)  # one grid for both
-    ra = jghks.compute_signatures(a, k=a.n_verts, ts=res["ts"])
-    rb = jghks.compute_signatures(b, k=b.n_verts, ts=res["ts"])
-    # the spectrum of a union is the union of the spectra
-    np.testing.assert_allclose(
-        res["evals0"], np.sort(np.concatenate([ra["evals0"], rb["evals0"]])), atol=1e-9)
-    assert np.sum(res["evals0"] < 1e-9) == 2
-    assert res["evals1"].min() > 0.1  # two spheres: no harmonic 1-forms
-    # time scales: from the smallest nonzero Delta1 eigenvalue of either component
-    lam = res["evals1"]
-    np.testing.assert_allclose(res["ts"][-1], 4 * np.log(10) / lam[lam > 1e-9].min(), rtol=1e-12)
-    np.testing.assert_allclose(res["ts"][0], 4 * np.log(10) / lam.max(), rtol=1e-12)
-    # the HKS's own grid: from the smallest nonzero Delta0 eigenvalue of either component
-    own = jghks.compute_signatures(m, k=k, ts=10)["hks_ts"]
-    lam0 = res["evals0"]
-    np.testing.assert_allclose(own[-1], 4 * np.log(10) / lam0[lam0 > 1e-9].min(), rtol=1e-12)
-    # the HKS on each component is that component's own HKS
-    np.testing.assert_allclose(res["hks"][:, : a.n_verts], ra["hks"], rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(res["hks"][:, a.n_verts:], rb["hks"], rtol=1e-8, atol=1e-12)
-    for key in res:
-        if key != "metadata":
-            assert np.all(np.isfinite(res[key])), key
-
-
 def test_largest_component():
     m, a, b = sphere_pair(1.0, 2.0)
     with pytest.warns(jghks.RepairWarning, match="kept the largest of 2 components"):
@@ -313,122 +222,6 @@ def test_largest_component():
     assert big.n_verts == b.n_verts and big.n_components == 1
     np.testing.assert_array_equal(big.vertex_map, np.arange(a.n_verts, m.n_verts))
     np.testing.assert_allclose(big.verts, m.verts[big.vertex_map])
-
-
-# ============================================================================ parameters
-@pytest.fixture(scope="module")
-def small():
-    return jghks.load_mesh(DATA / "cube_no_bottom.obj")
-
-
-@pytest.mark.parametrize("kw, pattern", [
-    ({"k": 0}, r"k must be a whole number >= 1"),
-    ({"k": -3}, r"k must be a whole number >= 1"),
-    ({"k": 2.5}, r"k must be a whole number >= 1"),
-    ({"k": True}, r"k must be a whole number >= 1"),
-    ({"k": 26}, r"k=26 exceeds the 25 degrees of freedom of Delta0"),
-    # 25 vertices, 8 of them on the boundary loop of the missing bottom: 17 interior
-    ({"k": 20, "bc0": "dirichlet"}, r"exceeds the 17 degrees of freedom of Delta0"),
-    ({"ts": 0}, r"ts must be a count >= 1"),
-    ({"ts": np.array([1.0, 0.0])}, r"positive and finite; 1 are not"),
-    ({"ts": np.array([1.0, np.nan, np.inf])}, r"positive and finite; 2 are not"),
-    ({"ts": np.array([-1.0])}, r"positive and finite"),
-    ({"ts": np.array([])}, r"non-empty 1-D"),
-    ({"bc0": "robin"}, r"bc0 must be one of \['neumann', 'dirichlet'\], got 'robin'"),
-    ({"bc1": "abs"}, r"bc1 must be one of"),
-    ({"hodge0": "whitney"}, r"hodge0 must be one of"),
-    ({"hodge1_stiffness": "cotan"}, r"hodge1_stiffness must be one of"),
-    ({"chunk": 0}, r"chunk must be None or a whole number"),
-    ({"memory_limit": 1000.0}, r"needs about .* GiB but .* GiB is available"),
-])
-def test_parameter_errors(small, kw, pattern, monkeypatch):
-    called = []
-    monkeypatch.setattr(jghks.api.compute, "spectrum0", lambda *a, **k: called.append(1))
-    args = {"k": 5, "ts": 4, **kw}
-    with pytest.raises(ValueError, match=pattern):
-        jghks.compute_signatures(small, **args)
-    assert not called  # refused before any solve
-
-
-def test_k_at_most_beta1_refused_before_solving(monkeypatch):
-    m = jghks.load_mesh(DATA / "torus.obj")
-    monkeypatch.setattr(jghks.api.compute, "spectrum0", lambda *a, **k: pytest.fail("solved"))
-    with pytest.raises(ValueError, match=r"all 2 Delta1 eigenvalues are zero.*beta1 = 2"):
-        jghks.compute_signatures(m, k=2, ts=5)
-
-
-def test_memory_estimate_grows_and_uses_the_machine(monkeypatch):
-    small_need = resources.estimate_bytes(1000, 3000, 2000, 50, 100)
-    big_need = resources.estimate_bytes(1_000_000, 3_000_000, 2_000_000, 500, 100)
-    assert 0 < small_need < big_need and big_need > 50 * 2**30
-    have = resources.available_bytes()
-    assert have is None or have > 0
-    monkeypatch.setattr(resources, "available_bytes", lambda: 10 * 2**20)
-    with pytest.raises(ValueError, match=r"needs about .* but 0.01 GiB is available"):
-        resources.check_fits(100_000, 300_000, 200_000, 100, 100)
-    assert resources.check_fits(100, 300, 200, 10, 10, limit=float("inf")) > 0
-
-
-# ============================================================================ command line
-def test_cli_memory_limit_is_one_line(tmp_path):
-    res = run_cli("compute", SPHERE, "-o", str(tmp_path / "s.npz"), "--memory-limit", "0.0001")
-    assert res.returncode == 2 and "needs about" in res.stderr and "--memory-limit" in res.stderr
-    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
-    assert not list(tmp_path.iterdir())
-
-
-@pytest.mark.parametrize("exc, code, text", [
-    (jghks.SolverError("ARPACK skipped eigenvalues"), 3, "solver error: ARPACK skipped"),
-    (RuntimeError("boom\nsecond line"), 3, "internal error: RuntimeError: boom second line"),
-    (KeyboardInterrupt(), 130, "interrupted"),
-    (ValueError("bad mesh"), 2, "error: bad mesh"),
-])
-def test_exit_codes(tmp_path, monkeypatch, capsys, exc, code, text):
-    def fail(*a, **k):
-        raise exc
-
-    monkeypatch.setattr(pipeline, "compute_signatures", fail)
-    out = tmp_path / "o.npz"
-    assert cli.main(["compute", SPHERE, "-o", str(out), "-k", "5"]) == code
-    err = capsys.readouterr().err
-    assert text in err and "Traceback" not in err
-    assert len([ln for ln in err.splitlines() if not ln.startswith("[jghks]")]) == 1
-    assert not out.exists()
-
-
-def test_check_exit_codes(tmp_path):
-    v, f = double_cone(8)
-    cone = write_obj(tmp_path / "cone.obj", v, f)
-    assert run_cli("check", SPHERE).returncode == 0
-    res = run_cli("check", str(cone))
-    assert res.returncode == 1 and "usable with --repair" in res.stdout
-    assert "split 1 non-manifold vertices" in res.stdout
-    assert run_cli("check", str(cone), "--repair").returncode == 0
-    assert run_cli("check", str(tmp_path / "missing.obj")).returncode == 2
-
-
-def test_compute_repair_writes_the_vertex_map(tmp_path):
-    v, f = octahedron()
-    # a duplicate of vertex 0 used by two faces, and an unreferenced vertex in front
-    v2 = np.concatenate([[[9.0, 9, 9]], v, v[:1]])
-    f2 = f + 1
-    f2[:2][f2[:2] == 1] = 7
-    src = write_obj(tmp_path / "messy.obj", v2, f2)
-    npz = tmp_path / "messy.npz"
-    res = run_cli("compute", str(src), "--repair", "-o", str(npz), "-k", "5", "--times", "3")
-    assert res.returncode == 0, res.stderr
-    assert "merged 1 duplicate vertices" in res.stderr
-    assert "dropped 1 unreferenced vertices" in res.stderr
-    with np.load(npz) as data:
-        vm, fm = data["vertex_map"], data["face_map"]
-        np.testing.assert_array_equal(data["verts"], v2[vm])
-        np.testing.assert_array_equal(np.sort(vm), np.arange(1, 7))
-        np.testing.assert_array_equal(fm, np.arange(8))
-        # every output face is an input face with the input's own vertex indices
-        np.testing.assert_array_equal(np.sort(vm[data["faces"]], axis=1),
-                                      np.sort(np.where(f2 == 7, 1, f2)[fm], axis=1))
-        meta = json.loads(str(data["metadata"]))
-        assert len(meta["mesh"]["repairs"]) == 2
 
 
 def test_strict_load_is_silent_and_repair_of_a_good_mesh_changes_nothing():
@@ -457,6 +250,8 @@ def _defect_files():
 
 
 DEFECT_WORDS = r"(?i)non-manifold|orient|zero.area|referenced by no face|repeat a vertex|NaN"
+
+
 # counts the README of ../shared/meshes lists, which the repair log must repeat
 README_COUNTS = {
     "stanford-bunny.obj": ["dropped 1113 unreferenced vertices"],
@@ -466,6 +261,8 @@ README_COUNTS = {
     "beetle.obj": ["cut 47 non-manifold edges"],
     "truck.obj": ["cut 54 non-manifold edges"],
 }
+
+
 BIG = 30000  # vertices: above this only the repair runs, not the spectra
 
 
@@ -527,19 +324,6 @@ def test_strict_load_reports_triangulated_polygons(tmp_path):
         "trimesh)",)
 
 
-def test_spectra_command_with_repair(tmp_path):
-    v, f = double_cone(8)
-    cone = write_obj(tmp_path / "cone.obj", v, f)
-    res = run_cli("spectra", str(cone), "-k", "6")
-    assert res.returncode == 2 and "non-manifold vertices" in res.stderr
-    res = run_cli("spectra", str(cone), "-k", "6", "--repair")
-    assert res.returncode == 0, res.stderr
-    assert "warning: cone.obj: repair: split 1 non-manifold vertices" in res.stderr
-    assert "zero eigenvalues: 2 (components: 2)" in res.stdout
-    res = run_cli("spectra", str(cone), "-k", "6", "--repair", "--largest-component")
-    assert res.returncode == 0 and "zero eigenvalues: 1 (components: 1)" in res.stdout
-
-
 def test_check_mesh_inputs():
     good = jghks.load_mesh(SPHERE)
     rep = jghks.check_mesh(good)
@@ -568,14 +352,6 @@ def test_check_counts_obtuse_star_and_non_delaunay():
     # the same rhombus split along its short diagonal is Delaunay
     rep = jghks.check_mesh((v, np.array([[2, 3, 1], [3, 2, 0]])))
     assert rep.non_delaunay_share == 0.0
-
-
-def test_spectra_command_memory_and_k(tmp_path):
-    res = run_cli("spectra", SPHERE, "-k", "5", "--memory-limit", "0.00001")
-    assert res.returncode == 2 and "needs about" in res.stderr
-    res = run_cli("spectra", SPHERE, "-k", "100000")
-    assert res.returncode == 2 and "Traceback" not in res.stderr
-    assert len([ln for ln in res.stderr.splitlines() if "error" in ln]) == 1
 
 
 def test_cut_separates_three_sheets_on_one_edge():

@@ -9,7 +9,7 @@ import numpy as np
 import jghks
 from jghks.mesh import shapes
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def load_experiment():

@@ -21,7 +21,7 @@ from jghks.mesh import shapes
 from jghks.files import store as st
 from helpers import children as _children, gone as _gone
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OPTS = dict(k=8, ts=6)  # tiny: the tests are about the machinery, not the numbers
 ARGS = ["-k", "8", "--times", "6", "--no-progress"]
 BROKEN = "v 0 0 0\nv 1 0 0\nf 1 2 3\n"  # a face on a vertex that does not exist

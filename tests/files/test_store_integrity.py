@@ -1,0 +1,87 @@
+"""The batch store never trusts what it did not write (issue 16): a link in place of the lock, an
+index of the wrong shape, a damaged entry (recomputed, never fatal)."""
+
+from __future__ import annotations
+import numpy as np
+from helpers import run_cli
+import jghks
+
+
+def _tiny_folder(tmp_path):
+    from jghks.mesh import shapes
+
+    d = tmp_path / "meshes"
+    d.mkdir()
+    m = shapes.icosphere(1)
+    lines = [f"v {x} {y} {z}" for x, y, z in m.verts] + [f"f {a + 1} {b + 1} {c + 1}"
+                                                          for a, b, c in m.faces]
+    (d / "ico.obj").write_text("\n".join(lines) + "\n")
+    return d
+
+
+BATCH = ["-k", "6", "--times", "4", "--no-progress", "--workers", "0"]
+
+
+def test_a_link_in_place_of_the_lock_is_never_followed(tmp_path):
+    """Item 5: STORE/.lock was opened with mode "w", following symlinks: a link there made
+    the next batch truncate its target."""
+    d = _tiny_folder(tmp_path)
+    store = tmp_path / "store"
+    store.mkdir()
+    victim = tmp_path / "precious.txt"
+    victim.write_text("do not truncate")
+    (store / ".lock").symlink_to(victim)
+    res = run_cli("batch", d, "-o", store, *BATCH)
+    assert res.returncode == 2 and "lock file" in res.stderr, res.stderr
+    assert victim.read_text() == "do not truncate"
+
+
+def test_a_hand_edited_index_of_the_wrong_shape_is_a_store_error(tmp_path):
+    """Item 13: an index.json of the wrong structure ([], null, a record as a string) gave
+    exit 3 (an internal error) instead of a clear store error."""
+    d = _tiny_folder(tmp_path)
+    store = tmp_path / "store"
+    assert run_cli("batch", d, "-o", store, *BATCH).returncode == 0
+    import json
+
+    index = store / "index.json"
+    fmt = json.loads(index.read_text())["format"]
+    for text in ("[]", "null", json.dumps({"format": fmt, "entries": {"ico": "done"}}),
+                 json.dumps({"format": fmt, "entries": []})):
+        index.write_text(text)
+        res = run_cli("batch", d, "-o", store, *BATCH)
+        assert res.returncode == 2 and "index" in res.stderr and "delete" in res.stderr, (
+            text, res.returncode, res.stderr)
+        assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_damaged_entry_is_recomputed_and_never_fatal(tmp_path):
+    """Item 1: one truncated store entry made every later batch run exit 3 (BadZipFile from
+    entry_key); a bit-flipped entry was skipped as done forever and load_signatures raised
+    BadZipFile; `render` on a truncated or empty .npz exited 3. Entries now carry their
+    SHA-256 in the index, checked on skip and on load."""
+    d = _tiny_folder(tmp_path)
+    store = tmp_path / "store"
+    assert run_cli("batch", d, "-o", store, *BATCH).returncode == 0
+    entry = store / "entries" / "ico.npz"
+    good = entry.read_bytes()
+    assert jghks.list_signatures(store)["ico"]["entry_sha256"]
+    flipped = bytearray(good)
+    flipped[len(good) // 2] ^= 0x01  # inside an array: the zip still opens
+    for damaged, what in ((good[: len(good) // 3], "truncated"), (bytes(flipped), "bit flip"),
+                          (b"", "empty")):
+        entry.write_bytes(damaged)
+        try:
+            jghks.load_signatures(store, "ico")
+        except ValueError as exc:
+            assert "re-run `jghks batch`" in str(exc), what
+        else:
+            raise AssertionError(f"{what}: a damaged entry loaded")
+        res = run_cli("render", entry, "-o", tmp_path / "f.png")
+        assert res.returncode == 2, (what, res.stderr)
+        res = run_cli("batch", d, "-o", store, *BATCH)
+        assert res.returncode == 0 and "1 done, 0 skipped" in res.stderr, (what, res.stderr)
+        np.testing.assert_array_equal(jghks.load_signatures(store, "ico")["hks_scaled"],
+                                      np.load(__import__("io").BytesIO(good))["hks_scaled"])
+    res = run_cli("batch", d, "-o", store, *BATCH)
+    assert "0 done, 1 skipped" in res.stderr  # an intact entry is still skipped

@@ -9,18 +9,15 @@ import numpy as np
 import pytest
 from helpers import x64
 import jghks
-import jghks.api.compute  # noqa: F401  (the test uses jghks.api.compute by name)
 from jghks.kernels import padded
 from jghks.mesh import shapes
 
 
 @pytest.fixture(scope="module")
-def pose_pair():
+def pose_pair(fixed_spectra):
     """Two meshes of identical connectivity and different geometry (a pose pair), and a third
-    of another size in the same bucket."""
-    a, b = shapes.square(12, jitter=0.2, seed=1), shapes.square(12, jitter=0.2, seed=2)
-    c = shapes.square(13, jitter=0.2, seed=3)
-    return [(m, *jghks.api.compute.spectra(m, 16)) for m in (a, b, c)]
+    of another size in the same bucket (fixed spectra: tests/kernels/conftest.py)."""
+    return [fixed_spectra(name, 16, 16) for name in ("pose_a", "pose_b", "pose_c")]
 
 
 def test_leaves_are_arrays_and_geometry_has_no_static_data(pose_pair):
@@ -71,12 +68,11 @@ def test_padded_results_equal_unpadded_and_padding_is_exactly_zero(pose_pair, dt
         np.testing.assert_allclose(a, b, rtol=rtol, atol=rtol * np.abs(b).max())
 
 
-def test_float32_signatures_against_float64():
+def test_float32_signatures_against_float64(fixed_spectra):
     """What float32 can do: the kernels in float32 agree with float64 to about 1e-5 of each
     time scale's largest value (single precision, sums of k = 30 terms of both signs for the
     off-diagonal entry), and the eigenvalue invariants keep their order."""
-    mesh = shapes.torus(16, 8)
-    s0, s1 = jghks.api.compute.spectra(mesh, 30)
+    mesh, s0, s1 = fixed_spectra("torus16", 30, 30)
     out = {}
     for dtype in (jnp.float32, jnp.float64):
         with x64(dtype == jnp.float64):
@@ -106,11 +102,10 @@ def test_buckets_are_geometric_deterministic_and_refuse_nonsense():
             jghks.Buckets(**bad)
 
 
-def test_face_major_kernels_equal_the_k_major_ones():
+def test_face_major_kernels_equal_the_k_major_ones(fixed_spectra):
     """whitney_by_face / ghks_invariants_by_face (the signature program's layout) against the
     (k, f, 2) functions, chunked (with a partial last block) and whole."""
-    mesh = shapes.torus(14, 7)
-    s1 = jghks.spectrum1(mesh, 12)
+    mesh, _, s1 = fixed_spectra("torus14", k1=12)
     with x64():
         g = jghks.face_geometry(mesh, jnp.float64)
         X = jnp.asarray(s1.evecs)

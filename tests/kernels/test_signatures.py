@@ -10,7 +10,8 @@ import jghks.mesh.shapes as shapes
 
 
 # float64 references: every test here runs JAX in float64 (tests/conftest.py); the float32
-# path is checked against them in test_conformance_signatures and tests/test_padded.py
+# path is checked against them in tests/api/test_signature_accuracy.py (conformance) and
+# tests/kernels/test_padding.py
 pytestmark = pytest.mark.usefixtures("float64")
 
 
@@ -28,9 +29,8 @@ def test_constant_one_form_interpolates_exactly():
 
 # ---------------------------------------------------------------------- JAX behaviour
 @pytest.fixture(scope="module")
-def small_problem():
-    m = shapes.square(9, jitter=0.2, seed=1)
-    s1, s0 = jghks.spectrum1(m, 16), jghks.spectrum0(m, 16)
+def small_problem(fixed_spectra):
+    m, s0, s1 = fixed_spectra("square9", 16, 16)
     vec = jghks.whitney_barycenter(m, s1, dtype=jnp.float64)
     return m, s1, s0, vec
 

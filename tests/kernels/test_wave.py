@@ -5,7 +5,6 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import DATA
 import jghks
 from jghks.kernels import wave
 
@@ -16,8 +15,8 @@ pytestmark = pytest.mark.usefixtures("float64")
 K = 40
 
 
-def _basis(mesh, k=K):
-    s0 = jghks.spectrum0(mesh, k, hodge0="barycentric")
+def _basis(fixed_spectra, name, k=K):
+    mesh, s0, _ = fixed_spectra(name, k, hodge0="barycentric")
     return s0, np.asarray(jghks.dual_areas(mesh, "barycentric"))
 
 
@@ -26,24 +25,23 @@ def _wks(s0, n=40):
     return np.asarray(wave.wks(jnp.asarray(s0.evals), jnp.asarray(s0.evecs), e, sigma)).T
 
 
-def test_wks_is_pyfm_s():
+def test_wks_is_pyfm_s(fixed_spectra):
     """The WKS (Aubry et al.; energies and sigma by pyFM's auto_WKS rule) equals pyFM's."""
     pytest.importorskip("pyFM")
     from pyFM.mesh import TriMesh
     from pyFM.signatures.WKS_functions import mesh_WKS
 
-    mesh = jghks.load_mesh(DATA / "torus.obj")
+    mesh = fixed_spectra.mesh("square9")  # simple eigenvalues: one basis for both
     peer = TriMesh(mesh.verts, mesh.faces)
     peer.process(k=K, intrinsic=False, verbose=False)
-    s0, _ = _basis(mesh)
+    s0, _ = _basis(fixed_spectra, "square9")
     np.testing.assert_allclose(_wks(s0, 30), mesh_WKS(peer, 30, k=K), rtol=1e-7)
 
 
-def test_gwks_equals_a_direct_evaluation():
+def test_gwks_equals_a_direct_evaluation(fixed_spectra):
     """The 1-form wave kernel tensor: sum_i W(e, i) v_i v_i^T / sum_i W(e, i) per face, its
     invariants against numpy on the Whitney vectors; a zero (harmonic) mode gets weight 0."""
-    mesh = jghks.load_mesh(DATA / "torus.obj")  # beta1 = 2: two harmonic forms
-    s1 = jghks.spectrum1(mesh, 20)
+    mesh, _, s1 = fixed_spectra("torus16", k1=20)  # beta1 = 2: two harmonic forms
     g = jghks.face_geometry(mesh, jnp.float64)
     v = np.asarray(jghks.whitney_vectors(jnp.asarray(s1.evecs), g))  # (k, f, 2)
     e, sigma = wave.wks_energies(jnp.asarray(s1.evals), 6)

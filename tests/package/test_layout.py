@@ -262,3 +262,31 @@ def test_app_modules_are_importable_by_their_documented_paths():
                 "jghks.matching.fmaps", "jghks.options"):
         importlib.import_module(mod)
     assert jghks.fmaps is importlib.import_module("jghks.matching.fmaps")
+
+
+def test_kernel_tests_run_on_fixed_spectra_without_the_pipeline():
+    """tests/kernels import neither jghks.api nor jghks.cli and call no eigensolver: they take
+    their spectra from the dense, once-per-run fixture of tests/kernels/conftest.py (which also
+    switches the solvers off while they run)."""
+    banned_modules = ("jghks.api", "jghks.cli")
+    banned_names = {"api", "cli", "spectrum0", "spectrum1", "spectra01", "eigenpairs",
+                    "shift_invert", "compute_signatures", "signatures_batch", "compute_hks",
+                    "match_meshes", "run_batch"}
+    folder = PACKAGE.parent / "tests" / "kernels"
+    offenders = []
+    for path in sorted(folder.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                mods = [node.module or ""] + [f"{node.module}.{a.name}" for a in node.names]
+            else:
+                mods = []
+            if any(m.startswith(banned_modules) for m in mods):
+                offenders.append(f"{path.name}:{node.lineno} imports {mods}")
+            if isinstance(node, ast.Attribute) and node.attr in banned_names and \
+                    ast.unparse(node.value).startswith("jghks"):
+                offenders.append(f"{path.name}:{node.lineno} uses {ast.unparse(node)}")
+    assert offenders == []
+    assert (folder / "conftest.py").read_text().count("scipy.linalg.eigh") >= 1

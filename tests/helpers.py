@@ -20,6 +20,19 @@ import jghks
 DATA = Path(__file__).resolve().parent / "data"
 
 
+#: ``JGHKS_FULL_FUZZ=1``: the fault-injection and fuzz tests (marker ``fuzz``) run their full rounds;
+#: by default they run a short, fixed form, as CI's ``python -m pytest -q`` does
+FULL_FUZZ = os.environ.get("JGHKS_FULL_FUZZ", "") not in ("", "0")
+
+
+def fuzz_size(short: int, full: int, env: str | None = None) -> int:
+    """How many rounds or examples a ``fuzz`` test runs: ``$env`` when set, else ``full`` with
+    ``JGHKS_FULL_FUZZ=1``, else ``short`` (the suite's default)."""
+    if env and os.environ.get(env):
+        return int(os.environ[env])
+    return full if FULL_FUZZ else short
+
+
 def shared_dir() -> Path:
     """../shared beside the repository (override with JGHKS_SHARED); skip when absent."""
     root = Path(os.environ.get("JGHKS_SHARED", Path(__file__).resolve().parents[2] / "shared"))

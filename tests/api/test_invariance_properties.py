@@ -1,19 +1,23 @@
 """Property-based tests (hypothesis) on generated meshes: perturbed grids and randomly perturbed,
 subdivided polyhedra. Invariance of spectra and signatures under rigid motions, relabelling of
 vertices and faces (and rotation of each face's corners), and reversal of the orientation; the
-scaling law; d1 d0 = 0; no NaN. Few, small examples, so that the file runs in well under a
-minute (every mesh here is solved densely)."""
+scaling law; d1 d0 = 0; no NaN. Marked ``fuzz``: by default few, small, fixed examples, so that
+the file runs in well under a minute (every mesh here is solved densely); ``JGHKS_FULL_FUZZ=1``
+draws 40 afresh."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import trimesh
+from helpers import FULL_FUZZ, fuzz_size
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import jghks
 from jghks.mesh.shapes import square
 
-SETTINGS = settings(max_examples=4, deadline=None, derandomize=True,
+pytestmark = pytest.mark.fuzz
+SETTINGS = settings(max_examples=fuzz_size(4, 40), deadline=None, derandomize=not FULL_FUZZ,
                     suppress_health_check=[HealthCheck.too_slow])
 KEYS = ("evals0", "evals1", "ts", "hks", "hks_scaled", "ghks_smaller", "ghks_larger",
         "ghks_trace", "ghks_det", "ghks_trace_vertex", "ghks_integrated_trace")

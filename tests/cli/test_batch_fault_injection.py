@@ -7,8 +7,9 @@ round: no process of the batch outlives its main process, and every entry the in
 done is still there with the bytes it was written with (nothing done is lost). After the re-run:
 every mesh is done, verified, readable and of the file as it is now, and no temporary is left.
 
-``JGHKS_FAULT_ROUNDS`` sets the number of rounds (3 in the suite; the closing note of issue 16
-reports a long run), ``JGHKS_FAULT_SEED`` the random moments.
+Marked ``fuzz``: 3 rounds in the suite by default, 40 with ``JGHKS_FULL_FUZZ=1`` (the closing
+note of issue 16 reports such a long run); ``JGHKS_FAULT_ROUNDS`` sets any number,
+``JGHKS_FAULT_SEED`` the random moments.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from helpers import alive, children, gone
+from helpers import alive, children, fuzz_size, gone
 
 import jghks
 from jghks.cli import main as cli
@@ -33,7 +34,8 @@ from jghks.mesh import shapes
 
 ROOT = Path(__file__).resolve().parents[2]
 ARGS = ["-k", "8", "--times", "6", "--no-progress"]
-ROUNDS = int(os.environ.get("JGHKS_FAULT_ROUNDS", "3"))
+pytestmark = pytest.mark.fuzz
+ROUNDS = fuzz_size(3, 40, "JGHKS_FAULT_ROUNDS")
 SEED = int(os.environ.get("JGHKS_FAULT_SEED", "20261215"))
 
 

@@ -6,8 +6,9 @@ or writes random bytes under a format's name. Every input must be read correctly
 file gives back the mesh that was written), refused with a one-line ValueError, or repaired;
 `jghks check` must never exit 3 (an internal error); nothing may hang (a 20 s alarm per input).
 
-The suite runs a fixed set of examples (``derandomize``); ``JGHKS_FUZZ_EXAMPLES=2000`` runs
-more, drawn afresh.
+Marked ``fuzz``: the suite runs a short, fixed set of 40 examples (``derandomize``);
+``JGHKS_FULL_FUZZ=1`` runs 2000 drawn afresh, ``JGHKS_FUZZ_EXAMPLES=N`` any other number (drawn
+afresh).
 """
 
 from __future__ import annotations
@@ -19,15 +20,16 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import FULL_FUZZ, fuzz_size, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import jghks
 from jghks.mesh import shapes
 
-EXAMPLES = int(os.environ.get("JGHKS_FUZZ_EXAMPLES", "0"))
-FUZZ = settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not EXAMPLES,
+EXAMPLES = fuzz_size(40, 2000, "JGHKS_FUZZ_EXAMPLES")
+FRESH = FULL_FUZZ or bool(os.environ.get("JGHKS_FUZZ_EXAMPLES"))  # else the fixed short set
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=not FRESH,
                 database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 MESHES = {"ico": shapes.icosphere(0), "square": shapes.square(2), "torus": shapes.torus(5, 3)}
 GARBAGE = ["nan", "inf", "-inf", "1e999", "-1", "0", "99999999999999999999", "abc", "", "1/2/3",
@@ -121,6 +123,7 @@ def _check_exit(path) -> int:
     return res.returncode
 
 
+@pytest.mark.fuzz
 @pytest.mark.skipif(not hasattr(signal, "SIGALRM"), reason="needs SIGALRM")
 @FUZZ
 @given(fmt=st.sampled_from(["obj", "off", "ply"]), shape=st.sampled_from(sorted(MESHES)),
@@ -140,6 +143,7 @@ def test_damaged_text_files_are_read_refused_or_repaired(tmp_path, fmt, shape, e
         assert code == 0 and isinstance(repaired, jghks.Mesh)
 
 
+@pytest.mark.fuzz
 @pytest.mark.skipif(not hasattr(signal, "SIGALRM"), reason="needs SIGALRM")
 @FUZZ
 @given(fmt=st.sampled_from(["obj", "off", "ply", "stl"]),

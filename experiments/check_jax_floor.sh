@@ -35,8 +35,9 @@ EOF
 )
 # -p no:cacheprovider: leave no .pytest_cache behind
 if "$TMP/venv/bin/python" -m pytest -q -x -p no:cacheprovider \
-        tests/test_signatures.py tests/test_matching.py tests/test_layout.py tests/test_padded.py \
-        "tests/test_batch.py::test_sharded_kernels_equal_unsharded" >"$LOG" 2>&1; then
+        tests/kernels tests/api/test_signature_accuracy.py tests/api/test_buckets_and_batches.py \
+        tests/matching/test_fit_and_metrics.py tests/package/test_layout.py \
+        "tests/cli/test_batch.py::test_sharded_kernels_equal_unsharded" >"$LOG" 2>&1; then
     echo "PASS: jax $V ($(tail -1 "$LOG" | tr -d '=' | xargs); $("$PY" -V); $VERSIONS)"
 else
     grep -E "^(E  |FAILED|ERROR)" "$LOG" | tail -8

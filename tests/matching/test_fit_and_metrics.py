@@ -15,7 +15,8 @@ from jghks.geodesics import HeatGeodesics
 from jghks.cli.commands import packaged_mesh
 
 # float64 references: every test here runs JAX in float64 (tests/conftest.py); the float32
-# path is checked against them in test_conformance_signatures and tests/test_padded.py
+# path is checked against them in test_conformance_signatures (tests/api/test_signature_accuracy.py)
+# and tests/kernels/test_padding.py
 pytestmark = pytest.mark.usefixtures("float64")
 
 

@@ -36,8 +36,8 @@ def float64():
 def _no_global_x64_left_on(request):
     """JAX's float64 switch must never be left on globally by a test module: importing
     experiments/fmaps.py switched it on at import, and the README example that
-    test_signatures runs switches it on as users may; every later module then ran in float64,
-    so the float32 paths users get went untested. Checked when the module ends (after its own
+    tests/docs/test_snippets.py runs switches it on as users may; every later module then ran
+    in float64, so the float32 paths users get went untested. Checked when the module ends (after its own
     ``float64`` context has closed): the module is named, and the switch turned off again so
     that no later module inherits it."""
     yield

@@ -141,7 +141,7 @@ def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
 
 
 #: Relative width at which the search for the split point stops narrowing a bracket: then a
-#: cluster straddles k and the parts compute all of it (0.1 bisected to 1e-6: 46
+#: cluster straddles k and the parts compute all of it (narrowing to 1e-6 took 46
 #: factorizations on 12 identical spheres, k = 40).
 SPLIT_RTOL = 1e-2
 
@@ -303,7 +303,8 @@ def _pairs_below(K, M, expected, tau, *, solver: ShiftInvert, info,
             break
     raise SolverError(
         f"the eigensolver found {found} eigenvalues below {tau:.6g} where the inertia count "
-        f"says {expected}; raise margin, or use method='direct'."
+        f"says {expected}; raise the margin (solver=jghks.ShiftInvert(margin=...)), or use "
+        "method='direct'."
     )
 
 

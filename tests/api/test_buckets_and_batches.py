@@ -61,7 +61,7 @@ def test_spectra_of_two_meshes_padded_to_one_bucket_stack_and_vmap(pose_pair):
         ts = jnp.geomspace(1e-3, 1.0, 7)
         batch = jax.vmap(jghks.all_signatures, in_axes=(0, 0, 0, None))(*stacked, ts)
         for i, (m, s0, s1) in enumerate([(ma, s0a, s1a), (mc, s0c, s1c)]):
-            one = jghks.kernels.padded.unpad(jax.tree_util.tree_map(lambda x: x[i], batch),
+            one = jghks.kernels.program.unpad(jax.tree_util.tree_map(lambda x: x[i], batch),
                                              m.n_verts, m.n_faces)
             ref = jghks.compute_signatures(m, k=16, ts=np.asarray(ts))
             np.testing.assert_allclose(one.hks, ref["hks"], rtol=1e-12, atol=1e-300)
@@ -109,6 +109,8 @@ def test_the_warmer_compiles_without_running_and_the_real_call_compiles_nothing(
     assert warmed >= 2  # the time-scale rule and the signature program
     s0, s1 = jghks.api.compute.spectra(mesh, 9)
     inputs = pad_inputs(mesh, s0, s1, k=9, buckets=buckets)
-    res = signatures_padded(inputs, n_times=4, chunk=None)
+    from jghks.api.compute import time_grids
+
+    res = signatures_padded(inputs, *time_grids(inputs, None, 4), chunk=None)
     assert len(compiles) == warmed, compiles[warmed:]
     assert res.hks.shape == (4, mesh.n_verts) and np.all(np.isfinite(np.asarray(res.ghks.trace)))

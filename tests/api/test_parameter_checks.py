@@ -48,7 +48,7 @@ def test_k_at_most_beta1_refused_before_solving(monkeypatch):
     m = jghks.load_mesh(DATA / "torus.obj")
     monkeypatch.setattr(jghks.api.compute, "spectrum0", lambda *a, **k: pytest.fail("solved"))
     with pytest.raises(ValueError, match=r"all 2 Delta1 eigenvalues are zero.*beta1 = 2"):
-        jghks.compute_signatures(m, k=2, ts=5)
+        jghks.compute_signatures(m, k=2, n_times=5)
 
 
 def test_memory_estimate_grows_and_uses_the_machine(monkeypatch):

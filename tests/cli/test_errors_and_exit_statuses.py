@@ -259,7 +259,7 @@ for name, answer in ANSWERS.items():
     threading.Thread(target=serve, args=(server, answer), daemon=True).start()
     t = time.perf_counter()
     try:
-        jghks.run_batch([sys.argv[1]], sys.argv[2] + name, k=6, ts=4, progress=False,
+        jghks.run_batch([sys.argv[1]], sys.argv[2] + name, k=6, n_times=4, progress=False,
                         scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}",
                         connect_timeout=2.0)
         print(name, "none", "no error")

@@ -112,5 +112,5 @@ def test_a_truncated_stl_and_a_mesh_without_degrees_of_freedom_are_named(tmp_pat
     for kw, message in (({"bc0": "dirichlet"}, "every vertex is on the boundary"),
                         ({"bc1": "relative"}, "every edge is on the boundary")):
         with pytest.raises(ValueError, match=message) as err:
-            jghks.compute_signatures(tri, k=1, ts=2, **kw)
+            jghks.compute_signatures(tri, k=1, n_times=2, **kw)
         assert "k <= 0" not in str(err.value)

@@ -7,14 +7,14 @@ import ast
 import subprocess
 import sys
 import textwrap
-import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import jghks
+from jghks.matching import fit
 from jghks.mesh import shapes
+from jghks.spectra import solvers
 
 PACKAGE = Path(jghks.__file__).parent
 
@@ -29,6 +29,7 @@ ALLOWED = {
     "spectra": {"base", "linalg", "mesh", "operators"},
     "kernels": {"base"},
     "bridge": HOST | {"kernels"},
+    "diff": HOST | {"kernels", "bridge"},
     "api": HOST | {"kernels", "bridge"},
     "matching": HOST | {"kernels", "bridge", "api"},
     "files": {"base", "kernels"},
@@ -247,10 +248,20 @@ def test_no_old_module_paths_or_keyword_spellings():
     with pytest.raises(AttributeError):
         jghks.viz  # noqa: B018
     with pytest.raises(TypeError, match="stiffness_star1"):
-        jghks.compute_signatures(shapes.square(4), k=4, ts=3, stiffness_star1="dec")
+        jghks.compute_signatures(shapes.square(4), k=4, n_times=3, stiffness_star1="dec")
     assert not any(isinstance(f, type) and "Moved" in f.__name__ for f in map(type, sys.meta_path))
+    # the 0.1 solver strings and keywords: refused with the object to use, no translation left
+    assert not hasattr(solvers, "_LEGACY") and not hasattr(solvers, "_NAMES")
+    mesh = shapes.square(4)
+    with pytest.raises(TypeError, match=r"jghks\.ShiftInvert\(\).*removed in 0\.3"):
+        jghks.spectrum0(mesh, 4, solver="shift-invert")
+    with pytest.raises(TypeError, match=r"driver=.*jghks\.Arpack"):
+        jghks.spectrum0(mesh, 4, driver="arpack")
+    # fit_time_weights is the jitted fit itself (0.2's wrapper for the tensor form is gone)
+    assert not hasattr(fit, "_fit") and hasattr(fit.fit_time_weights, "lower")
     changelog = (PACKAGE.parent / "CHANGELOG.md").read_text()
-    for removed in ("stiffness_star1", "--stiffness-star1", "jghks.pipeline", "times="):
+    for removed in ("stiffness_star1", "--stiffness-star1", "jghks.pipeline", "times=",
+                    '"shift-invert"', "check_count", "fit_time_weights(anchors, candidates)"):
         assert removed in changelog
 
 
@@ -290,3 +301,18 @@ def test_kernel_tests_run_on_fixed_spectra_without_the_pipeline():
                 offenders.append(f"{path.name}:{node.lineno} uses {ast.unparse(node)}")
     assert offenders == []
     assert (folder / "conftest.py").read_text().count("scipy.linalg.eigh") >= 1
+
+
+def test_kernels_take_arrays_not_meshes():
+    """kernels/ is arrays -> arrays: no kernel function takes a mesh, reads numpy host data of
+    one or builds a geometry; what turns a mesh into arrays is jghks.bridge (no exception)."""
+    offenders = []
+    for path in (PACKAGE / "kernels").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.Lambda)):
+                names = [a.arg for a in node.args.args + node.args.kwonlyargs]
+                if any(n == "mesh" or n.startswith("mesh_") for n in names):
+                    offenders.append(f"{path.name}:{node.lineno}")
+            if isinstance(node, ast.Attribute) and node.attr in ("verts", "n_edges", "edges"):
+                offenders.append(f"{path.name}:{node.lineno} reads .{node.attr}")
+    assert offenders == []

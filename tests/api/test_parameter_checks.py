@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import jghks
+import jghks.api.compute  # noqa: F401  (monkeypatched by name: jghks.api.compute.spectrum0)
 from jghks.api import resources
 from helpers import DATA
 
@@ -23,7 +24,8 @@ def small():
     ({"k": 26}, r"k=26 exceeds the 25 degrees of freedom of Delta0"),
     # 25 vertices, 8 of them on the boundary loop of the missing bottom: 17 interior
     ({"k": 20, "bc0": "dirichlet"}, r"exceeds the 17 degrees of freedom of Delta0"),
-    ({"ts": 0}, r"ts must be a count >= 1"),
+    ({"n_times": 0}, r"n_times must be a whole number >= 1"),
+    ({"ts": 0}, r"ts is an array of time scales, got the number 0; .* pass n_times=0"),
     ({"ts": np.array([1.0, 0.0])}, r"positive and finite; 1 are not"),
     ({"ts": np.array([1.0, np.nan, np.inf])}, r"positive and finite; 2 are not"),
     ({"ts": np.array([-1.0])}, r"positive and finite"),
@@ -38,7 +40,7 @@ def small():
 def test_parameter_errors(small, kw, pattern, monkeypatch):
     called = []
     monkeypatch.setattr(jghks.api.compute, "spectrum0", lambda *a, **k: called.append(1))
-    args = {"k": 5, "ts": 4, **kw}
+    args = {"k": 5, "n_times": 4, **kw}
     with pytest.raises(ValueError, match=pattern):
         jghks.compute_signatures(small, **args)
     assert not called  # refused before any solve

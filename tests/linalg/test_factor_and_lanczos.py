@@ -6,8 +6,6 @@ import numpy as np
 import pytest
 import jghks
 import jghks.mesh.shapes as shapes
-from jghks.linalg import factor
-from jghks.linalg import lanczos
 from jghks.linalg import factor, lanczos
 from jghks.spectra import pencil
 

@@ -23,6 +23,7 @@ from ..options import DEFAULT_HODGE0
 from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
+from .zero_modes import all_zero_message1, refuse_all_zero0
 from ..options import (
     BC0_CHOICES, BC1_CHOICES, GHKS_INVARIANTS, HODGE0_DIAGONAL, HODGE1_KINDS,
     OUTPUT_KEYS as OUTPUT_KEYS,
@@ -121,7 +122,9 @@ def compute_signatures(
                                 chunk=chunk, limit=memory_limit, name=mesh.name)
     say(f"memory estimate {resources.gib(need)}")
     if ts is None and bc1 == "absolute" and k <= mesh.betti1:
-        raise ValueError(_all_zero_message(mesh, k))  # known from the topology: do not solve
+        raise ValueError(all_zero_message1(mesh, k))  # known from the topology: do not solve
+    if ts is None and not shared_times:  # the HKS's own rule, on Delta0: likewise
+        refuse_all_zero0(mesh, k, bc0)
     hodge0 = resolve_hodge0(mesh, hodge0)
     k0, k1 = min(k, len(free_dofs(mesh, 0, bc0))), min(k, mesh.n_edges)
     # the kernels' program compiles on the other core while the host solves the spectra
@@ -133,7 +136,7 @@ def compute_signatures(
         t = time.perf_counter()
         warmer.wait(mesh)
     if ts is None and not np.any(s1.evals > 1e-6 / mesh.total_area):  # lam_1 ~ 1/area
-        raise ValueError(_all_zero_message(mesh, k1))
+        raise ValueError(all_zero_message1(mesh, k1))
     with x64():
         # padded to the size bucket: meshes of similar size share one compiled program
         inputs = pad_inputs(mesh, s0, s1, k=k, buckets=buckets, dtype=jnp.float64)
@@ -240,14 +243,6 @@ def _k_of(item, k: int) -> int:
     return k if isinstance(item, Mesh) else max(k, item[1].k, item[2].k)
 
 
-def _all_zero_message(mesh: Mesh, k: int) -> str:
-    hint = (f"; or keep one of the {mesh.n_components} components (largest_component(), "
-            "--largest-component)" if mesh.n_components > 1 else "")
-    return (f"all {k} Delta1 eigenvalues are zero (k <= beta1 = {mesh.betti1}): the time-scale "
-            f"rule needs a nonzero one; raise k above {mesh.betti1} or give explicit time "
-            f"scales{hint}.")
-
-
 _OPTIONS = {
     "bc0": BC0_CHOICES,
     "bc1": BC1_CHOICES,
@@ -318,7 +313,15 @@ def time_grids(item, ts, n_times: int, shared_times: bool = False):
     if ts is not None:
         grid = jax.device_put(np.asarray(ts, item.spec1.evecs.dtype))
         return grid, grid
-    g = time_scales(item.spec1.evals, n_times)
-    return g, (g if shared_times else time_scales(item.spec0.evals, n_times))
+    g = time_scales(item.spec1.evals, n_times, scale=_scale(item.spec1))
+    return g, (g if shared_times else time_scales(item.spec0.evals, n_times,
+                                                  scale=_scale(item.spec0)))
+
+
+def _scale(spec):
+    """The pencil's scale that ``spec`` was solved with (zero modes are judged against it), as
+    a 0-d array of its eigenvalues' type; None when its record has none."""
+    scale = spec.info.scale if spec.info is not None else None
+    return None if scale is None else np.asarray(scale, spec.evals.dtype)
 
 

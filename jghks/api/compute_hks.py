@@ -20,6 +20,7 @@ from ..operators.laplacians import free_dofs, resolve_hodge0
 from ..spectra import spectrum0
 from . import resources
 from .compute import _check_parameters, check_times, mesh_arrays, provenance
+from .zero_modes import refuse_all_zero0
 
 
 @takes_mesh
@@ -40,6 +41,8 @@ def compute_hks(mesh: Mesh, k: int = 100, ts: np.ndarray | None = None, *, n_tim
     need = resources.check_fits(mesh.n_verts, mesh.n_edges, mesh.n_faces, k, n_times,
                                 chunk=None, limit=memory_limit, name=mesh.name)
     say(f"memory estimate {resources.gib(need)}")
+    if ts is None:
+        refuse_all_zero0(mesh, k, bc0)  # known from the topology: do not solve
     hodge0 = hodge0 if hodge0 == "whitney" else resolve_hodge0(mesh, hodge0)
     k0 = min(k, len(free_dofs(mesh, 0, bc0)))
     t = time.perf_counter()
@@ -48,7 +51,8 @@ def compute_hks(mesh: Mesh, k: int = 100, ts: np.ndarray | None = None, *, n_tim
     t0, t = time.perf_counter() - t, time.perf_counter()
     with x64():
         evals, evecs = jax.device_put(s0.evals), jax.device_put(s0.evecs)
-        hks_ts = time_scales(evals, n_times) if ts is None else jax.device_put(ts)
+        hks_ts = (time_scales(evals, n_times, scale=s0.info.scale) if ts is None
+                  else jax.device_put(ts))
         out = {"evals0": s0.evals, "hks_ts": np.asarray(hks_ts),
                "hks": np.asarray(hks(evals, evecs, hks_ts)),
                "hks_scaled": np.asarray(hks_scaled(evals, evecs, hks_ts)), **mesh_arrays(mesh)}

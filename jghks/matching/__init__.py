@@ -16,6 +16,7 @@ from .fit import (
     TrainingSet as TrainingSet,
     converged as converged,
     fit_time_weights as fit_time_weights,
+    minimise_time_weights as minimise_time_weights,
     fitted_weights as fitted_weights,
     matching_loss as matching_loss,
     params_from_weights as params_from_weights,

@@ -18,6 +18,7 @@ Evaluation is :mod:`jghks.matching.evaluate`.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from functools import partial
 from typing import NamedTuple
@@ -201,10 +202,25 @@ def matching_loss(theta, data: TrainingSet, reg: float = 1e-3, chunk: int | None
     return total / N + reg * jnp.sum(w * w)
 
 
-@partial(jax.jit, static_argnames=("max_steps", "chunk"))
 def fit_time_weights(data: TrainingSet, w0=None, reg: float = 1e-3, rtol: float = 1e-7,
                      atol: float = 1e-9, max_steps: int = 256, chunk: int | None = None):
-    """Fit channel weights by minimizing :func:`matching_loss` with optimistix BFGS.
+    """Fit channel weights by minimizing :func:`matching_loss` with optimistix BFGS
+    (:func:`minimise_time_weights`, jitted), with a UserWarning when the fit did not converge
+    (on concrete results; under a transformation the caller checks :func:`converged`). Same
+    arguments and result as :func:`minimise_time_weights`."""
+    solution = minimise_time_weights(data, w0, reg, rtol, atol, max_steps, chunk)
+    if not isinstance(solution.result, jax.core.Tracer) and not converged(solution):
+        warnings.warn(f"fit_time_weights did not converge ({solution.result}): the weights are "
+                      "the last iterate; raise max_steps, or loosen rtol/atol (check with "
+                      "jghks.matching.converged(solution))", UserWarning, stacklevel=2)
+    return solution
+
+
+@partial(jax.jit, static_argnames=("max_steps", "chunk"))
+def minimise_time_weights(data: TrainingSet, w0=None, reg: float = 1e-3, rtol: float = 1e-7,
+                          atol: float = 1e-9, max_steps: int = 256, chunk: int | None = None):
+    """Fit channel weights by minimizing :func:`matching_loss` with optimistix BFGS: the pure,
+    jitted fit (no warning: check :func:`converged`).
 
     Args:
         data: a :class:`TrainingSet` (:func:`training_set`): anchors (N, c), candidate ids

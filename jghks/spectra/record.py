@@ -39,6 +39,8 @@ class SolveRecord:
         delta0, coexact, harmonic: the records of the exact sequence's parts (nested dicts).
         face_iteration: why the co-exact part fell back from faces to edges.
         components: a mesh solved one component at a time: {"n", "drivers", ...}.
+        scale: the pencil's scale (:attr:`jghks.operators.pencil.Pencil.scale`, about the first
+            nonzero eigenvalue): what zero modes are judged against (:func:`jghks.time_scales`).
     """
 
     operator: str | None = None
@@ -67,6 +69,7 @@ class SolveRecord:
     harmonic: dict | None = None
     face_iteration: str | None = None
     components: dict | None = None
+    scale: float | None = None
 
     @classmethod
     def of(cls, pencil, **fields) -> SolveRecord:
@@ -76,7 +79,7 @@ class SolveRecord:
         return cls(operator=pencil.operator, bc=pencil.bc, hodge0=pencil.hodge0,
                    hodge0_requested=pencil.hodge0_requested, mesh_sha256=pencil.mesh_sha256,
                    hodge1_stiffness=pencil.hodge1_stiffness if degree1 else None,
-                   hodge1_mass="whitney" if degree1 else None, **fields)
+                   hodge1_mass="whitney" if degree1 else None, scale=_scale(pencil), **fields)
 
     def copy(self) -> SolveRecord:
         return dataclasses.replace(self)
@@ -102,6 +105,13 @@ class SolveRecord:
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(SolveRecord))
+def _scale(pencil) -> float | None:
+    try:
+        return float(pencil.scale)
+    except (ValueError, AttributeError):  # a bad mass: the solve says so, in its own words
+        return None
+
+
 
 
 def _plain(value):

@@ -25,7 +25,7 @@ def small():
     # 25 vertices, 8 of them on the boundary loop of the missing bottom: 17 interior
     ({"k": 20, "bc0": "dirichlet"}, r"exceeds the 17 degrees of freedom of Delta0"),
     ({"n_times": 0}, r"n_times must be a whole number >= 1"),
-    ({"ts": 0}, r"ts is an array of time scales, got the number 0; .* pass n_times=0"),
+    ({"ts": 4}, r"ts is an array of time scales, got the number 4; .* pass n_times=4"),
     ({"ts": np.array([1.0, 0.0])}, r"positive and finite; 1 are not"),
     ({"ts": np.array([1.0, np.nan, np.inf])}, r"positive and finite; 2 are not"),
     ({"ts": np.array([-1.0])}, r"positive and finite"),

@@ -63,7 +63,7 @@ def test_loss_decreases_and_jit_equals_eager():
     theta0 = M.params_from_weights(M.uniform_weights(3, data.anchors.dtype))
     sol = M.fit_time_weights(data)
     assert M.matching_loss(sol.value, data) < M.matching_loss(theta0, data)
-    eager = M.fit_time_weights.__wrapped__(data)  # the same function without the outer jit
+    eager = M.minimise_time_weights.__wrapped__(data)  # the same fit without the outer jit
     np.testing.assert_allclose(np.asarray(eager.value), np.asarray(sol.value), rtol=1e-6)
     chunked = M.fit_time_weights(data, chunk=64)  # 8 blocks, the last one padded
     np.testing.assert_allclose(np.asarray(chunked.value), np.asarray(sol.value), rtol=1e-6)

@@ -257,8 +257,9 @@ def test_no_old_module_paths_or_keyword_spellings():
         jghks.spectrum0(mesh, 4, solver="shift-invert")
     with pytest.raises(TypeError, match=r"driver=.*jghks\.Arpack"):
         jghks.spectrum0(mesh, 4, driver="arpack")
-    # fit_time_weights is the jitted fit itself (0.2's wrapper for the tensor form is gone)
-    assert not hasattr(fit, "_fit") and hasattr(fit.fit_time_weights, "lower")
+    # no private fit behind a public wrapper: the jitted fit is public (minimise_time_weights),
+    # fit_time_weights adds only the non-convergence warning; the tensor form is gone
+    assert not hasattr(fit, "_fit") and hasattr(fit.minimise_time_weights, "lower")
     changelog = (PACKAGE.parent / "CHANGELOG.md").read_text()
     for removed in ("stiffness_star1", "--stiffness-star1", "jghks.pipeline", "times=",
                     '"shift-invert"', "check_count", "fit_time_weights(anchors, candidates)"):

@@ -35,7 +35,8 @@ def small():
     ({"hodge0": "whitney"}, r"hodge0 must be one of"),
     ({"hodge1_stiffness": "cotan"}, r"hodge1_stiffness must be one of"),
     ({"chunk": 0}, r"chunk must be None or a whole number"),
-    ({"memory_limit": 1000.0}, r"needs about .* GiB but .* GiB is available"),
+    # a limit given is named as such (not as the memory available): "the memory limit given is"
+    ({"memory_limit": 1000.0}, r"needs about .* GiB but the memory limit given is .* GiB"),
 ])
 def test_parameter_errors(small, kw, pattern, monkeypatch):
     called = []

@@ -35,7 +35,7 @@ import jax.numpy as jnp  # noqa: F401  (imported before the timers, as the peers
 import jghks
 from jghks.linalg import lanczos
 from jghks.operators import laplacians
-from jghks.spectra import pencil
+from jghks.spectra import solve as pencil
 
 from _machine import cpu_model, write_report
 

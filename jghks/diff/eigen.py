@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..linalg import factor
-from ..spectra.pencil import eigenpairs
+from ..spectra.solve import eigenpairs
 
 #: Eigenvalues closer than this times the largest computed one form a cluster.
 CLUSTER_RTOL = 1e-8

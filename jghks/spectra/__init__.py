@@ -5,7 +5,7 @@
 - :mod:`~jghks.spectra.solvers`: the solvers as frozen objects (:class:`Auto`,
   :class:`ShiftInvert` with :class:`Lanczos` or :class:`Arpack`, :class:`Dense`,
   :class:`PlainEigsh`), passed as ``solver=``;
-- :mod:`~jghks.spectra.pencil`: any (stiffness, mass) pencil: shift-invert Lanczos
+- :mod:`~jghks.spectra.solve`: the eigenpairs of any (stiffness, mass) pencil: shift-invert Lanczos
   (:func:`eigenpairs`); :mod:`~jghks.spectra.inertia`: certified inertia counts
   (:func:`count_below`) and real gaps;
 - :mod:`~jghks.spectra.components`: meshes of several components, one at a time;
@@ -18,7 +18,7 @@
 from .delta0 import spectrum0 as spectrum0
 from .delta1 import spectra01 as spectra01, spectrum1 as spectrum1
 from .inertia import count_below as count_below
-from .pencil import eigenpairs as eigenpairs
+from .solve import eigenpairs as eigenpairs
 from .solvers import (
     Arpack as Arpack,
     Auto as Auto,

@@ -16,7 +16,7 @@ import numpy as np
 from ..mesh import Mesh
 from ..operators.pencil import Pencil
 from .certify import certify
-from .pencil import clean, dense
+from .solve import clean, dense
 from .solvers import DENSE_MAX
 from .record import SolveRecord
 from .spectrum import Spectrum, check_k

@@ -8,7 +8,7 @@ from ..operators import laplacians
 from ..operators.pencil import Pencil
 from ..options import DEFAULT_BC0, DEFAULT_HODGE0
 from .components import by_component
-from .pencil import eigenpairs
+from .solve import eigenpairs
 from .record import SolveRecord
 from .solvers import pop_solver
 from .spectrum import Spectrum

@@ -13,7 +13,7 @@ from .components import by_component
 from .delta0 import spectrum0
 from .exact_sequence import exact_sequence
 from .certify import certify
-from .pencil import eigenpairs
+from .solve import eigenpairs
 from .solvers import (
     DENSE_MAX, Auto, Dense, PlainEigsh, iteration_tol, pop_solver, sparse_part,
 )

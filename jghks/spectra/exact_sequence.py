@@ -12,7 +12,7 @@ import numpy as np
 
 from ..linalg import lanczos
 from ..operators import laplacians
-from . import coexact, inertia, pencil
+from . import coexact, inertia, solve as pencil_solve
 from ..operators.pencil import Pencil
 from .delta0 import solve0
 from .record import SolveRecord
@@ -111,7 +111,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
     info.min_eval_raw = sub.min_eval_raw or 0.0
     info.min_eval_raw_relative = sub.min_eval_raw_relative or 0.0
-    return vals, pencil.canonical_signs(vecs), spec0
+    return vals, pencil_solve.canonical_signs(vecs), spec0
 
 
 class _Done:
@@ -200,7 +200,7 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, solver: Shi
 
     dim_other = prob.M.shape[0] - prob.rank_d0
     n_co = n_other - harmonic
-    m_extra = pencil.default_margin(n_co, solver)
+    m_extra = pencil_solve.default_margin(n_co, solver)
     iteration = solver.iteration
 
     def on_edges(factored=None):
@@ -215,8 +215,8 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, solver: Shi
         return on_edges()
     # sigma of the order of the first eigenvalue, not 1e-2 of it: the face operator's
     # difference then loses about two digits at tau instead of four (see FaceProblem)
-    sigma = -pencil.pencil_scale(prob.S, prob.M)
-    solve = pencil.factor_shifted(prob.S, prob.M, sigma, solver.factorization, info)
+    sigma = -pencil_solve.pencil_scale(prob.S, prob.M)
+    solve = pencil_solve.factor_shifted(prob.S, prob.M, sigma, solver.factorization, info)
     face = coexact.FaceProblem(mesh, prob, bc, sigma, solve)
     rng = np.random.default_rng(0)
     lam = forms = None  # stays None unless an attempt delivers every co-exact pair below tau
@@ -270,24 +270,24 @@ def _pairs_below(K, M, expected, tau, *, solver: ShiftInvert, info,
     dim = n if dim is None else dim
     if expected == 0:
         return np.zeros(0), np.zeros((n, 0))
-    m_extra = pencil.default_margin(expected, solver)
+    m_extra = pencil_solve.default_margin(expected, solver)
     if expected + m_extra >= dim - 1:
         if dense is not None:
             ev, X = dense()
         else:
-            ev, X = pencil.dense(K, M, expected)
-            ev, X = pencil.clean(ev, X, M, info, K)
+            ev, X = pencil_solve.dense(K, M, expected)
+            ev, X = pencil_solve.clean(ev, X, M, info, K)
         info.count_check = {"tau": float(tau), "expected": expected,
                                "computed_below": int(np.sum(ev < tau))}
         return ev[:expected], X[:, :expected]
     if factored is None:
-        sigma = pencil.default_shift(K, M)
-        solve = pencil.factor_shifted(K, M, sigma, solver.factorization, info)
+        sigma = pencil_solve.default_shift(K, M)
+        solve = pencil_solve.factor_shifted(K, M, sigma, solver.factorization, info)
     else:  # a factorization of K - sigma M made for something else
         sigma, solve = factored
     for _attempt in range(3):
         sub = info.copy()
-        ev, X = pencil.shift_invert(K, M, expected, sigma, solve, margin=m_extra,
+        ev, X = pencil_solve.shift_invert(K, M, expected, sigma, solve, margin=m_extra,
                                     iteration=solver.iteration, info=sub, count=None,
                                     project=project, nconv=expected)
         info.take(sub)
@@ -316,5 +316,5 @@ def _dense_coexact(prob, kc, info):
     Q = scipy.linalg.null_space(prob.B.T.toarray())
     ev, Y = scipy.linalg.eigh(Q.T @ S @ Q, Q.T @ M @ Q)
     X = Q @ Y
-    ev, X = pencil.clean(ev, X, prob.M, info, prob.S)
+    ev, X = pencil_solve.clean(ev, X, prob.M, info, prob.S)
     return ev[:kc], X[:, :kc]

@@ -10,7 +10,6 @@ import jghks
 from jghks.cli import main as cli
 from jghks.api import compute as pipeline
 from helpers import DATA, run_cli, octahedron
-from helpers import DATA, run_cli
 
 
 SPHERE = str(DATA / "sphere.obj")

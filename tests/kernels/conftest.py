@@ -90,7 +90,7 @@ def _no_eigensolver(monkeypatch):
     import jghks.spectra
     import jghks.spectra.delta0
     import jghks.spectra.delta1
-    import jghks.spectra.pencil
+    import jghks.spectra.solve
 
     def refuse(*args, **kwargs):
         raise AssertionError("tests/kernels run on the fixed spectra of tests/kernels/conftest.py"
@@ -101,6 +101,6 @@ def _no_eigensolver(monkeypatch):
             (jghks.spectra, ("spectrum0", "spectrum1", "spectra01", "eigenpairs")),
             (jghks.spectra.delta0, ("spectrum0",)),
             (jghks.spectra.delta1, ("spectrum1", "spectra01")),
-            (jghks.spectra.pencil, ("eigenpairs", "shift_invert"))):
+            (jghks.spectra.solve, ("eigenpairs", "shift_invert"))):
         for name in names:
             monkeypatch.setattr(module, name, refuse, raising=False)

@@ -7,7 +7,7 @@ import pytest
 import jghks
 import jghks.mesh.shapes as shapes
 from jghks.linalg import factor, lanczos
-from jghks.spectra import pencil
+from jghks.spectra import solve as pencil
 
 
 @pytest.mark.parametrize("ordering", factor.ORDERINGS)
@@ -32,7 +32,7 @@ def test_symmetric_lu_orderings_agree_on_solves_and_inertia(ordering):
 
 def test_lanczos_standard_form_for_a_diagonal_mass_equals_the_general_path():
     from jghks.linalg import lanczos
-    from jghks.spectra import pencil
+    from jghks.spectra import solve as pencil
 
     mesh = shapes.square(30, jitter=0.3, seed=3)
     K, M = jghks.laplacian0(mesh, hodge0="mixed")

@@ -8,7 +8,7 @@ import pytest
 import jghks
 import jghks.mesh.shapes as shapes
 from jghks.linalg import factor
-from jghks.spectra import inertia, pencil
+from jghks.spectra import inertia, solve as pencil
 
 
 def _pencil():

@@ -218,7 +218,7 @@ def test_a_part_that_misses_eigenvalues_is_refused():
 def test_face_operator_is_the_shift_inverted_2_form_pencil():
     """FaceProblem.op, built from one sparse solve, equals D^1/2 (G - sigma D)^-1 D^1/2 with the
     dense G = d1 M1^-1 d1^T and D = diag(face areas), on the constant-free subspace."""
-    from jghks.spectra import coexact, pencil
+    from jghks.spectra import coexact, solve as pencil
 
     mesh = shapes.torus(9, 5)
     prob = coexact.CoexactProblem(mesh, jghks.laplacian1(mesh, "absolute"))

@@ -51,7 +51,7 @@ SETTINGS = {"jax_persistent_cache_min_compile_time_secs": 0,
 #: for the run (JAX waits 10 s at every access of a folder whose lock another process holds).
 LOCK_WAIT_S = 2.0
 #: jghks's record of each entry (name -> size, mtime, inode, SHA-256), in the folder.
-MANIFEST = ".jghks-entries.json"
+MANIFEST = "jghks-entries.json"
 _CACHE, _ATIME, _LOCK = "-cache", "-atime", ".lockfile"
 #: The folder prepared in this process and when (ns): entries JAX used since then have a
 #: newer ``-atime``.

@@ -100,7 +100,7 @@ def test_swapped_entries_are_removed_before_use(filled, tmp_path):
 def test_an_error_from_an_unrecorded_swap_names_the_cache_and_heals(filled, tmp_path):
     """Entries swapped behind jghks's record (its manifest gone too): the run fails inside
     XLA, but the message names the cache and the entries it used are removed."""
-    (filled / ".jghks-entries.json").unlink()
+    (filled / "jghks-entries.json").unlink()
     entries = sorted(_entries(filled).values(), key=lambda p: p.stat().st_size)
     a, b = entries[0], entries[-1]
     data_a, data_b = a.read_bytes(), b.read_bytes()

@@ -129,7 +129,9 @@ CLI = [
     ("compute", "spheres", ["-k", "3", "--hks-only"], 0), ("compute", "spheres", ["-k", "5"], 0),
     ("compute", "sphere", ["-k", "0"], 2), ("compute", "triangle", ["-k", "3"], 0),
     ("compute", "tiny", ["-k", "6"], 2),  # 1/area beyond float32: refused, --float64 says how
-    ("compute", "tiny", ["-k", "6", "--float64"], 0), ("compute", "huge", ["-k", "6"], 0),
+    ("compute", "tiny", ["-k", "6", "--float64"], 0),
+    ("compute", "huge", ["-k", "6"], 2),  # 1/area below float32's range: refused likewise
+    ("compute", "huge", ["-k", "6", "--float64"], 0),
 ]
 MESHES = {"sphere": lambda: _sphere(), "spheres": lambda: _spheres(2), "triangle": _triangle,
           "tiny": lambda: _sphere(1e-30), "huge": lambda: _sphere(1e30)}

@@ -9,56 +9,10 @@ import pytest
 import jghks
 from jghks.cli import main as cli
 from jghks.api import compute as pipeline
-from helpers import DATA, run_cli, octahedron
+from helpers import DATA, double_cone, moebius, octahedron, run_cli, tiny_folder, write_obj
 
 
 SPHERE = str(DATA / "sphere.obj")
-
-
-def write_obj(path, verts, faces=(), polys=()):
-    text = "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n"
-                   for x, y, z in np.asarray(verts, float))
-    text += "".join("f " + " ".join(str(i + 1) for i in face) + "\n"
-                    for face in list(faces) + list(polys))
-    path.write_text(text)
-    return path
-
-
-def moebius(n=12, w=0.3):
-    u = 2 * np.pi * np.arange(n) / n
-
-    def p(s):
-        r = 1 + s * w * np.cos(u / 2)
-        return np.stack([r * np.cos(u), r * np.sin(u), s * w * np.sin(u / 2)], axis=1)
-
-    verts = np.concatenate([p(-1.0), p(1.0)])
-    b, t = np.arange(n), n + np.arange(n)
-    faces = []
-    for i in range(n):
-        bn, tn = (b[i + 1], t[i + 1]) if i < n - 1 else (t[0], b[0])
-        faces += [[b[i], bn, tn], [b[i], tn, t[i]]]
-    return verts, np.array(faces)
-
-
-def closed_cone(n=10, sign=1.0):
-    """A closed cone: apex 0 at the origin, a ring of n at z = sign, the base centre last."""
-    u = 2 * np.pi * np.arange(n) / n
-    ring = np.stack([np.cos(u), np.sin(u), np.full(n, sign)], axis=1)
-    verts = np.concatenate([[[0.0, 0, 0]], ring, [[0, 0, sign]]])
-    r = 1 + np.arange(n)
-    rn = 1 + (np.arange(n) + 1) % n
-    side = np.stack([np.zeros(n, int), rn, r], 1)
-    base = np.stack([np.full(n, n + 1), r, rn], 1)
-    faces = np.concatenate([side, base])
-    return verts, faces if sign > 0 else faces[:, ::-1]
-
-
-def double_cone(n=10):
-    """Two closed cones glued at their apex: one pinched vertex, two fans."""
-    v1, f1 = closed_cone(n, 1.0)
-    v2, f2 = closed_cone(n, -1.0)
-    f2 = np.where(f2 == 0, 0, f2 + len(v1) - 1)  # the second apex is vertex 0 too
-    return np.concatenate([v1, v2[1:]]), np.concatenate([f1, f2])
 
 
 # ============================================================================ the zoo
@@ -224,18 +178,6 @@ def test_outputs_that_would_destroy_or_fail_are_refused_before_solving(tmp_path,
     assert mesh.read_bytes() == before
 
 
-def _tiny_folder(tmp_path):
-    from jghks.mesh import shapes
-
-    d = tmp_path / "meshes"
-    d.mkdir()
-    m = shapes.icosphere(1)
-    lines = [f"v {x} {y} {z}" for x, y, z in m.verts] + [f"f {a + 1} {b + 1} {c + 1}"
-                                                          for a, b, c in m.faces]
-    (d / "ico.obj").write_text("\n".join(lines) + "\n")
-    return d
-
-
 PEERS = """
 import socket, struct, sys, threading, time
 import jghks
@@ -278,7 +220,7 @@ def test_a_peer_that_is_not_a_dask_scheduler_is_named_within_the_timeout(tmp_pat
     import pytest
 
     pytest.importorskip("distributed")
-    d = _tiny_folder(tmp_path)
+    d = tiny_folder(tmp_path)
     out = subprocess.run([sys.executable, "-c", PEERS, str(d), str(tmp_path / "s")],
                          capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr[-1500:]

@@ -3,7 +3,7 @@ index of the wrong shape, a damaged entry (recomputed, never fatal)."""
 
 from __future__ import annotations
 import numpy as np
-from helpers import run_cli
+from helpers import run_cli, tiny_folder
 import jghks
 
 
@@ -18,25 +18,13 @@ def _inside_array(path, member: str) -> int:
     return data_start + info.compress_size // 2
 
 
-def _tiny_folder(tmp_path):
-    from jghks.mesh import shapes
-
-    d = tmp_path / "meshes"
-    d.mkdir()
-    m = shapes.icosphere(1)
-    lines = [f"v {x} {y} {z}" for x, y, z in m.verts] + [f"f {a + 1} {b + 1} {c + 1}"
-                                                          for a, b, c in m.faces]
-    (d / "ico.obj").write_text("\n".join(lines) + "\n")
-    return d
-
-
 BATCH = ["-k", "6", "--times", "4", "--no-progress", "--workers", "0"]
 
 
 def test_a_link_in_place_of_the_lock_is_never_followed(tmp_path):
     """Item 5: STORE/.lock was opened with mode "w", following symlinks: a link there made
     the next batch truncate its target."""
-    d = _tiny_folder(tmp_path)
+    d = tiny_folder(tmp_path)
     store = tmp_path / "store"
     store.mkdir()
     victim = tmp_path / "precious.txt"
@@ -50,7 +38,7 @@ def test_a_link_in_place_of_the_lock_is_never_followed(tmp_path):
 def test_a_hand_edited_index_of_the_wrong_shape_is_a_store_error(tmp_path):
     """Item 13: an index.json of the wrong structure ([], null, a record as a string) gave
     exit 3 (an internal error) instead of a clear store error."""
-    d = _tiny_folder(tmp_path)
+    d = tiny_folder(tmp_path)
     store = tmp_path / "store"
     assert run_cli("batch", d, "-o", store, *BATCH).returncode == 0
     import json
@@ -71,7 +59,7 @@ def test_a_damaged_entry_is_recomputed_and_never_fatal(tmp_path):
     entry_key); a bit-flipped entry was skipped as done forever and load_signatures raised
     BadZipFile; `render` on a truncated or empty .npz exited 3. Entries now carry their
     SHA-256 in the index, checked on skip and on load."""
-    d = _tiny_folder(tmp_path)
+    d = tiny_folder(tmp_path)
     store = tmp_path / "store"
     assert run_cli("batch", d, "-o", store, *BATCH).returncode == 0
     entry = store / "entries" / "ico.npz"

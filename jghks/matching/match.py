@@ -169,7 +169,7 @@ def farthest_points(verts, n: int) -> np.ndarray:
     return ids
 
 
-#: match_meshes's default descriptors: the HKS with the GHKS (issue 27 item 3).
+#: match_meshes's default descriptors: the HKS with the GHKS (see :func:`match_meshes`).
 DEFAULT_DESCRIPTORS = ("hks", "ghks")
 
 
@@ -178,9 +178,9 @@ def match_meshes(mesh1, mesh2, descriptors=DEFAULT_DESCRIPTORS, *, zoomout: bool
     """(v2,) for every vertex of ``mesh2``, the vertex of ``mesh1`` it corresponds to: the
     functional map of ``descriptors`` (families of the module docstring) refined by ZoomOut.
     The default, the HKS with the GHKS: the HKS alone, though the most accurate on the 12
-    TOSCA test pairs of experiments/README.md, swapped left and right legs on symmetric shapes
-    (issue 27: 5 of 12 unseen pairs, mean error 0.086-0.114 of sqrt(area) against 0.013-0.036
-    with the mirror accepted), which HKS+GHKS, like the other 1-form families, did on none;
+    TOSCA test pairs of experiments/README.md, swaps left and right legs on symmetric shapes
+    (unseen human pairs: 5 of 12, mean error 0.086-0.114 of sqrt(area) against 0.013-0.036
+    with the mirror accepted), which HKS+GHKS, like the other 1-form families, does on none;
     ``("hks",)`` is the faster choice (Delta0 alone) where left and right do not matter.
     Both shapes are scaled to unit area first (the descriptors' time scales and the
     functional map's eigenvalues are then comparable: a copy twice the size matches as the

@@ -145,14 +145,15 @@ class Mesh:
                 f"(first: {np.flatnonzero(~used)[:5].tolist()}); they would be isolated points "
                 f"with zero area. {_REPAIR} drops them."
             )
-        thin = geometry.zero_area_faces(v, f)
+        ratio = geometry.degeneracy(v, f)  # one pass for both the zero-area and the sliver test
+        thin = ratio <= geometry.DEGENERATE_RATIO
         if thin.any():
             raise ValueError(
                 f"{name}: {thin.sum()} faces have zero area (collinear corners, first: "
                 f"{np.flatnonzero(thin)[:5].tolist()}); cotangent weights are undefined there. "
                 f"{_REPAIR} drops them."
             )
-        sliver = geometry.near_degenerate_faces(v, f)
+        sliver = ratio <= geometry.NEAR_DEGENERATE_RATIO
         if sliver.any():
             raise ValueError(
                 f"{name}: {sliver.sum()} near-degenerate (sliver) faces (twice the area below "

@@ -168,11 +168,11 @@ def check_mesh(mesh_or_path, *, try_repair: bool = True) -> MeshReport:
     collapsed = (fv[:, 0] == fv[:, 1]) | (fv[:, 1] == fv[:, 2]) | (fv[:, 2] == fv[:, 0])
     rep.collapsed_faces = int(collapsed.sum())
     good = ~collapsed & finite[fv].all(axis=1)
-    thin = np.zeros(len(fv), bool)
-    thin[good] = geometry.zero_area_faces(v, fv[good])
+    ratio = np.ones(len(fv))  # twice the area over the longest edge squared, once
+    ratio[good] = geometry.degeneracy(v, fv[good])
+    thin = ratio <= geometry.DEGENERATE_RATIO
     rep.zero_area_faces = int(thin.sum())
-    sliver = np.zeros(len(fv), bool)
-    sliver[good] = geometry.near_degenerate_faces(v, fv[good])
+    sliver = ratio <= geometry.NEAR_DEGENERATE_RATIO
     rep.near_degenerate_faces = int((sliver & ~thin).sum())
     if len(fv):
         rep.duplicate_faces = len(fv) - len(np.unique(np.sort(fv, axis=1), axis=0))

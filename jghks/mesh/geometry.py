@@ -16,8 +16,8 @@ DEGENERATE_RATIO = 1e-12
 #: A face is "near-degenerate" (a sliver) when twice its area is below this fraction of its
 #: longest edge squared: its cotangent weights exceed about 1e10 times the mesh's (an angle
 #: near 0 or pi), and a Laplacian with such entries is too ill-conditioned for the solvers'
-#: inertia counts (issue 27 item 6: a vertex 1e-12 above an edge's midpoint). Refused by the
-#: loader; ``repair=True`` flips the sliver's longest edge.
+#: inertia counts (a vertex 1e-12 above an edge's midpoint makes one). Refused by the loader;
+#: ``repair=True`` flips the sliver's longest edge.
 NEAR_DEGENERATE_RATIO = 1e-10
 
 #: The diagonal 0-form stars (dual cell areas) of :func:`corner_dual_areas`.
@@ -44,8 +44,7 @@ def face_areas(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def zero_area_faces(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(f,) True where a face has zero area (see :data:`DEGENERATE_RATIO`)."""
-    twice_area = np.linalg.norm(scaled_normals(verts, faces), axis=1)
-    return twice_area <= DEGENERATE_RATIO * np.max(edge_lengths_sq(verts, faces), axis=1)
+    return degeneracy(verts, faces) <= DEGENERATE_RATIO
 
 
 def degeneracy(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ from .._jax import x64
 from .._version import __version__
 from ..bridge.geometry import host_dtype
 from ..bridge.padding import Buckets
-from ..kernels.program import Signatures
+from ..kernels.result import Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, time_scales
 from ..mesh import Mesh
 from ..options import DEFAULT_HODGE0
@@ -25,7 +25,7 @@ from ..spectra import spectra01, spectrum0, spectrum1
 from . import resources
 from .zero_modes import all_zero_message1, refuse_all_zero0
 from ..options import (
-    BC0_CHOICES, BC1_CHOICES, GHKS_INVARIANTS, HODGE0_DIAGONAL, HODGE1_KINDS,
+    BC0_CHOICES, BC1_CHOICES, HODGE0_DIAGONAL, HODGE1_KINDS,
     OUTPUT_KEYS as OUTPUT_KEYS, paired_bc0,
 )
 from ..bridge.batching import Warmer, pad_inputs, signatures_padded
@@ -87,8 +87,12 @@ def compute_signatures(
     progress: Callable[[str], None] | None = None,
     memory_limit: float | None = None,
     buckets: Buckets = Buckets(),
-) -> dict[str, np.ndarray]:
-    """Spectra of Delta0 and Delta1, HKS and GHKS (raw, normalized, per vertex) as numpy arrays.
+) -> Signatures:
+    """Spectra of Delta0 and Delta1, HKS and GHKS of one mesh: a :class:`jghks.Signatures` of
+    NumPy arrays (float64) with the spectra, the mesh arrays and the metadata. Its fields are
+    the primary arrays; the raw, normalized and per-vertex signatures are its properties
+    (``result.hks``, ``result.ghks.det``, ``result.ghks_vertex.trace``), and
+    ``result[key]`` gives any key of a result file (:data:`OUTPUT_KEYS`).
 
     ``ts``: a (t,) array of time scales for both signatures; or None, and ``n_times`` time
     scales for each by the Sun et al. rule on its own spectrum (:func:`jghks.time_scales`):
@@ -143,34 +147,19 @@ def compute_signatures(
                                 chunk=chunk)
         if np.any(np.asarray(res.ts) <= 0) or np.any(np.asarray(res.hks_ts) <= 0):
             raise ValueError("time scales must be positive")
-        out = {
-            "evals0": s0.evals,
-            "evals1": s1.evals,
-            "ts": res.ts,
-            "hks_ts": res.hks_ts,
-            "hks": res.hks,
-            "hks_scaled": res.hks_scaled,
-            "ghks_integrated_trace": res.ghks_integrated_trace,
-            **mesh_arrays(mesh),
-        }
-        for name in GHKS_INVARIANTS:
-            out[f"ghks_{name}"] = getattr(res.ghks, name)
-            out[f"ghks_{name}_normalized"] = getattr(res.ghks_normalized, name)
-            out[f"ghks_{name}_vertex"] = getattr(res.ghks_vertex, name)
-        out = {key: np.asarray(val) for key, val in out.items()}
+        res = res.replace(evals0=s0.evals, evals1=s1.evals, **mesh_arrays(mesh))
     t2 = time.perf_counter() - t
     meta = {
         **provenance(mesh),
         "parameters": {"k": k, "k0": k0, "k1": k1, "bc0": bc0, "bc1": bc1,
                        "hodge0": hodge0, "hodge1_stiffness": hodge1_stiffness,
-                       "n_times": int(len(out["ts"])), "shared_times": bool(shared_times)},
+                       "n_times": int(len(res.ts)), "shared_times": bool(shared_times)},
         "spectrum0": s0.info.to_dict(),
         "spectrum1": s1.info.to_dict(),
         "seconds": ({"spectra": t1} if t0 is None else {"spectrum0": t0, "spectrum1": t1})
         | {"signatures": t2},
     }
-    out["metadata"] = np.array(json.dumps(meta, default=str))
-    return out
+    return res.replace(metadata=json.dumps(meta, default=str))
 
 
 def provenance(mesh: Mesh) -> dict:

@@ -13,7 +13,8 @@ import numpy as np
 
 from .._jax import x64
 from ..options import DEFAULT_HODGE0
-from ..kernels.signatures import hks, hks_scaled, time_scales
+from ..kernels.result import Signatures
+from ..kernels.signatures import heat_trace, hks_scaled, time_scales
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh
 from ..operators.laplacians import free_dofs, resolve_hodge0
@@ -27,8 +28,9 @@ from .zero_modes import refuse_all_zero0
 def compute_hks(mesh: Mesh, k: int = 100, ts: np.ndarray | None = None, *, n_times: int = 100,
                 bc0: str = "neumann",
                 hodge0: str = DEFAULT_HODGE0, progress: Callable[[str], None] | None = None,
-                memory_limit: float | None = None) -> dict[str, np.ndarray]:
-    """Delta0 spectrum and HKS (raw and scaled) as numpy arrays, in float64.
+                memory_limit: float | None = None) -> Signatures:
+    """Delta0 spectrum and HKS (raw and scaled): a :class:`jghks.Signatures` of NumPy arrays,
+    in float64, with no GHKS fields.
 
     ``ts``: a (t,) array of time scales, or None and ``n_times`` of them by the Sun et al. rule
     on the Delta0 spectrum (as pyFM's ``auto_HKS``). Keys: ``evals0``, ``hks_ts``, ``hks``,
@@ -53,13 +55,12 @@ def compute_hks(mesh: Mesh, k: int = 100, ts: np.ndarray | None = None, *, n_tim
         evals, evecs = jax.device_put(s0.evals), jax.device_put(s0.evecs)
         hks_ts = (time_scales(evals, n_times, scale=s0.info.scale) if ts is None
                   else jax.device_put(ts))
-        out = {"evals0": s0.evals, "hks_ts": np.asarray(hks_ts),
-               "hks": np.asarray(hks(evals, evecs, hks_ts)),
-               "hks_scaled": np.asarray(hks_scaled(evals, evecs, hks_ts)), **mesh_arrays(mesh)}
+        res = Signatures(evals0=s0.evals, hks_ts=np.asarray(hks_ts),
+                         hks_scaled=np.asarray(hks_scaled(evals, evecs, hks_ts)),
+                         hks_trace=np.asarray(heat_trace(evals, hks_ts)), **mesh_arrays(mesh))
     meta = {**provenance(mesh),
             "parameters": {"k": k, "k0": k0, "bc0": bc0, "hodge0": hodge0,
-                           "n_times": int(len(out["hks_ts"])), "hks_only": True},
+                           "n_times": int(len(res.hks_ts)), "hks_only": True},
             "spectrum0": s0.info.to_dict(),
             "seconds": {"spectrum0": t0, "signatures": time.perf_counter() - t}}
-    out["metadata"] = np.array(json.dumps(meta, default=str))
-    return out
+    return res.replace(metadata=json.dumps(meta, default=str))

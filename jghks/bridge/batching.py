@@ -11,7 +11,7 @@ import numpy as np
 
 from ..kernels import program
 from ..kernels.frames import FaceGeometry
-from ..kernels.program import Signatures
+from ..kernels.result import Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, time_scales_rule
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh

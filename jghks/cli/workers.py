@@ -140,10 +140,9 @@ def run_job(job: Job) -> dict:
                 return {**record, "status": "skipped", "seconds": 0.0,
                         "entry_sha256": st.file_sha256(path)}
             result = compute_signatures(mesh, **job.options)
-            meta = json.loads(str(result["metadata"]))
-            meta["batch"] = {"key": key, "name": job.name, "source": job.source,
-                             "file_sha256": job.file_sha256}
-            result["metadata"] = np.array(json.dumps(meta, default=str))
+            meta = result.info | {"batch": {"key": key, "name": job.name, "source": job.source,
+                                            "file_sha256": job.file_sha256}}
+            result = result.replace(metadata=json.dumps(meta, default=str))
             dtype = np.float64 if prepare.get("float64") else np.float32
             written = st.write_entry(job.store, job.name,
                                      results.compact(result, results.PRIMARY, dtype))

@@ -115,15 +115,33 @@ def to_float(value, dtype, key: str) -> np.ndarray:
     return cast
 
 
-def complete(data: dict, keys) -> dict:
-    """``data`` (primary arrays, and perhaps derived ones) with every key of ``keys`` present:
-    derived arrays computed from the primary ones in float64, returned in the primary arrays'
+def complete(data, keys) -> dict:
+    """``data`` (a :class:`jghks.Signatures`, or a file's arrays: primary ones and perhaps
+    derived ones) as a dict with every key of ``keys`` present: derived arrays computed from
+    the primary ones by :class:`jghks.Signatures` in float64, returned in the primary arrays'
     float type. Raises ValueError when what a key needs is not in ``data``."""
+    # imported here: the command line reads this module before it configures JAX's cache
+    from ..kernels.result import Signatures
+
+    if isinstance(data, Signatures):
+        missing = [k for k in keys if k not in data]
+        if missing:
+            raise ValueError(f"cannot give {missing}: the result has no "
+                             f"{sorted(set().union(*(_needs_fields(k) for k in missing)) - set(data))}"
+                             " (computed with --hks-only); recompute with the keys wanted")
+        return {key: data[key] for key in keys}
     out = dict(data)
     for key in keys:
         if key not in out:
             out[key] = _derive(out, key)
     return out
+
+
+def _needs_fields(key: str) -> set[str]:
+    try:
+        return set(_needs(key))
+    except ValueError:
+        return {key}
 
 
 def derivable(key: str, stored) -> bool:
@@ -154,18 +172,12 @@ def _derive(data: dict, key: str) -> np.ndarray:
     if missing:
         raise ValueError(f"cannot derive {key!r}: the result has no {missing} (it was written "
                          "with --keys or --hks-only; recompute with the keys wanted)")
-    if key == "hks":
-        return _like(np.asarray(data["hks_scaled"], np.float64)
-                     * _heat_trace(data["evals0"], data["hks_ts"])[:, None], data["hks_scaled"])
-    inv, kind = _parse(key)
-    if kind == "vertex":
-        return _to_vertex(complete(data, [f"ghks_{inv}_normalized"])[f"ghks_{inv}_normalized"],
-                          data["faces"], data["areas"], len(data["verts"]))
-    s = np.asarray(data["ghks_smaller_normalized"], np.float64)
-    big = np.asarray(data["ghks_larger_normalized"], np.float64)
-    total = np.asarray(data["ghks_integrated_trace"], np.float64)[:, None]
-    norm = {"smaller": s, "larger": big, "trace": s + big, "det": s * big * total}[inv]
-    return _like(norm if kind == "normalized" else norm * total, data["ghks_smaller_normalized"])
+    if key.endswith("_vertex"):
+        _check_faces(data["faces"], len(data["verts"]))
+    model = data["hks_scaled" if key == "hks" else "ghks_smaller_normalized"]
+    from ..kernels.result import Signatures  # see complete()
+
+    return _like(Signatures.from_arrays(data)[key], model)
 
 
 def _needs(key: str) -> tuple[str, ...]:
@@ -185,30 +197,11 @@ def _parse(key: str) -> tuple[str, str]:
     raise ValueError(f"unknown result key {key!r} (keys: {', '.join(ALL)})")
 
 
-def _heat_trace(evals, ts) -> np.ndarray:
-    """(t,) sum_i exp(-lam_i t) in float64: the kernels' :func:`jghks.heat_trace`, the one the
-    pipeline divided the HKS by."""
-    from .._jax import x64
-    from ..kernels.signatures import heat_trace
-
-    with x64():
-        return np.asarray(heat_trace(np.asarray(evals, np.float64), np.asarray(ts, np.float64)))
-
-
-def _to_vertex(values, faces, areas, n_verts: int) -> np.ndarray:
-    """(t, f) -> (t, v) in float64: the kernels' :func:`jghks.face_to_vertex` (area-weighted
-    averages over each vertex's faces, 0 where none), the average the pipeline takes."""
-    from .._jax import x64
-    from ..kernels.signatures import face_to_vertex
-
+def _check_faces(faces, n_verts: int) -> None:
     faces = np.asarray(faces)
     if (faces.dtype.kind not in "iu" or faces.ndim != 2 or faces.shape[1] != 3
             or (faces.size and (faces.min() < 0 or faces.max() >= n_verts))):
         raise ValueError(f"its faces are not (f, 3) indices of its {n_verts} vertices")
-    with x64():
-        avg = face_to_vertex(np.asarray(values, np.float64), faces,
-                             np.asarray(areas, np.float64), int(n_verts))
-        return _like(np.asarray(avg), values)
 
 
 def _like(value: np.ndarray, model) -> np.ndarray:

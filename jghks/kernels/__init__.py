@@ -8,7 +8,8 @@ stage: what turns a mesh and its spectra into these arrays is :mod:`jghks.bridge
 """
 
 from .frames import FaceGeometry as FaceGeometry
-from .program import Signatures as Signatures, all_signatures as all_signatures
+from .program import all_signatures as all_signatures
+from .result import Signatures as Signatures
 from .signatures import (
     GHKS_INVARIANTS as GHKS_INVARIANTS,
     Invariants as Invariants,

@@ -8,29 +8,14 @@ entries contribute exactly zero to every sum.
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from . import signatures as sig
 from .frames import FaceGeometry
+from .result import Signatures
 from .sharding import ghks_invariants_sharded, hks_sharded
-
-
-class Signatures(NamedTuple):
-    """Every signature of one mesh (a pytree of arrays). Shapes: t time scales, v vertices,
-    f faces (padded sizes for a padded program, real ones after :func:`unpad`)."""
-
-    ts: Float[Array, " t"]
-    hks_ts: Float[Array, " t"]  # the HKS's own time scales (by default from the Delta0 spectrum)
-    hks: Float[Array, "t v"]
-    hks_scaled: Float[Array, "t v"]
-    ghks: sig.Invariants  # (t, f) each
-    ghks_normalized: sig.Invariants  # (t, f) each, divided by int tr K1(t)
-    ghks_vertex: sig.Invariants  # (t, v) each: normalized, averaged to vertices
-    ghks_integrated_trace: Float[Array, " t"]
 
 
 @partial(jax.jit, static_argnames=("chunk",))
@@ -66,18 +51,16 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"],
     areas = geometry.areas.astype(dtype)
     total_rel = sig.integrated_trace(rel.trace, areas)
     safe = jnp.where(total_rel > 0, total_rel, 1.0)[:, None]  # 0 only if every pair is padding
-    e1 = jnp.exp(-s1 * ts)  # (t,)
-    norm = sig.Invariants(smaller=rel.smaller / safe, larger=rel.larger / safe,
-                          trace=rel.trace / safe, det=rel.det / safe * e1[:, None])
-    inv = sig.Invariants(*(x * e1[:, None] for x in rel[:3]), det=rel.det * (e1 * e1)[:, None])
-    per_vertex = sig.face_to_vertex(jnp.stack(norm), geometry)
     h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, hks_ts, w0)
     trace0 = sig.heat_trace(spec0.evals - s0, hks_ts, w0)
     scaled = h_rel / jnp.where(trace0 > 0, trace0, 1.0)[:, None]
-    return Signatures(ts=ts, hks_ts=hks_ts, hks=h_rel * jnp.exp(-s0 * hks_ts)[:, None],
-                      hks_scaled=scaled,
-                      ghks=inv, ghks_normalized=norm, ghks_vertex=sig.Invariants(*per_vertex),
-                      ghks_integrated_trace=total_rel * e1)
+    # the primary arrays; every other signature is a property of Signatures (the same kernels)
+    return Signatures(ts=ts, hks_ts=hks_ts, hks_scaled=scaled,
+                      hks_trace=trace0 * jnp.exp(-s0 * hks_ts),
+                      ghks_smaller_normalized=rel.smaller / safe,
+                      ghks_larger_normalized=rel.larger / safe,
+                      ghks_integrated_trace=total_rel * jnp.exp(-s1 * ts),
+                      faces=geometry.faces, areas=areas)
 
 
 def _smallest(spec):
@@ -94,11 +77,11 @@ def _weights(spec):
 def unpad(out: Signatures, n_verts: int, n_faces: int) -> Signatures:
     """The real vertices and faces of a padded :class:`Signatures` (slices of whatever arrays
     it holds: cut host copies, ``jax.device_get(out)``, to compile nothing per mesh)."""
-    def cut(inv, n):
-        return sig.Invariants(*(x[..., :n] for x in inv))
+    def cut(x, n):
+        return None if x is None else x[..., :n]
 
-    return Signatures(ts=out.ts, hks_ts=out.hks_ts, hks=out.hks[..., :n_verts],
-                      hks_scaled=out.hks_scaled[..., :n_verts], ghks=cut(out.ghks, n_faces),
-                      ghks_normalized=cut(out.ghks_normalized, n_faces),
-                      ghks_vertex=cut(out.ghks_vertex, n_verts),
-                      ghks_integrated_trace=out.ghks_integrated_trace)
+    return out.replace(hks_scaled=cut(out.hks_scaled, n_verts),
+                       ghks_smaller_normalized=cut(out.ghks_smaller_normalized, n_faces),
+                       ghks_larger_normalized=cut(out.ghks_larger_normalized, n_faces),
+                       faces=None if out.faces is None else out.faces[:n_faces],
+                       areas=cut(out.areas, n_faces))

@@ -114,3 +114,23 @@ def test_the_warmer_compiles_without_running_and_the_real_call_compiles_nothing(
     res = signatures_padded(inputs, *time_grids(inputs, None, 4), chunk=None)
     assert len(compiles) == warmed, compiles[warmed:]
     assert res.hks.shape == (4, mesh.n_verts) and np.all(np.isfinite(np.asarray(res.ghks.trace)))
+
+
+def test_compute_signatures_returns_the_signatures_pytree_a_file_serializes(tmp_path):
+    """compute_signatures gives one jghks.Signatures (it was a dict of 25 arrays, 12 of them
+    re-derived a second way by the file readers): the primary arrays as fields, the derived
+    ones as properties, file keys by name, and the .npz read back into the same object."""
+    from jghks.files import contents
+
+    r = jghks.compute_signatures(shapes.icosphere(2), k=10, n_times=5)
+    assert isinstance(r, jghks.Signatures) and isinstance(r.ghks.det, np.ndarray)
+    np.testing.assert_array_equal(r["ghks_det_vertex"], r.ghks_vertex.det)
+    assert set(r) == set(contents.ALL) and r.info["parameters"]["k"] == 10
+    np.savez(tmp_path / "r.npz", **contents.compact(r, contents.PRIMARY, np.float32))
+    back = jghks.Signatures.from_arrays(np.load(tmp_path / "r.npz"))
+    assert back.info == r.info
+    for key in ("hks", "ghks_det", "ghks_trace_vertex", "ghks_larger_normalized"):
+        np.testing.assert_allclose(back[key], r[key], rtol=2e-6, atol=2e-6 * np.abs(r[key]).max())
+    total = jax.jit(lambda s: s.hks.sum() + s.ghks_vertex.trace.sum())
+    np.testing.assert_allclose(float(total(r.replace(metadata=None))),
+                               r.hks.sum() + r.ghks_vertex.trace.sum(), rtol=1e-5)

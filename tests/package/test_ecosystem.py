@@ -69,6 +69,10 @@ def test_help_imports_neither_jax_nor_scipy():
             "            cli.main(argv)\n"
             "        except SystemExit:\n"
             "            pass\n"
+            # what runs before the compile cache is configured (the JAX settings are read
+            # from the environment when jax is imported)
+            "cli.build_parser().parse_args(['compute', 'm.obj', '-o', 'r.npz'])\n"
+            "cli.build_parser().parse_args(['batch', 'm.obj', '-o', 'store'])\n"
             "print(sorted(m for m in ('jax', 'scipy', 'trimesh', 'matplotlib') "
             "if m in sys.modules))\n"
             "jghks.spectrum0, jghks.Mesh, jghks.matching.fit_time_weights\n"

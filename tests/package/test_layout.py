@@ -306,7 +306,8 @@ def test_kernel_tests_run_on_fixed_spectra_without_the_pipeline():
 
 def test_kernels_take_arrays_not_meshes():
     """kernels/ is arrays -> arrays: no kernel function takes a mesh, reads numpy host data of
-    one or builds a geometry; what turns a mesh into arrays is jghks.bridge (no exception)."""
+    one or builds a geometry; what turns a mesh into arrays is jghks.bridge (no exception; a
+    Signatures reading its own ``verts`` field, an array, is not a mesh)."""
     offenders = []
     for path in (PACKAGE / "kernels").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
@@ -314,6 +315,9 @@ def test_kernels_take_arrays_not_meshes():
                 names = [a.arg for a in node.args.args + node.args.kwonlyargs]
                 if any(n == "mesh" or n.startswith("mesh_") for n in names):
                     offenders.append(f"{path.name}:{node.lineno}")
-            if isinstance(node, ast.Attribute) and node.attr in ("verts", "n_edges", "edges"):
+            own = isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                and node.value.id == "self"
+            if isinstance(node, ast.Attribute) and node.attr in ("verts", "n_edges", "edges") \
+                    and not own:
                 offenders.append(f"{path.name}:{node.lineno} reads .{node.attr}")
     assert offenders == []

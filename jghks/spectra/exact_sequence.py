@@ -57,20 +57,76 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         run = pool.submit if threads == 2 else _run_now
 
-        def counts(tau):
-            c0 = run(inertia.count_below, K0, M0, tau)
-            c1 = inertia.count_below(prob.S, prob.M, tau) - prob.rank_d0
-            return c0.result() - beta0, c1
+        def count1(tau):
+            return inertia.count_below(prob.S, prob.M, tau) - prob.rank_d0
 
-        tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)
-        info.split = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other}
+        made = {"vertex": 0, "edge": 0}  # the inertia counts the split point took
+        ahead = None  # the harmonic + co-exact part, solved beside Delta0 at the first guess
+        solved_here = False
+        if delta0_k is not None and spec0 is None and solver.check_count:
+            # Delta0 first, in the other thread (its solve is certified by its own count):
+            # below any tau that its pairs reach past, the exact part's count is read off its
+            # eigenvalues, so the split point costs edge counts only. The first of them, at
+            # the Weyl estimate, and the harmonic + co-exact part at that point run beside the
+            # Delta0 solve; the guess stands if the two counts together reach k (every pair
+            # below it is then computed, whatever the total), else the split point is searched
+            # as below, with Delta0's count still read off its pairs.
+            tau_first = _first_guess(k, mesh.total_area)
+            job0 = run(solve0, mesh, pencil0, int(delta0_k), blas_threads=None,
+                       solver=dataclasses.replace(solver, threads=1) if threads == 2
+                       else solver)
+            solved_here = True
+            made["edge"] += 1
+            try:
+                first = count1(tau_first)
+            except SolverError:  # tau on an eigenvalue: the search moves off it
+                first = None
+            if first is not None and first <= k * (1.0 + SPLIT_SLACK) + 8:
+                sub = SolveRecord()
+                lam_c, forms_c = _harmonic_and_coexact(
+                    mesh, prob, bc, first, harmonic, tau_first, solver=solver, info=sub)
+                ahead = (lam_c, forms_c, sub)
+            spec0 = job0.result()
+
+            def counts(tau):
+                if tau == tau_first:
+                    if first is None:
+                        raise SolverError(f"inertia count at tau={tau:.6g} failed")
+                    c1 = first
+                else:
+                    made["edge"] += 1
+                    c1 = count1(tau)
+                c0 = _count_from_spectrum(spec0, tau)
+                if c0 is None:  # tau past Delta0's pairs, or on one of them: count it
+                    made["vertex"] += 1
+                    c0 = inertia.count_below(K0, M0, tau)
+                return c0 - beta0, c1
+
+            if ahead is not None:
+                c = counts(tau_first)
+                if sum(c) >= k:
+                    tau, (n_exact, n_other) = tau_first, c
+                else:
+                    ahead = None
+        else:
+            def counts(tau):
+                made["vertex"] += 1
+                made["edge"] += 1
+                c0 = run(inertia.count_below, K0, M0, tau)
+                c1 = count1(tau)
+                return c0.result() - beta0, c1
+
+        if ahead is None:
+            tau, (n_exact, n_other) = _split_point(k, counts, mesh.total_area)
+        info.split = {"tau": float(tau), "exact": n_exact, "harmonic+coexact": n_other,
+                      "inertia_counts": made, "coexact_beside_delta0": ahead is not None}
         n0 = n_exact + beta0
 
         def delta0_part():
             """Every nonzero Delta0 eigenpair below tau (and ``delta0_k`` pairs when asked),
             reused from the hint when it has them."""
             if _prefix_below(spec0, bc0, kind, n0, tau, delta0_k):
-                return spec0, True
+                return spec0, not solved_here
             if delta0_k is not None and delta0_k > n0:
                 # beside the co-exact part when threads == 2: no third thread for its count
                 s = solve0(mesh, pencil0, int(delta0_k), blas_threads=None,
@@ -83,12 +139,16 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
             ev0, X0 = _pairs_below(K0, M0, n0, tau, solver=solver, info=sub0)
             return Spectrum(ev0, pencil0.embed(X0), 0, sub0), False
 
-        job0 = run(delta0_part)
-        # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
-        sub = SolveRecord()
-        lam_c, forms_c = _harmonic_and_coexact(
-            mesh, prob, bc, n_other, harmonic, tau, solver=solver, info=sub)
-        spec0, reused = job0.result()
+        if ahead is not None:
+            lam_c, forms_c, sub = ahead
+            spec0, reused = delta0_part()  # Delta0's pairs cover tau: nothing left to solve
+        else:
+            job0 = run(delta0_part)
+            # harmonic + co-exact part: every eigenpair of (S, M1) on the complement below tau
+            sub = SolveRecord()
+            lam_c, forms_c = _harmonic_and_coexact(
+                mesh, prob, bc, n_other, harmonic, tau, solver=solver, info=sub)
+            spec0, reused = job0.result()
     info.delta0 = {"k": spec0.k, "reused": reused,
                       "count_check": spec0.info.count_check,
                       "driver": spec0.info.driver}
@@ -124,8 +184,8 @@ class _Done:
         return self.value
 
 
-def _run_now(fn, *args):
-    return _Done(fn(*args))
+def _run_now(fn, *args, **kwargs):
+    return _Done(fn(*args, **kwargs))
 
 
 def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
@@ -145,6 +205,10 @@ def _prefix_below(spec0, bc0, kind, n0, tau, at_least):
 #: factorizations on 12 identical spheres, k = 40).
 SPLIT_RTOL = 1e-2
 
+#: The split point's counts may exceed k by this fraction (and 8): on symmetric meshes the count
+#: jumps by whole clusters.
+SPLIT_SLACK = 0.3
+
 #: Computed eigenvalues within this relative distance of tau count on either side of it (they
 #: are accurate to ~1e-12; the inertia count decides which of them are below tau).
 TAU_RTOL = 1e-9
@@ -155,15 +219,33 @@ def _below(ev: np.ndarray, tau: float) -> tuple[int, int]:
     return int(np.sum(ev < tau * (1 - TAU_RTOL))), int(np.sum(ev < tau * (1 + TAU_RTOL)))
 
 
-def _split_point(k, counts, area, slack=0.3):
+def _first_guess(k, area) -> float:
+    """15 % above Weyl's law for 1-forms on a surface, N(lam) ~ area lam / (2 pi): the middle
+    of the counts :func:`_split_point` accepts, [k, 1.3 k + 8], so that one count is typical
+    even where whole clusters make the count jump (10 % fell short on the round sphere)."""
+    return 2.0 * np.pi * k / area * 1.15
+
+
+def _count_from_spectrum(spec0, tau) -> int | None:
+    """The number of Delta0 eigenvalues below tau, read off the certified pairs ``spec0`` (the
+    k smallest, checked by an inertia count when they were solved), or None where they cannot
+    say: tau at or past the largest of them, or within round-off of one."""
+    ev = np.asarray(spec0.evals)
+    if len(ev) == 0 or not float(ev[-1]) > tau * (1 + TAU_RTOL):
+        return None
+    lo, hi = _below(ev, tau)
+    return lo if lo == hi else None
+
+
+def _split_point(k, counts, area, slack=SPLIT_SLACK):
     """A point tau with ``sum(counts(tau)) >= k`` and not much more (at most k (1 + slack) + 8).
 
-    Starts 10 % above Weyl's law for 1-forms on a surface, N(lam) ~ area lam / (2 pi) (the
-    boundary terms of the exact and the co-exact part cancel), then rescales by the counts and
+    Starts at :func:`_first_guess` (Weyl's law; the boundary terms of the exact and the
+    co-exact part cancel), then rescales by the counts and
     bisects (in log tau) once bracketed; one or two counts are typical. The slack is generous
     because on symmetric meshes the count jumps by whole clusters.
     """
-    tau = 2.0 * np.pi * k / area * 1.1
+    tau = _first_guess(k, area)
     lo, hi, best = 0.0, np.inf, None
     for _ in range(40):
         try:

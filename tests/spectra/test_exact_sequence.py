@@ -179,6 +179,40 @@ def test_split_counts_add_up_and_each_part_is_complete():
     assert jghks.count_below(K, M, split["tau"]) == split["exact"] + split["harmonic+coexact"]
 
 
+@pytest.mark.parametrize("name,bc", [("icosphere", "absolute"),
+                                     ("jittered square (non-Delaunay, boundary)", "relative"),
+                                     ("torus (two harmonic forms)", "absolute")])
+def test_spectra01_counts_once_on_edges_and_reads_delta0_off_its_pairs(name, bc, monkeypatch):
+    """The joint solve took five inertia counts (two per split-point step, on vertices and on
+    edges, and Delta0's own); the certified Delta0 pairs already say how many exact forms lie
+    below a point, so the split costs one edge count (at the first guess, beside the Delta0
+    solve) and the vertex factor is counted once, by Delta0's own certificate."""
+    from jghks.spectra import inertia, solve
+
+    sizes = []
+    real = inertia.count_below
+
+    def counted(K, M, tau):
+        sizes.append(K.shape[0])
+        return real(K, M, tau)
+
+    monkeypatch.setattr(inertia, "count_below", counted)
+    monkeypatch.setattr(solve, "count_below", counted)
+    mesh = MESHES[name]
+    s0, s1 = jghks.spectra01(mesh, 40, 40, bc=bc)
+    split = s1.info.split
+    assert split["inertia_counts"] == {"vertex": 0, "edge": 1}, split
+    assert split["coexact_beside_delta0"] and s1.info.delta0["reused"] is False
+    n_edges = len(jghks.free_dofs(mesh, 1, bc))
+    assert sorted(sizes, reverse=True)[0] == n_edges and len(sizes) == 2, sizes
+    # and the same spectra as the separate solves, which count as before
+    bc0 = "neumann" if bc == "absolute" else "dirichlet"
+    np.testing.assert_allclose(s1.evals, jghks.spectrum1(mesh, 40, bc=bc).evals, rtol=1e-9,
+                               atol=1e-10)
+    np.testing.assert_allclose(s0.evals, jghks.spectrum0(mesh, 40, bc=bc0).evals, rtol=1e-9,
+                               atol=1e-10)
+
+
 def test_split_point_search_on_a_clustered_count():
     """_split_point brackets and bisects on a step-shaped count (clusters of 15) and steps off a
     point where the count fails (an eigenvalue hit exactly)."""

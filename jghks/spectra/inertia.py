@@ -9,7 +9,7 @@ import concurrent.futures
 import numpy as np
 import scipy.sparse as sp
 
-from ..linalg import factor
+from ..linalg import factor, pardiso
 from .spectrum import SolverError
 
 
@@ -17,6 +17,11 @@ from .spectrum import SolverError
 #: trusted: a stable factorization gives ~1e-15; element growth on an indefinite K - tau M
 #: shows up here, and then the count is refused rather than believed.
 INERTIA_BACKWARD_TOL = 1e-10
+
+
+#: Rows from which an inertia count uses MKL PARDISO where it is installed: below, SuperLU is as
+#: fast or faster (PARDISO's start-up; 10k vertices: 0.06 s against 0.35 s).
+PARDISO_MIN = 50_000
 
 
 def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
@@ -31,8 +36,19 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
     is that of a matrix within that distance of ``K - tau M``, hence right whenever tau is
     farther than that from every eigenvalue. Otherwise (a tiny pivot, tau on an eigenvalue) a
     :class:`SolverError` says so, and callers move tau.
+
+    From :data:`PARDISO_MIN` rows on, and where the optional MKL PARDISO is installed
+    (``pip install 'jghks[fast]'``, :mod:`jghks.linalg.pardiso`), its pivoted LDL^T gives the
+    count instead, certified the same way (no perturbed pivot, the same backward error bound):
+    on a 491k-edge Delta1 9-11x faster than SuperLU, the same counts. A count it cannot certify
+    falls back to SuperLU's.
     """
     A = (K - tau * M).tocsc()
+    if A.shape[0] >= PARDISO_MIN and pardiso.available():
+        try:
+            return pardiso.inertia(A, INERTIA_BACKWARD_TOL)[0]
+        except pardiso.Unreliable:
+            pass  # SuperLU's count below decides (and refuses a point on an eigenvalue)
     try:
         lu = factor.symmetric_lu(A)
     except factor.FactorizationError as exc:  # an exactly zero pivot: tau hit an eigenvalue

@@ -1,0 +1,212 @@
+"""How the spectra and the signatures scale with the mesh: time and peak memory of each stage
+from 40k vertices up, LaPy's Delta0 beside them, and the growth exponents fitted over the sizes.
+
+Every measurement runs in a fresh process (its peak RSS is that process's, read by ``wait4``):
+
+- ``spectra01``: both spectra (k pairs each), with the time of each stage (assembly, the edge
+  inertia count, the Delta0 solve, the harmonic + co-exact part, the final certificate; Delta0
+  and the co-exact part run side by side, so the stages add up to more than the wall time),
+  then the signatures in float32 (``signatures_batch`` on the solved spectra, 100 time scales)
+  and the ``.npz`` of the primary arrays;
+- ``spectrum0``: Delta0 alone;
+- ``lapy``: LaPy's ``Solver(TriaMesh).eigs(k)`` (the baseline; skipped when LaPy is missing).
+
+Meshes: icospheres (``--levels``: 6 -> 40,962 vertices, 7 -> 163,842, 8 -> 655,362) and, with
+``--torus N``, an N x N/2 torus grid (genus 1, two harmonic forms; 1414 -> about 1M vertices).
+
+    python experiments/bench_scale.py                       # levels 6 7, k = 100
+    python experiments/bench_scale.py --levels 6 7 8 --torus 1414 --out experiments/results/bench_scale.md
+
+Prints a table and writes it to ``--out`` (default ``experiments/results/bench_scale.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+
+def _mesh(spec: str):
+    from jghks.mesh import shapes
+
+    kind, n = spec.split(":")
+    if kind == "icosphere":
+        return shapes.icosphere(int(n))
+    return shapes.torus(int(n), int(n) // 2)
+
+
+def _timed(module, name, stages, label=None):
+    """Wrap ``module.name`` so that its calls add to ``stages[label]`` (seconds)."""
+    real = getattr(module, name)
+
+    def wrapper(*args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return real(*args, **kwargs)
+        finally:
+            stages[label or name] = stages.get(label or name, 0.0) + time.perf_counter() - t
+
+    setattr(module, name, wrapper)
+
+
+def child(job: str, spec: str, k: int) -> dict:
+    import numpy as np
+
+    mesh = _mesh(spec)
+    out = {"n_verts": mesh.n_verts, "n_edges": mesh.n_edges, "n_faces": mesh.n_faces}
+    if job == "lapy":
+        from lapy import Solver, TriaMesh
+
+        t = time.perf_counter()
+        Solver(TriaMesh(mesh.verts, mesh.faces)).eigs(k=k)
+        out["seconds"] = time.perf_counter() - t
+        return out
+    import jghks
+    import jghks.spectra.delta1 as d1
+    import jghks.spectra.exact_sequence as es
+    from jghks.spectra import inertia
+
+    stages: dict[str, float] = {}
+    if job == "spectrum0":
+        t = time.perf_counter()
+        jghks.spectrum0(mesh, k)
+        out["seconds"] = time.perf_counter() - t
+        return out
+    _timed(es.laplacians, "laplacian0", stages, "assembly")
+    _timed(d1.laplacians, "laplacian1", stages, "assembly")
+    _timed(inertia, "count_below", stages, "edge count")
+    _timed(es, "solve0", stages, "Delta0 solve")
+    _timed(es, "_harmonic_and_coexact", stages, "co-exact part")
+    _timed(d1, "certify_delta1", stages, "certificate")
+    t = time.perf_counter()
+    s0, s1 = jghks.spectra01(mesh, k, k)
+    out["seconds"] = time.perf_counter() - t
+    out["split"] = s1.info.split
+    t = time.perf_counter()
+    (res,) = jghks.signatures_batch([(mesh, s0, s1)], n_times=100, k=k)
+    stages["signatures (float32)"] = time.perf_counter() - t
+    from jghks.files import contents
+
+    t = time.perf_counter()
+    full = res.replace(evals0=s0.evals, evals1=s1.evals, verts=mesh.verts,
+                       vertex_map=np.arange(mesh.n_verts), face_map=np.arange(mesh.n_faces))
+    path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_scale_{os.getpid()}.npz"
+    np.savez(path, **contents.compact(full, [k_ for k_ in contents.PRIMARY if k_ != "metadata"]))
+    stages["write"] = time.perf_counter() - t
+    path.unlink()
+    out["stages"] = stages
+    return out
+
+
+def measure(job: str, spec: str, k: int) -> dict | None:
+    proc = subprocess.Popen([sys.executable, __file__, "--child", job, spec, str(k)],
+                            stdout=subprocess.PIPE, text=True)
+    text = proc.stdout.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        print(f"  {job} on {spec}: exit {proc.returncode}", file=sys.stderr)
+        return None
+    out = json.loads(text.strip().splitlines()[-1])
+    out["peak_gib"] = usage.ru_maxrss / 2**20  # KiB on Linux
+    return out
+
+
+def exponent(ns, ys) -> float | None:
+    import numpy as np
+
+    pts = [(n, y) for n, y in zip(ns, ys) if y]
+    if len(pts) < 2:
+        return None
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        print(json.dumps(child(sys.argv[2], sys.argv[3], int(sys.argv[4])), default=float))
+        return
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--levels", type=int, nargs="*", default=[6, 7])
+    p.add_argument("--torus", type=int, nargs="*", default=[])
+    p.add_argument("-k", type=int, default=100)
+    p.add_argument("--no-lapy", action="store_true")
+    p.add_argument("--out", default=str(HERE / "results" / "bench_scale.md"))
+    args = p.parse_args()
+    specs = [f"icosphere:{lv}" for lv in args.levels] + [f"torus:{n}" for n in args.torus]
+    rows = []
+    for spec in specs:
+        row = {"mesh": spec}
+        for job in ("spectra01", "spectrum0") + (() if args.no_lapy else ("lapy",)):
+            r = measure(job, spec, args.k)
+            row[job] = r
+            if r is not None:
+                row.update(n_verts=r["n_verts"], n_edges=r["n_edges"])
+            print(f"{spec} {job}: " + ("failed" if r is None else
+                  f"{r['seconds']:.1f} s, peak {r['peak_gib']:.2f} GiB"), flush=True)
+        rows.append(row)
+    lines = _table(rows, args.k)
+    text = "\n".join(lines)
+    print(text)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(f"`python experiments/bench_scale.py {' '.join(sys.argv[1:])}`\n\n"
+                              + text + "\n")
+
+
+def _table(rows, k) -> list[str]:
+    def sec(r):
+        return None if r is None else r["seconds"]
+
+    stage_names = ["assembly", "edge count", "Delta0 solve", "co-exact part", "certificate",
+                   "signatures (float32)", "write"]
+    lines = [f"k = {k}; seconds (wall) and peak RSS of a fresh process per column",
+             "",
+             "| mesh | vertices | edges | spectra01 | peak | spectrum0 | LaPy Delta0 | spectra01 / "
+             "LaPy | spectra01 / spectrum0 | counts (vertex, edge) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        a, b, c = sec(row.get("spectra01")), sec(row.get("spectrum0")), sec(row.get("lapy"))
+        split = (row.get("spectra01") or {}).get("split") or {}
+        counts = split.get("inertia_counts", {})
+        lines.append(
+            f"| {row['mesh']} | {row.get('n_verts', '')} | {row.get('n_edges', '')} | "
+            f"{_f(a)} | {_f((row.get('spectra01') or {}).get('peak_gib'), ' GiB', 2)} | {_f(b)} | "
+            f"{_f(c)} | {_ratio(a, c)} | {_ratio(a, b)} | "
+            f"{counts.get('vertex', '')}, {counts.get('edge', '')} (+1 in Delta0's certificate) |")
+    lines += ["", "Stages of spectra01, then the signatures and the write (seconds; Delta0 and "
+              "the co-exact part overlap):", "",
+              "| mesh | " + " | ".join(stage_names) + " |",
+              "|---|" + "---|" * len(stage_names)]
+    for row in rows:
+        st = (row.get("spectra01") or {}).get("stages", {})
+        lines.append(f"| {row['mesh']} | " + " | ".join(_f(st.get(s)) for s in stage_names) + " |")
+    ns = [row.get("n_verts") for row in rows]
+    lines += ["", "Growth exponents (fit of log time, log peak memory against log vertices):", ""]
+    for name, ys in (("spectra01 time", [sec(r.get("spectra01")) for r in rows]),
+                     ("spectra01 peak memory", [(r.get("spectra01") or {}).get("peak_gib")
+                                                for r in rows]),
+                     ("spectrum0 time", [sec(r.get("spectrum0")) for r in rows]),
+                     ("LaPy Delta0 time", [sec(r.get("lapy")) for r in rows])):
+        e = exponent(ns, ys)
+        lines.append(f"- {name}: " + ("n/a" if e is None else f"n^{e:.2f}"))
+    return lines
+
+
+def _f(x, unit="", digits=1):
+    return "" if x is None else f"{x:.{digits}f}{unit}"
+
+
+def _ratio(a, b):
+    return "" if a is None or b is None else f"{a / b:.2f}"
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,78 @@
+"""MKL PARDISO's symmetric indefinite LDL^T (``pip install 'jghks[fast]'``: pypardiso and MKL),
+used for inertia counts: its factor of a real symmetric matrix (matrix type -2, Bunch-Kaufman
+pivoting within supernodes after a symmetric matching and scaling, all congruences) reports the
+numbers of positive and negative pivots, hence the inertia, from one factorization; pivots
+that it had to perturb (tiny ones) are reported too, and then the count is not used.
+
+Optional: :func:`available` is False without pypardiso or without a loadable MKL, and every
+caller then keeps its SuperLU path.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import scipy.sparse as sp
+
+#: PARDISO's matrix type for real symmetric indefinite matrices.
+REAL_SYMMETRIC_INDEFINITE = -2
+
+
+@functools.cache
+def available() -> bool:
+    """Whether pypardiso imports and finds MKL's runtime library."""
+    try:
+        import pypardiso  # noqa: F401
+        from pypardiso.pardiso_wrapper import PyPardisoSolver
+
+        PyPardisoSolver(mtype=REAL_SYMMETRIC_INDEFINITE)
+    except Exception:  # noqa: BLE001 - not installed, or MKL not loadable: the optional path is off
+        return False
+    return True
+
+
+class Unreliable(RuntimeError):
+    """PARDISO perturbed pivots, failed, or its solve's backward error was too large: its
+    pivot signs are not trusted as an inertia."""
+
+
+def inertia(A: sp.spmatrix, backward_tol: float, seed: int = 0,
+            threads: int = 1) -> tuple[int, int]:
+    """``(negative, positive)`` pivots of PARDISO's LDL^T of the symmetric matrix ``A``,
+    certified: no perturbed pivot, every pivot counted (``negative + positive == n``, so no
+    zero one), and one solve with a random right-hand side of normwise backward error at most
+    ``backward_tol``. Raises :class:`Unreliable` otherwise."""
+    from pypardiso.pardiso_wrapper import PyPardisoError, PyPardisoSolver
+
+    n = A.shape[0]
+    full = sp.csr_matrix(A, dtype=np.float64)
+    upper = sp.triu(full, format="csr")  # PARDISO reads the upper triangle of a symmetric type
+    upper.sort_indices()
+    solver = PyPardisoSolver(mtype=REAL_SYMMETRIC_INDEFINITE)
+    # one MKL thread for this calling thread: the counts run beside another solve, and two
+    # threads each then made the pair slower than SuperLU (oversubscribed cores)
+    previous = solver.libmkl.MKL_Set_Num_Threads_Local(int(threads))
+    try:
+        try:
+            solver.factorize(upper)
+            perturbed, positive, negative = (int(solver.get_iparm(14)), int(solver.get_iparm(22)),
+                                             int(solver.get_iparm(23)))
+            if perturbed or positive + negative != n:
+                raise Unreliable(f"{perturbed} perturbed pivots, {n - positive - negative} "
+                                 "uncounted")
+            x = np.random.default_rng(seed).standard_normal(n)
+            b = full @ x
+            y = solver.solve(upper, b)
+        except PyPardisoError as exc:
+            raise Unreliable(f"PARDISO failed: {exc}") from exc
+        with np.errstate(all="ignore"):
+            norm_a = float(abs(full).sum(axis=0).max())
+            err = float(np.linalg.norm(full @ y - b, np.inf)
+                        / (norm_a * np.linalg.norm(y, np.inf) + np.linalg.norm(b, np.inf)))
+        if not err <= backward_tol:
+            raise Unreliable(f"backward error {err:.1e}")
+        return negative, positive
+    finally:
+        solver.free_memory(everything=True)
+        solver.libmkl.MKL_Set_Num_Threads_Local(previous)

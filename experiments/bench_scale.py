@@ -31,7 +31,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
+# the code measured: this checkout, or the one a --baseline run names
+sys.path.insert(0, os.environ.get("BENCH_ROOT", str(HERE.parent)))
 
 
 def _mesh(spec: str):
@@ -75,6 +76,13 @@ def child(job: str, spec: str, k: int) -> dict:
     from jghks.spectra import inertia
 
     stages: dict[str, float] = {}
+    if os.environ.get("BENCH_NO_PARDISO"):
+        try:
+            from jghks.linalg import pardiso
+
+            pardiso.available = lambda: False
+        except ImportError:  # a checkout without the optional PARDISO path
+            pass
     if job == "spectrum0":
         t = time.perf_counter()
         jghks.spectrum0(mesh, k)
@@ -95,6 +103,10 @@ def child(job: str, spec: str, k: int) -> dict:
     stages["signatures (float32)"] = time.perf_counter() - t
     from jghks.files import contents
 
+    if not hasattr(res, "replace"):  # a checkout before Signatures held the primary arrays
+        out["stages"] = stages
+        return out
+
     t = time.perf_counter()
     full = res.replace(evals0=s0.evals, evals1=s1.evals, verts=mesh.verts,
                        vertex_map=np.arange(mesh.n_verts), face_map=np.arange(mesh.n_faces))
@@ -106,9 +118,9 @@ def child(job: str, spec: str, k: int) -> dict:
     return out
 
 
-def measure(job: str, spec: str, k: int) -> dict | None:
+def measure(job: str, spec: str, k: int, env: dict | None = None) -> dict | None:
     proc = subprocess.Popen([sys.executable, __file__, "--child", job, spec, str(k)],
-                            stdout=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
     text = proc.stdout.read()
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -139,15 +151,29 @@ def main() -> None:
     p.add_argument("--torus", type=int, nargs="*", default=[])
     p.add_argument("-k", type=int, default=100)
     p.add_argument("--no-lapy", action="store_true")
+    p.add_argument("--baseline", default=None, metavar="DIR",
+                   help="also measure spectra01 and spectrum0 of the checkout in DIR (e.g. a "
+                        "clone of an earlier commit), interleaved with this one's")
+    p.add_argument("--no-pardiso-column", action="store_true",
+                   help="skip the spectra01 run with the optional PARDISO counts switched off")
     p.add_argument("--out", default=str(HERE / "results" / "bench_scale.md"))
     args = p.parse_args()
     specs = [f"icosphere:{lv}" for lv in args.levels] + [f"torus:{n}" for n in args.torus]
     rows = []
     for spec in specs:
         row = {"mesh": spec}
-        for job in ("spectra01", "spectrum0") + (() if args.no_lapy else ("lapy",)):
-            r = measure(job, spec, args.k)
-            row[job] = r
+        jobs = [("spectra01", "spectra01", {}), ("spectrum0", "spectrum0", {})]
+        if not args.no_pardiso_column:
+            jobs.append(("spectra01 (no PARDISO)", "spectra01", {"BENCH_NO_PARDISO": "1"}))
+        if args.baseline:
+            jobs += [(f"baseline {name}", name, {"BENCH_ROOT": args.baseline})
+                     for name in ("spectra01", "spectrum0")]
+        if not args.no_lapy:
+            jobs.append(("lapy", "lapy", {}))
+        for label, job, env in jobs:
+            r = measure(job, spec, args.k, env)
+            row[label] = r
+            job = label
             if r is not None:
                 row.update(n_verts=r["n_verts"], n_edges=r["n_edges"])
             print(f"{spec} {job}: " + ("failed" if r is None else
@@ -165,23 +191,34 @@ def _table(rows, k) -> list[str]:
     def sec(r):
         return None if r is None else r["seconds"]
 
+    def peak(r):
+        return None if r is None else r["peak_gib"]
+
     stage_names = ["assembly", "edge count", "Delta0 solve", "co-exact part", "certificate",
                    "signatures (float32)", "write"]
-    lines = [f"k = {k}; seconds (wall) and peak RSS of a fresh process per column",
+    lines = [f"k = {k}; seconds (wall) and peak RSS of a fresh process per run; 'no PARDISO': "
+             "the optional PARDISO counts off (SuperLU's); 'baseline': the --baseline checkout",
              "",
-             "| mesh | vertices | edges | spectra01 | peak | spectrum0 | LaPy Delta0 | spectra01 / "
-             "LaPy | spectra01 / spectrum0 | counts (vertex, edge) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| mesh | vertices | edges | spectra01 | peak | no PARDISO | baseline spectra01 | "
+             "baseline peak | spectrum0 | baseline spectrum0 | LaPy Delta0 | spectra01 / LaPy | "
+             "spectra01 / spectrum0 | baseline / spectra01 | counts (vertex, edge) |",
+             "|---|" + "---|" * 14]
     for row in rows:
         a, b, c = sec(row.get("spectra01")), sec(row.get("spectrum0")), sec(row.get("lapy"))
+        base = sec(row.get("baseline spectra01"))
         split = (row.get("spectra01") or {}).get("split") or {}
         counts = split.get("inertia_counts", {})
         lines.append(
             f"| {row['mesh']} | {row.get('n_verts', '')} | {row.get('n_edges', '')} | "
-            f"{_f(a)} | {_f((row.get('spectra01') or {}).get('peak_gib'), ' GiB', 2)} | {_f(b)} | "
-            f"{_f(c)} | {_ratio(a, c)} | {_ratio(a, b)} | "
-            f"{counts.get('vertex', '')}, {counts.get('edge', '')} (+1 in Delta0's certificate) |")
-    lines += ["", "Stages of spectra01, then the signatures and the write (seconds; Delta0 and "
+            f"{_f(a)} | {_f(peak(row.get('spectra01')), ' GiB', 2)} | "
+            f"{_f(sec(row.get('spectra01 (no PARDISO)')))} | {_f(base)} | "
+            f"{_f(peak(row.get('baseline spectra01')), ' GiB', 2)} | {_f(b)} | "
+            f"{_f(sec(row.get('baseline spectrum0')))} | {_f(c)} | {_ratio(a, c)} | "
+            f"{_ratio(a, b)} | {_ratio(base, a)} | "
+            f"{counts.get('vertex', '')}, {counts.get('edge', '')} |")
+    lines += ["", "(counts: those of the split point; Delta0's own certificate adds one on "
+              "vertices.)", "",
+              "Stages of spectra01, then the signatures and the write (seconds; Delta0 and "
               "the co-exact part overlap):", "",
               "| mesh | " + " | ".join(stage_names) + " |",
               "|---|" + "---|" * len(stage_names)]
@@ -190,12 +227,12 @@ def _table(rows, k) -> list[str]:
         lines.append(f"| {row['mesh']} | " + " | ".join(_f(st.get(s)) for s in stage_names) + " |")
     ns = [row.get("n_verts") for row in rows]
     lines += ["", "Growth exponents (fit of log time, log peak memory against log vertices):", ""]
-    for name, ys in (("spectra01 time", [sec(r.get("spectra01")) for r in rows]),
-                     ("spectra01 peak memory", [(r.get("spectra01") or {}).get("peak_gib")
-                                                for r in rows]),
-                     ("spectrum0 time", [sec(r.get("spectrum0")) for r in rows]),
-                     ("LaPy Delta0 time", [sec(r.get("lapy")) for r in rows])):
-        e = exponent(ns, ys)
+    for name, label, get in (("spectra01 time", "spectra01", sec),
+                             ("spectra01 peak memory", "spectra01", peak),
+                             ("spectrum0 time", "spectrum0", sec),
+                             ("baseline spectra01 time", "baseline spectra01", sec),
+                             ("LaPy Delta0 time", "lapy", sec)):
+        e = exponent(ns, [get(r.get(label)) for r in rows])
         lines.append(f"- {name}: " + ("n/a" if e is None else f"n^{e:.2f}"))
     return lines
 

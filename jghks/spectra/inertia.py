@@ -19,9 +19,11 @@ from .spectrum import SolverError
 INERTIA_BACKWARD_TOL = 1e-10
 
 
-#: Rows from which an inertia count uses MKL PARDISO where it is installed: below, SuperLU is as
-#: fast or faster (PARDISO's start-up; 10k vertices: 0.06 s against 0.35 s).
-PARDISO_MIN = 50_000
+#: Rows from which an inertia count uses MKL PARDISO where it is installed. Measured on 2 cores
+#: (experiments/bench_scale.py): alone, PARDISO (one thread) counted the 655k-vertex Delta0 in
+#: 6.5 s against SuperLU's 13.6 s and its 1.97M-edge co-exact operator in 14.0 s against 34.1 s;
+#: at 491k edges, beside the Delta0 solve on the other core, it took 9-10 s against 7 s.
+PARDISO_MIN = 500_000
 
 
 def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
@@ -39,9 +41,8 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
 
     From :data:`PARDISO_MIN` rows on, and where the optional MKL PARDISO is installed
     (``pip install 'jghks[fast]'``, :mod:`jghks.linalg.pardiso`), its pivoted LDL^T gives the
-    count instead, certified the same way (no perturbed pivot, the same backward error bound):
-    on a 491k-edge Delta1 9-11x faster than SuperLU, the same counts. A count it cannot certify
-    falls back to SuperLU's.
+    count instead, certified the same way (no perturbed pivot, the same backward error bound),
+    with the same counts. A count it cannot certify falls back to SuperLU's.
     """
     A = (K - tau * M).tocsc()
     if A.shape[0] >= PARDISO_MIN and pardiso.available():

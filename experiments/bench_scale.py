@@ -83,6 +83,19 @@ def child(job: str, spec: str, k: int) -> dict:
             pardiso.available = lambda: False
         except ImportError:  # a checkout without the optional PARDISO path
             pass
+    if job == "compute":  # the whole pipeline in float64 and its file: what the estimate models
+        from jghks.api import resources
+        from jghks.files import contents
+
+        t = time.perf_counter()
+        res = jghks.compute_signatures(mesh, k=k, n_times=100, memory_limit=float("inf"))
+        path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_scale_{os.getpid()}.npz"
+        np.savez(path, **contents.compact(res, contents.PRIMARY))
+        path.unlink()
+        out["seconds"] = time.perf_counter() - t
+        out["estimate_gib"] = resources.estimate_bytes(mesh.n_verts, mesh.n_edges, mesh.n_faces,
+                                                       k, 100) / 2**30
+        return out
     if job == "spectrum0":
         t = time.perf_counter()
         jghks.spectrum0(mesh, k)
@@ -98,6 +111,9 @@ def child(job: str, spec: str, k: int) -> dict:
     s0, s1 = jghks.spectra01(mesh, k, k)
     out["seconds"] = time.perf_counter() - t
     out["split"] = s1.info.split
+    import resource
+
+    out["spectra_peak_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     t = time.perf_counter()
     (res,) = jghks.signatures_batch([(mesh, s0, s1)], n_times=100, k=k)
     stages["signatures (float32)"] = time.perf_counter() - t
@@ -154,6 +170,11 @@ def main() -> None:
     p.add_argument("--baseline", default=None, metavar="DIR",
                    help="also measure spectra01 and spectrum0 of the checkout in DIR (e.g. a "
                         "clone of an earlier commit), interleaved with this one's")
+    p.add_argument("--compute", action="store_true",
+                   help="also run compute_signatures (float64, 100 time scales) and its .npz, "
+                        "against the memory estimate")
+    p.add_argument("--only", nargs="*", default=None,
+                   help="run only these columns (labels as printed)")
     p.add_argument("--no-pardiso-column", action="store_true",
                    help="skip the spectra01 run with the optional PARDISO counts switched off")
     p.add_argument("--out", default=str(HERE / "results" / "bench_scale.md"))
@@ -170,6 +191,10 @@ def main() -> None:
                      for name in ("spectra01", "spectrum0")]
         if not args.no_lapy:
             jobs.append(("lapy", "lapy", {}))
+        if args.compute:
+            jobs.append(("compute", "compute", {}))
+        if args.only is not None:
+            jobs = [j for j in jobs if j[0] in args.only]
         for label, job, env in jobs:
             r = measure(job, spec, args.k, env)
             row[label] = r
@@ -220,11 +245,23 @@ def _table(rows, k) -> list[str]:
               "vertices.)", "",
               "Stages of spectra01, then the signatures and the write (seconds; Delta0 and "
               "the co-exact part overlap):", "",
-              "| mesh | " + " | ".join(stage_names) + " |",
-              "|---|" + "---|" * len(stage_names)]
+              "| mesh | " + " | ".join(stage_names) + " | peak after the spectra |",
+              "|---|" + "---|" * (len(stage_names) + 1)]
     for row in rows:
         st = (row.get("spectra01") or {}).get("stages", {})
-        lines.append(f"| {row['mesh']} | " + " | ".join(_f(st.get(s)) for s in stage_names) + " |")
+        sp_peak = (row.get("spectra01") or {}).get("spectra_peak_gib")
+        lines.append(f"| {row['mesh']} | " + " | ".join(_f(st.get(s)) for s in stage_names)
+                     + f" | {_f(sp_peak, ' GiB', 2)} |")
+    if any(row.get("compute") for row in rows):
+        lines += ["", "compute_signatures (float64, 100 time scales) and its .npz: measured "
+                  "peak against the up-front estimate (jghks.api.resources):", "",
+                  "| mesh | seconds | peak | estimate | estimate / peak |", "|---|---|---|---|---|"]
+        for row in rows:
+            r = row.get("compute")
+            if r:
+                lines.append(f"| {row['mesh']} | {_f(r['seconds'])} | "
+                             f"{_f(r['peak_gib'], ' GiB', 2)} | {_f(r['estimate_gib'], ' GiB', 2)} "
+                             f"| {r['estimate_gib'] / r['peak_gib']:.2f} |")
     ns = [row.get("n_verts") for row in rows]
     lines += ["", "Growth exponents (fit of log time, log peak memory against log vertices):", ""]
     for name, label, get in (("spectra01 time", "spectra01", sec),

@@ -10,7 +10,8 @@ The estimate is meant to be somewhat on the high side (a refusal can be overridd
   and the inertia-count factorization), plus the grounded cotan matrix of the co-exact solve;
 - dense solves (n <= DENSE_MAX): the two dense matrices and LAPACK's workspace, 4 n^2 doubles;
 - Lanczos: 1.5 bases of ncv = 2 (k + margin) + 1 vectors, plus the eigenvectors kept;
-- signatures: every (t, f) and (t, v) output array in float64, the Whitney vectors, and the
+- signatures: the primary (t, f) and (t, v) arrays of :class:`jghks.Signatures` in float64,
+  padded and cut, the four invariants one derived key computes, the Whitney vectors, and the
   chunked kernel's (t, chunk * 4) blocks.
 
 Everything is multiplied by 1.25 for temporaries. Against the measured peaks of the spectra in
@@ -58,8 +59,10 @@ def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: in
     v, e, f = buckets.shape(n_verts, n_edges, n_faces)
     inputs = (v + e) * k * 8.0 + (f * 40 + (v + buckets.extra(f)) * 17) * 8.0  # padded
     # spectra, face geometry and vertex slots
-    per_face_outputs = 8 * n_times * (f + n_faces) * 8.0  # 4 invariants, raw and normalized
-    per_vertex_outputs = 6 * n_times * (v + n_verts) * 8.0  # hks, hks_scaled, 4 averages
+    # the program's primary arrays (jghks.Signatures: 2 per face, 1 per vertex), padded and
+    # on the host, and the 4 invariants that one derived key computes at a time
+    per_face_outputs = (2 * (f + n_faces) + 4 * n_faces) * n_times * 8.0
+    per_vertex_outputs = ((v + n_verts) + 4 * n_verts) * n_times * 8.0
     vectors = k * f * 2 * 8.0 * 2  # the Whitney vectors and their gather
     block = (3 * k + 7 * n_times) * min(chunk or f, f) * 8.0
     kernels = inputs + per_face_outputs + per_vertex_outputs + vectors + block

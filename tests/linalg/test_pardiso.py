@@ -1,0 +1,77 @@
+"""The optional MKL PARDISO inertia (``pip install 'jghks[fast]'``): its certified LDL^T counts
+equal SuperLU's and the dense eigenvalues' on Delta0 and Delta1 pencils, a count it cannot
+certify (a point on an eigenvalue) is left to SuperLU's refusal, and without it every count
+still comes from SuperLU. Skipped where pypardiso / MKL are not installed (CI installs the
+test extra only); the SuperLU path is tested everywhere."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import jghks
+from jghks.linalg import pardiso
+from jghks.mesh import shapes
+from jghks.spectra import inertia
+
+needs_pardiso = pytest.mark.skipif(not pardiso.available(),
+                                   reason="pypardiso / MKL not installed (jghks[fast])")
+
+
+def _pencils():
+    torus = shapes.torus(12, 6)
+    square = shapes.square(10, jitter=0.2, seed=3)
+    return {"torus Delta0": jghks.laplacian0(torus), "torus Delta1": jghks.laplacian1(torus),
+            "square Delta1 relative": jghks.laplacian1(square, bc="relative"),
+            "square Delta0 dirichlet": jghks.laplacian0(square, bc="dirichlet")}
+
+
+PENCILS = _pencils()
+
+
+@needs_pardiso
+@pytest.mark.parametrize("name", list(PENCILS))
+def test_pardiso_counts_equal_the_dense_eigenvalues_and_superlu(name, monkeypatch):
+    K, M = PENCILS[name]
+    ev = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    gaps = [0.5 * (a + b) for a, b in zip(ev[:-1], ev[1:]) if b - a > 1e-6 * max(b, 1.0)]
+    taus = [gaps[i] for i in np.linspace(0, len(gaps) - 1, 3).astype(int)]
+    for tau in taus:
+        want = int(np.sum(ev < tau))
+        neg, pos = pardiso.inertia(K - tau * M, inertia.INERTIA_BACKWARD_TOL)
+        assert (neg, neg + pos) == (want, K.shape[0])
+        monkeypatch.setattr(inertia, "PARDISO_MIN", 0)  # count_below through PARDISO
+        assert inertia.count_below(K, M, tau) == want
+        monkeypatch.setattr(inertia, "PARDISO_MIN", 10**12)  # and through SuperLU
+        assert inertia.count_below(K, M, tau) == want
+
+
+@needs_pardiso
+def test_a_point_on_an_eigenvalue_is_not_counted_by_pardiso(monkeypatch):
+    """The constant is in Delta0's kernel: at tau = 0 the matrix is singular. PARDISO's
+    factor of it has a zero pivot (uncounted or perturbed): not an inertia, so count_below
+    answers there as SuperLU alone does (a count it certified, or its refusal)."""
+    K, M = PENCILS["torus Delta0"]
+    with pytest.raises(pardiso.Unreliable):
+        pardiso.inertia(K.tocsr(), inertia.INERTIA_BACKWARD_TOL)
+
+    def answer():
+        try:
+            return inertia.count_below(K, M, 0.0)
+        except jghks.SolverError as exc:
+            return type(exc)
+
+    monkeypatch.setattr(inertia, "PARDISO_MIN", 0)
+    through_pardiso = answer()
+    monkeypatch.setattr(pardiso, "available", lambda: False)
+    assert through_pardiso == answer()
+
+
+def test_without_pardiso_counts_come_from_superlu(monkeypatch):
+    K, M = PENCILS["torus Delta1"]
+    ev = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
+    tau = 0.5 * (ev[20] + ev[21]) if ev[21] - ev[20] > 1e-6 * ev[21] else 0.5 * (ev[22] + ev[23])
+    monkeypatch.setattr(inertia, "PARDISO_MIN", 0)
+    monkeypatch.setattr(pardiso, "available", lambda: False)
+    assert inertia.count_below(K, M, tau) == int(np.sum(ev < tau))

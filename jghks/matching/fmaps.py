@@ -207,21 +207,172 @@ def zoomout(C0: Float[Array, "a b"], evecs1: Float[Array, "n1 K1"], evecs2: Floa
 
 
 # ---------------------------------------------------------------------- on the host
-def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 1024) -> np.ndarray:
-    """(nq,) for each row of ``queries``, the row of ``targets`` nearest in Euclidean distance:
-    NumPy, blocks of ``chunk`` queries, one GEMM per block on [q, 1] . [-2 t, |t|^2]^T (the
-    squared distance less |q|^2, which does not change the argmin), no compilation. (A KD-tree,
-    scipy's cKDTree as pyFM uses, took 2.4-3x this on the 35-110 dimensional embeddings of
-    ZoomOut on a 5k-vertex TOSCA pair: experiments/bench_match.py.)"""
+# The same operators and map as the JAX functions above, in NumPy (float64, no compilation):
+# what match_meshes runs. The JAX ones stay the differentiable path (fit.py).
+def _one_blas_thread():
+    """BLAS on one thread for the small products (k x n x k, k <= 110, and the (k k)-sized
+    solve): handing them to OpenBLAS's threads costs more than they do, and on a loaded machine
+    many times more (a 110 x 5000 x 80 product: 0.008 s on one thread, up to 0.16 s on two
+    while another job ran). The nearest-neighbour GEMMs (n x k x n) keep every thread."""
+    import threadpoolctl
+
+    return threadpoolctl.threadpool_limits(limits=1, user_api="blas")
+
+
+def _multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndarray:
+    """The body of :func:`multiplication_operators_host`."""
+    P, m, F = (np.asarray(x, np.float64) for x in (evecs, mass, F))
+    n, k = P.shape
+    p = F.shape[1]
+    out = np.zeros((k, p * k))
+    mF = m[:, None] * F
+    for a in range(0, n, block):
+        w = (mF[a:a + block, :, None] * P[a:a + block, None, :]).reshape(-1, p * k)
+        out += P[a:a + block].T @ w
+    return np.ascontiguousarray(out.reshape(k, p, k).transpose(1, 0, 2))
+
+
+def _orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256) -> np.ndarray:
+    """The body of :func:`orientation_operators_host`."""
+    P, F, G = (np.asarray(x, np.float64) for x in (evecs, F, grads))
+    faces, areas = np.asarray(faces), np.asarray(areas, np.float64)
+    k, p = P.shape[1], F.shape[1]
+    out = np.zeros((k, p * k))
+    for a in range(0, len(faces), block):
+        fb, g = faces[a:a + block], G[a:a + block]
+        corner = P[fb]  # (b, 3, k)
+        grad_phi = np.einsum("fja,fjk->fak", g, corner)  # (b, 2, k)
+        grad_f = np.einsum("fja,fjp->fap", g, F[fb])  # (b, 2, p)
+        # <J grad f, grad phi> with J grad f = (-grad_f[1], grad_f[0])
+        inner = (grad_f[:, 0, :, None] * grad_phi[:, 1, None, :]
+                 - grad_f[:, 1, :, None] * grad_phi[:, 0, None, :])  # (b, p, k)
+        spread = (areas[a:a + block] / 3.0)[:, None] * corner.sum(axis=1)  # (b, k)
+        out += spread.T @ inner.reshape(len(fb), p * k)
+    return np.ascontiguousarray(out.reshape(k, p, k).transpose(1, 0, 2))
+
+
+def multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndarray:
+    """:func:`multiplication_operators` in NumPy: (p, k, k) Phi^T diag(m f_d) Phi, as one GEMM
+    per block of ``block`` vertices (BLAS on one thread)."""
+    with _one_blas_thread():
+        return _multiplication_operators_host(evecs, mass, F, block)
+
+
+def orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256) -> np.ndarray:
+    """:func:`orientation_operators` in NumPy: (p, k, k) O_d = Phi^T M <J grad f_d, grad Phi>,
+    one GEMM per block of ``block`` faces (BLAS on one thread)."""
+    with _one_blas_thread():
+        return _orientation_operators_host(evecs, F, grads, faces, areas, block)
+
+
+def functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=None,
+                        orient=None) -> np.ndarray:
+    """:func:`functional_map` in NumPy: the same energy and weights, its minimizer by one
+    dense solve of the (k2 k1, k2 k1) normal equations (the energy is a convex quadratic in
+    vec(C), its Hessian symmetric positive definite) instead of conjugate gradients; without
+    ``dcomm`` and ``orient`` the rows' closed form. Equal to :func:`functional_map` up to its conjugate-gradient tolerance
+    (relative 4e-9 on a TOSCA cat pair with all four terms). BLAS on one thread."""
+    with _one_blas_thread():
+        return _functional_map_host(A, B, evals1, evals2, energy, dcomm, orient)
+
+
+def resolvent_mask_host(evals1, evals2, gamma: float = 0.5) -> np.ndarray:
+    """:func:`resolvent_mask` in NumPy."""
+    e1, e2 = np.asarray(evals1, np.float64), np.asarray(evals2, np.float64)
+    scale = max(e1.max(), e2.max())
+
+    def resolvent(lam):
+        mu = np.maximum(lam / scale, 0.0) ** gamma
+        return mu / (mu * mu + 1.0), 1.0 / (mu * mu + 1.0)
+
+    (x1, y1), (x2, y2) = resolvent(e1), resolvent(e2)
+    return (x1[None, :] - x2[:, None]) ** 2 + (y1[None, :] - y2[:, None]) ** 2
+
+
+def _functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=None,
+                        orient=None) -> np.ndarray:
+    """The body of :func:`functional_map_host`."""
+    A, B = np.asarray(A, np.float64), np.asarray(B, np.float64)
+    D2 = resolvent_mask_host(evals1, evals2)  # (k2, k1)
+    k2, k1 = D2.shape
+    k = min(A.shape[0], B.shape[0])
+    w_d = float(energy.descr) / (np.sum(A * A) + np.sum(B * B))
+    w_l = float(energy.lap) / (np.sum(D2) / k)
+    AAt = A @ A.T
+    pairs = [(float(w) / (np.sum(np.asarray(o[0]) ** 2) + np.sum(np.asarray(o[1]) ** 2)), o)
+             for w, o in ((energy.dcomm, dcomm), (energy.orient, orient)) if o is not None]
+    rhs = w_d * (B @ A.T)  # (k2, k1)
+    if not pairs:  # per row i: (w_d A A^T + diag(w_l D2_i)) c_i = w_d A b_i
+        mats = w_d * AAt[None] + w_l * D2[:, :, None] * np.eye(k1)[None]
+        return np.linalg.solve(mats, rhs[:, :, None])[:, :, 0]
+    # the Hessian on vec(C) (row-major): w_d I (x) AA^T + w_l diag(D2), and for each operator
+    # pair sum_d L_d^T L_d with L_d C = C X1_d - X2_d C, i.e. I (x) sum X1 X1^T
+    # + sum X2^T X2 (x) I - (K + K^T), K = sum_d X2_d (x) X1_d
+    H = w_d * np.kron(np.eye(k2), AAt) + np.diag(w_l * D2.ravel())
+    for w, (X1, X2) in pairs:
+        X1, X2 = np.asarray(X1, np.float64), np.asarray(X2, np.float64)
+        q = X1.shape[0]
+        K = (X2.reshape(q, k2 * k2).T @ X1.reshape(q, k1 * k1))
+        K = K.reshape(k2, k2, k1, k1).transpose(0, 2, 1, 3).reshape(k2 * k1, k2 * k1)
+        H += w * (np.kron(np.eye(k2), np.einsum("dab,dcb->ac", X1, X1))
+                  + np.kron(np.einsum("dji,djk->ik", X2, X2), np.eye(k1)) - K - K.T)
+    return np.linalg.solve(H, rhs.ravel()).reshape(k2, k1)
+
+
+def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """(nq,) for each row of ``queries``, the row of ``targets`` nearest in Euclidean distance
+    (the first of equally near ones, as ``np.argmin``): NumPy, blocks of ``chunk`` queries, no
+    compilation.
+
+    Each block is screened by one float32 GEMM of [q, 1] . [-2 t, |t|^2]^T (the squared
+    distance less |q|^2, which does not change the argmin); a target stays a candidate when its
+    float32 value is within twice the float32 error bound of the block row's least, so the
+    float64 nearest is always among the candidates, and the candidates alone are then compared
+    in float64 (usually one or two per query). The result is the float64 search's, up to ties
+    within float64 round-off. (A KD-tree, scipy's cKDTree as pyFM uses, is several times slower
+    on the 35-110 dimensional embeddings of ZoomOut: experiments/bench_match.py.)"""
     t = np.asarray(targets, np.float64)
     q = np.asarray(queries, np.float64)
-    aug_t = np.ascontiguousarray(np.concatenate([-2.0 * t, np.einsum("ij,ij->i", t, t)[:, None]],
-                                                axis=1).T)
+    if t.ndim != 2 or q.ndim != 2 or t.shape[1] != q.shape[1]:
+        raise ValueError(f"nearest_rows: queries {q.shape} and targets {t.shape} must be 2-D "
+                         "with the same number of columns")
+    if len(t) == 0:
+        raise ValueError("nearest_rows: no targets")
+    k = t.shape[1]
+    sq_t = np.einsum("ij,ij->i", t, t)
+    t_max = np.sqrt(sq_t.max(initial=0.0))
+    aug_t = np.concatenate([-2.0 * t, sq_t[:, None]], axis=1).T.astype(np.float32)
+    aug_t = np.ascontiguousarray(aug_t)
+    # |float32 value - exact value| <= gamma * (2 |q| |t| + |t|^2): the rounding of the inputs
+    # to float32 (3 u) and the float32 dot product of k + 1 terms in any order (gamma_{k+1});
+    # (k + 4) u with a margin covers both
+    gamma = 1.01 * (k + 4) * float(np.finfo(np.float32).eps / 2)
+    norm_q = np.sqrt(np.einsum("ij,ij->i", q, q))
+    bound = gamma * (2.0 * norm_q * t_max + t_max * t_max)  # per query
     out = np.empty(len(q), np.int64)
     for a in range(0, len(q), chunk):
         block = q[a:a + chunk]
-        d = block @ aug_t[:-1] + aug_t[-1]
-        out[a:a + chunk] = np.argmin(d, axis=1)
+        aug_q = np.empty((len(block), k + 1), np.float32)
+        aug_q[:, :k], aug_q[:, k] = block, 1.0
+        d = aug_q @ aug_t  # (c, nt) float32
+        rows = np.arange(len(block))
+        best = np.argmin(d, axis=1)
+        lowest = d[rows, best]
+        # candidates: within 2 bounds of the row's least (rounded up to the next float32)
+        limit = np.nextafter((lowest + 2.0 * bound[a:a + chunk]).astype(np.float32),
+                             np.float32(np.inf))
+        d[rows, best] = np.inf
+        open_rows = np.flatnonzero(d.min(axis=1) <= limit)  # a second candidate
+        out[a:a + len(block)] = best
+        if len(open_rows):
+            d[rows, best] = lowest
+            r, c = np.nonzero(d[open_rows] <= limit[open_rows, None])
+            r = open_rows[r]
+            exact = sq_t[c] - 2.0 * np.einsum("ij,ij->i", block[r], t[c])
+            order = np.lexsort((exact, r))  # by row, then value; stable: ties keep c ascending
+            r, c = r[order], c[order]
+            first = np.flatnonzero(np.r_[True, r[1:] != r[:-1]])
+            out[a + r[first]] = c[first]
     return out
 
 
@@ -231,10 +382,12 @@ def pointwise_map_host(C, evecs1, evecs2, rows=None, targets=None) -> np.ndarray
     Phi2[y]."""
     C, P1, P2 = (np.asarray(x, np.float64) for x in (C, evecs1, evecs2))
     q = P2[:, :C.shape[0]] if rows is None else P2[rows, :C.shape[0]]
-    if targets is None:
-        return nearest_rows(q, P1[:, :C.shape[1]] @ C.T)
-    targets = np.asarray(targets)
-    return targets[nearest_rows(q, P1[targets, :C.shape[1]] @ C.T)]
+    if targets is not None:
+        targets = np.asarray(targets)
+    with _one_blas_thread():  # the (n1, k) x (k, k) product is small
+        emb = (P1[:, :C.shape[1]] if targets is None else P1[targets, :C.shape[1]]) @ C.T
+    found = nearest_rows(q, emb)
+    return found if targets is None else targets[found]
 
 
 def zoomout_host(C0, evecs1, evecs2, mass2, k_final: int, step: int = 5, rows=None,
@@ -259,12 +412,14 @@ def zoomout_host(C0, evecs1, evecs2, mass2, k_final: int, step: int = 5, rows=No
     if rows is not None:
         rows = np.asarray(rows)
         w = np.sqrt(m2[rows])[:, None]
+    m2P2 = np.ascontiguousarray((m2[:, None] * P2[:, :k_final]).T)  # (k_final, n2)
     for k_prev, k in zip(sizes[:-1], sizes[1:]):
         p2p = pointwise_map_host(C, P1[:, :k_prev], P2[:, :k_prev], rows, targets)
-        if rows is None:
-            C = P2[:, :k].T @ (m2[:, None] * P1[p2p, :k])
-        else:  # C = argmin |diag(w) (Phi2[rows] C - Phi1[T])|, by the normal equations (the
-            # weighted samples are close to orthonormal: a well-conditioned k x k system)
-            A = w * P2[rows, :k]
-            C = np.linalg.solve(A.T @ A, A.T @ (w * P1[p2p, :k]))
+        with _one_blas_thread():
+            if rows is None:
+                C = m2P2[:k] @ P1[p2p, :k]  # Phi2^T m2 Phi1[T_21]
+            else:  # C = argmin |diag(w) (Phi2[rows] C - Phi1[T])|, by the normal equations
+                # (the weighted samples are close to orthonormal: a well-conditioned system)
+                A = w * P2[rows, :k]
+                C = np.linalg.solve(A.T @ A, A.T @ (w * P1[p2p, :k]))
     return C, pointwise_map_host(C, P1[:, :k_final], P2[:, :k_final])

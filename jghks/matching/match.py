@@ -37,9 +37,8 @@ FAMILIES = ("wks", "hks", "gwks", "ghks")
 ONE_FORM = ("gwks", "ghks")
 #: Farthest-point samples per shape that ZoomOut's intermediate steps map; None: every vertex.
 #: The default maps every vertex, which gives the device ZoomOut's maps exactly (cat0-cat1:
-#: every vertex agrees). 1000 samples made the warm HKS match of a 5k pair about half as long
-#: again faster (experiments/bench_match.py) but changed the maps (55 % of vertices agree on
-#: cat0-cat1) and is not yet checked on the TOSCA test pairs, so it is not the default.
+#: every vertex agrees). 1000 samples change the maps (55 % of vertices agree on cat0-cat1)
+#: and are not checked on the TOSCA test pairs, so they are not the default.
 ZOOM_SAMPLES = None
 
 
@@ -134,17 +133,19 @@ def point_map(p1: Prepared, p2: Prepared, parts, weights=None, energy: fm.Energy
               ) -> tuple[np.ndarray | None, np.ndarray]:
     """(T_21 from the functional map, T_21 after ZoomOut to ``k_zoom``; the first again when
     ``k_zoom`` is None): for every vertex of mesh 2, the vertex of mesh 1. ZoomOut runs on the
-    host (:func:`jghks.matching.fmaps.zoomout_host`), its intermediate steps from ``samples``
+    host (:func:`jghks.matching.fmaps.zoomout_host`), as are the operators and the functional
+    map (:func:`jghks.matching.fmaps.functional_map_host`); its intermediate steps from ``samples``
     farthest points of mesh 2 to as many of mesh 1 (None or at least a mesh's vertex count: all
     of its vertices; None gives :func:`jghks.matching.fmaps.zoomout`'s result); its last map is
     of every vertex to every vertex. ``zoomed_only``: the first map is not computed (None)."""
-    F1, F2, P1, P2, A, B = fmap_inputs(p1, p2, parts, weights, k)
+    F1, F2, P1, P2, A, B = (np.asarray(x) for x in fmap_inputs(p1, p2, parts, weights, k))
     g1, g2 = p1.geometry, p2.geometry
-    dcomm = (fm.multiplication_operators(P1, p1.mass, F1),
-             fm.multiplication_operators(P2, p2.mass, F2))
-    orient = (fm.orientation_operators(P1, F1, g1.grads, g1.faces, g1.areas),
-              fm.orientation_operators(P2, F2, g2.grads, g2.faces, g2.areas))
-    C = fm.functional_map(A, B, p1.evals0[:k], p2.evals0[:k], energy, dcomm, orient)
+    # the operators and the map in NumPy (no compilation), the same math as their JAX versions
+    dcomm = (fm.multiplication_operators_host(P1, p1.mass, F1),
+             fm.multiplication_operators_host(P2, p2.mass, F2))
+    orient = (fm.orientation_operators_host(P1, F1, g1.grads, g1.faces, g1.areas),
+              fm.orientation_operators_host(P2, F2, g2.grads, g2.faces, g2.areas))
+    C = fm.functional_map_host(A, B, p1.evals0[:k], p2.evals0[:k], energy, dcomm, orient)
     p2p = fm.pointwise_map_host(C, P1, P2) if k_zoom is None or not zoomed_only else None
     if k_zoom is None:
         return p2p, p2p

@@ -1,0 +1,132 @@
+"""The host (NumPy) stage of match_meshes: the nearest-neighbour search, the operators and the
+functional map against their brute-force and JAX counterparts, and a match that compiles none
+of the JAX programs it replaces."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jghks
+from jghks.matching import fmaps
+
+pytestmark = pytest.mark.usefixtures("float64")
+
+
+def _brute(q, t):
+    """The first nearest target row of each query, from the differences (no expansion)."""
+    return np.argmin(((q[:, None, :] - t[None]) ** 2).sum(-1), axis=1)
+
+
+@pytest.mark.parametrize("k", [3, 35, 110])
+def test_nearest_rows_is_the_brute_force_argmin_including_ties(k):
+    """Random rows with exact duplicate targets (the first one wins, as np.argmin) and targets
+    closer together than float32 resolves (the float64 comparison decides), in every block
+    size: the brute-force answer."""
+    rng = np.random.default_rng(k)
+    t = rng.normal(size=(400, k))
+    t[200:260] = t[:60]  # exact duplicates: ties broken to the lower index
+    # squared distances apart by about 1e-10 k: below float32's resolution, far above float64's
+    t[300:340] = t[100:140] + 1e-5 * rng.normal(size=(40, k))
+    q = np.concatenate([rng.normal(size=(300, k)), t[:60],
+                        t[100:140] + 1e-6 * rng.normal(size=(40, k))])
+    brute = _brute(q, t)
+    for chunk in (1, 37, 5000):
+        np.testing.assert_array_equal(fmaps.nearest_rows(q, t, chunk=chunk), brute)
+
+
+def test_nearest_rows_with_a_large_common_offset():
+    """Rows far from the origin (float32 loses most digits of |t|^2 - 2 q.t): the candidates
+    widen and the float64 comparison still gives the brute-force answer."""
+    rng = np.random.default_rng(7)
+    t = 1e3 + rng.normal(size=(500, 20))
+    q = 1e3 + rng.normal(size=(200, 20))
+    np.testing.assert_array_equal(fmaps.nearest_rows(q, t), _brute(q, t))
+
+
+def test_nearest_rows_refuses_mismatched_shapes():
+    with pytest.raises(ValueError, match="same number of columns"):
+        fmaps.nearest_rows(np.zeros((3, 4)), np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="no targets"):
+        fmaps.nearest_rows(np.zeros((3, 4)), np.zeros((0, 4)))
+
+
+@pytest.fixture(scope="module")
+def inputs():
+    """The shipped cow and a relabelled copy: bases (k = 20), WKS descriptors, coefficients."""
+    from jghks.cli.commands import packaged_mesh
+    from jghks.kernels import wave
+
+    a = packaged_mesh("spot_low_resolution.obj")
+    perm = np.random.default_rng(0).permutation(a.n_verts)
+    b = jghks.Mesh.from_arrays(a.verts[perm] * 1.0, np.argsort(perm)[a.faces])
+    k, out = 20, []
+    for mesh in (a, b):
+        s = jghks.spectrum0(mesh, 40, hodge0="barycentric")
+        m = jnp.asarray(jghks.dual_areas(mesh, "barycentric"))
+        e, sigma = wave.wks_energies(jnp.asarray(s.evals), 12)
+        F = fmaps.normalize(wave.wks(jnp.asarray(s.evals), jnp.asarray(s.evecs), e, sigma).T, m)
+        P = jnp.asarray(s.evecs[:, :k])
+        g = jghks.face_geometry(mesh, jnp.float64)
+        out.append((s, m, F, P, fmaps.coefficients(P, m, F), g))
+    return out
+
+
+def test_host_operators_are_the_jax_ones(inputs):
+    """Multiplication and orientation operators in NumPy equal the JAX ones to round-off."""
+    for s, m, F, P, _, g in inputs:
+        X = np.asarray(fmaps.multiplication_operators(P, m, F))
+        np.testing.assert_allclose(fmaps.multiplication_operators_host(P, m, F, block=100), X,
+                                   rtol=0, atol=1e-12 * np.abs(X).max())
+        O = np.asarray(fmaps.orientation_operators(P, F, g.grads, g.faces, g.areas))
+        Oh = fmaps.orientation_operators_host(P, F, g.grads, g.faces, g.areas, block=333)
+        np.testing.assert_allclose(Oh, O, rtol=0, atol=1e-12 * np.abs(O).max())
+
+
+def test_host_functional_map_is_the_jax_one(inputs):
+    """The closed form (descriptor and Laplacian terms) to round-off; with descriptor
+    commutativity and orientation (conjugate gradients in JAX, one dense solve on the
+    host) to the conjugate-gradient tolerance."""
+    (s1, m1, F1, P1, A, g1), (s2, m2, F2, P2, B, g2) = inputs
+    k = P1.shape[1]
+    e1, e2 = jnp.asarray(s1.evals[:k]), jnp.asarray(s2.evals[:k])
+    B = B + 0.05 * jnp.asarray(np.random.default_rng(1).normal(size=B.shape))  # not exact
+    closed = fmaps.Energy(1.0, 0.1)
+    C = np.asarray(fmaps.functional_map(A, B, e1, e2, closed))
+    np.testing.assert_allclose(fmaps.functional_map_host(A, B, e1, e2, closed), C, rtol=0,
+                               atol=1e-10 * np.abs(C).max())
+    dcomm = (fmaps.multiplication_operators(P1, m1, F1), fmaps.multiplication_operators(P2, m2, F2))
+    orient = (fmaps.orientation_operators(P1, F1, g1.grads, g1.faces, g1.areas),
+              fmaps.orientation_operators(P2, F2, g2.grads, g2.faces, g2.areas))
+    full = fmaps.Energy(1.0, 0.1, 0.1, 0.1)
+    C = np.asarray(fmaps.functional_map(A, B, e1, e2, full, dcomm, orient))
+    Ch = fmaps.functional_map_host(A, B, e1, e2, full, dcomm, orient)
+    np.testing.assert_allclose(Ch, C, rtol=0, atol=1e-7 * np.abs(C).max())
+    assert np.abs(Ch - np.asarray(fmaps.functional_map(A, B, e1, e2, closed))).max() > 1e-6, \
+        "the commutativity terms changed nothing: the comparison would not test them"
+    # a rectangular map (k2 != k1) as well
+    C = np.asarray(fmaps.functional_map(A[:15], B, e1[:15], e2, full,
+                                        (dcomm[0][:, :15, :15], dcomm[1]),
+                                        (orient[0][:, :15, :15], orient[1])))
+    Ch = fmaps.functional_map_host(A[:15], B, e1[:15], e2, full, (dcomm[0][:, :15, :15],
+                                   dcomm[1]), (orient[0][:, :15, :15], orient[1]))
+    assert Ch.shape == (k, 15)
+    np.testing.assert_allclose(Ch, C, rtol=0, atol=1e-7 * np.abs(C).max())
+
+
+def test_a_match_compiles_none_of_the_replaced_jax_programs():
+    """match_meshes runs the operators, the functional map and ZoomOut on the host: their JAX
+    programs gain no compiled entries."""
+    from jghks.cli.commands import packaged_mesh
+
+    a = packaged_mesh("spot_low_resolution.obj")
+    perm = np.random.default_rng(4).permutation(a.n_verts)
+    b = jghks.Mesh.from_arrays(a.verts[perm] * 1.0, np.argsort(perm)[a.faces])
+    jitted = (fmaps.functional_map, fmaps.multiplication_operators,
+              fmaps.orientation_operators, fmaps.resolvent_mask, fmaps.zoomout,
+              fmaps.pointwise_map, fmaps.map_from_pointwise)
+    before = [f._cache_size() for f in jitted]
+    p2p = jghks.match_meshes(a, b, ("hks",), k_eig=60)
+    assert [f._cache_size() for f in jitted] == before
+    assert np.mean(p2p == perm) > 0.99

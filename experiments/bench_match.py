@@ -11,8 +11,11 @@ check only (experiments/fmaps.py is the accuracy protocol).
     python experiments/bench_match.py [--data ../shared/meshes] [--out experiments/results]
         [--baseline REV] [--pair cat0,cat1] [--rounds 3] [--calls 3]
 
-The baseline: ``git worktree add --detach`` of REV (default bf4ea97, the commit before the
-speed-up) in a temporary folder, removed afterwards.
+The baseline: ``git worktree add --detach`` of REV (default 2d203ab: the functional map and its
+operators in JAX, the float64 GEMM nearest-neighbour search) in a temporary folder, removed
+afterwards. Also per stage (spectra, descriptors, operators + functional map, ZoomOut and,
+within it, the nearest-neighbour search; JAX results waited for at each stage's end) and how
+many vertices map differently from the baseline's map.
 """
 
 from __future__ import annotations
@@ -25,24 +28,52 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
-import json, sys, time
+import json, sys, time, collections
 import numpy as np
 import jghks
+import jghks.api.compute, jghks.spectra
+import jghks.matching.match as M, jghks.matching.fmaps as fm
 from jghks.matching.match import match_meshes, unit_area
 root, a, b, calls, descr = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
+# seconds per stage, by wrapping the functions that either code calls (those it lacks are not
+# there to wrap); JAX results are waited for, so that a stage holds its own work
+STAGES = {"spectra": [(jghks.api.compute, "spectra"), (jghks.spectra, "spectrum0")],
+          "descriptors": [(M, "fmap_inputs")],
+          "operators + map": [(fm, n) for n in ("multiplication_operators",
+                              "orientation_operators", "functional_map",
+                              "multiplication_operators_host", "orientation_operators_host",
+                              "functional_map_host")],
+          "zoomout": [(fm, "zoomout_host")], "nearest neighbours": [(fm, "nearest_rows")]}
+spent = collections.defaultdict(float)
+for stage, fns in STAGES.items():
+    for mod, name in fns:
+        if hasattr(mod, name):
+            def timed(*args, _f=getattr(mod, name), _s=stage, **kw):
+                t = time.perf_counter()
+                out = _f(*args, **kw)
+                for x in out if isinstance(out, tuple) else (out,):
+                    getattr(x, "block_until_ready", lambda: None)()
+                spent[_s] += time.perf_counter() - t
+                return out
+            setattr(mod, name, timed)
 m1, m2 = (jghks.load_mesh(f"{root}/{n}.off") for n in (a, b))
 g1, g2 = (np.loadtxt(f"{root}/corres/{n}.vts", dtype=np.int64) - 1 for n in (a, b))
 v1 = np.asarray(unit_area(m1).verts)
-times = []
+times, stages = [], []
 for _ in range(calls):
+    spent.clear()
     t = time.perf_counter()
     p2p = match_meshes(m1, m2, tuple(descr.split("+")))
     times.append(time.perf_counter() - t)
+    stages.append(dict(spent))
 err = float(np.linalg.norm(v1[p2p[g2]] - v1[g1], axis=1).mean())
-print(json.dumps({"times": times, "err": err, "n": [m1.n_verts, m2.n_verts]}))
+print(json.dumps({"times": times, "stages": stages, "err": err, "p2p": p2p.tolist(),
+                  "n": [m1.n_verts, m2.n_verts]}))
 """
 
 
@@ -60,7 +91,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "meshes")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results")
-    ap.add_argument("--baseline", default="bf4ea97")
+    ap.add_argument("--baseline", default="2d203ab")
     ap.add_argument("--pair", default="cat0,cat1")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--calls", type=int, default=3)
@@ -97,7 +128,8 @@ def main(argv=None) -> int:
     (args.out / "bench_match.md").write_text(text)
     (args.out / "bench_match.json").write_text(json.dumps(
         {"pair": pair, "baseline": args.baseline, "rounds": args.rounds, "calls": args.calls,
-         "cases": {c: r for c, r in rows}}, indent=1))
+         "cases": {c: {w: [{k: v for k, v in o.items() if k != "p2p"} for o in outs]
+                       for w, outs in r.items()} for c, r in rows}}, indent=1))
     return 0
 
 
@@ -116,21 +148,36 @@ def table(rows, pair, args) -> str:
              f"{args.rounds} fresh processes per code, {args.calls} calls each (first call: "
              f"compilations included; warm: the median of the later calls). Baseline "
              f"{args.baseline}. err: mean Euclidean error at the 5000 ground-truth points, "
-             "unit area (a sanity check).", "",
+             "unit area (a sanity check); differ: vertices whose match differs from the "
+             "baseline's.", "",
              "| descriptors | code | first call (s) | warm (s) | first / warm | warm speed-up | "
-             "err |", "|---|---|---|---|---|---|---|"]
+             "first-call speed-up | err | differ |", "|---|---|---|---|---|---|---|---|---|"]
+    stage_lines = ["", "Warm seconds per stage (medians; first call in brackets):", "",
+                   "| descriptors | code | " + " | ".join(STAGE_NAMES) + " |",
+                   "|---|---|" + "---|" * len(STAGE_NAMES)]
     for case, res in rows:
         stats = {}
         for which in ("old", "new"):
             first = med(o["times"][0] for o in res[which])
             warm = med(t for o in res[which] for t in o["times"][1:])
             stats[which] = (first, warm, res[which][0]["err"], res[which][0]["descriptors"])
+        differ = int(np.sum(np.asarray(res["new"][0]["p2p"]) != np.asarray(res["old"][0]["p2p"])))
         for which in ("old", "new"):
             first, warm, err, d = stats[which]
-            up = stats["old"][1] / warm
             lines.append(f"| {d}{' (default)' if case == 'default' else ''} | {which} | "
-                         f"{first:.2f} | {warm:.2f} | {first / warm:.2f} | {up:.2f}x | {err:.4f} |")
-    return "\n".join(lines) + "\n"
+                         f"{first:.2f} | {warm:.2f} | {first / warm:.2f} | "
+                         f"{stats['old'][1] / warm:.2f}x | {stats['old'][0] / first:.2f}x | "
+                         f"{err:.4f} | {differ if which == 'new' else '-'} |")
+            cells = []
+            for stage in STAGE_NAMES:
+                w = med(c.get(stage, 0.0) for o in res[which] for c in o["stages"][1:])
+                f = med(o["stages"][0].get(stage, 0.0) for o in res[which])
+                cells.append(f"{w:.2f} ({f:.2f})")
+            stage_lines.append(f"| {d} | {which} | " + " | ".join(cells) + " |")
+    return "\n".join(lines + stage_lines) + "\n"
+
+
+STAGE_NAMES = ("spectra", "descriptors", "operators + map", "zoomout", "nearest neighbours")
 
 
 if __name__ == "__main__":

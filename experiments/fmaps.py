@@ -197,6 +197,9 @@ def main(argv=None) -> int:
     ap.add_argument("--train-pairs", type=int, default=6)
     ap.add_argument("--points", type=int, default=1000)
     ap.add_argument("--no-pyfm", action="store_true")
+    ap.add_argument("--methods", default=None, metavar="A,B",
+                    help="only these methods (names as in the tables, e.g. HKS,HKS+GHKS; "
+                         "default: every variant, fitted and pyFM)")
     ap.add_argument("--transfer", default=None, metavar="A,B",
                     help="only draw a texture carried from shape A to shape B through our map "
                          "(HKS, ZoomOut) and pyFM's, into experiments/figures/fmaps_transfer.png")
@@ -242,12 +245,19 @@ def main(argv=None) -> int:
     shard = (0, 1) if args.shard is None else tuple(int(x) for x in args.shard.split("/"))
     if (args.shard or args.merge) and args.pair_dir is None:
         ap.error("--shard and --merge need --pair-dir")
+    methods = [*VARIANTS, *(f"{n} fitted" for n in FITTED)] + ([] if args.no_pyfm else ["pyFM"])
+    if args.methods:
+        unknown = set(args.methods.split(",")) - set(methods)
+        if unknown:
+            ap.error(f"--methods: unknown {sorted(unknown)}; choose among {methods}")
+        methods = [m for m in methods if m in args.methods.split(",")]
     fitted = {}
     for name in FITTED if not args.merge else ():
+        if f"{name} fitted" not in methods:
+            continue
         w, before, after = fit_weights([(prep(a), prep(b)) for a, b in train], VARIANTS[name])
         fitted[name] = w
         print(f"fitted {name}: loss {before:.4g} -> {after:.4g}", flush=True)
-    methods = [*VARIANTS, *(f"{n} fitted" for n in FITTED)] + ([] if args.no_pyfm else ["pyFM"])
     acc = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in methods}
     geo = jghks.geodesics.default_method()
     done = []

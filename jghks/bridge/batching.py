@@ -110,15 +110,66 @@ def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool
                                 like(SLOT_WIDTH, v + n_extra, kind=np.int32),
                                 like(SLOT_WIDTH, v + n_extra), like(n_extra, kind=np.int32))
         time_scales_rule.lower(like(k), n_times, 1e-8, like()).compile()  # the count rule
-        ts = like(n_times)
+        ts = like(time_block(shape, n_times, dtype))
         program.all_signatures.lower(spec(v, 0), spec(e, 1), geometry, ts, ts,
                                     chunk=chunk).compile()
+
+
+#: Bytes that one program call's (t, faces) and (t, vertices) arrays may take together: more
+#: time scales than that are run in blocks of time scales (each t is independent, so the numbers
+#: do not change), and the host result is filled block by block. Without it the float64 program
+#: on the 655k-vertex icosphere (k = 100, 100 t) was killed for memory on a 24 GiB machine.
+TIME_BLOCK_BYTES = 1 << 30
+#: The program's arrays per time scale and per face + vertex: the four invariants and the two
+#: ratios per face, the HKS and its ratio per vertex, and the temporaries between them.
+_ARRAYS_PER_TIME = 10
+
+
+def time_block(shape: tuple[int, int, int], n_times: int, dtype) -> int:
+    """Time scales per program call for a bucket of (vertices, edges, faces) ``shape``: all
+    ``n_times`` unless their arrays pass :data:`TIME_BLOCK_BYTES` (at least 1)."""
+    v, _, f = shape
+    per_time = _ARRAYS_PER_TIME * (v + f) * np.dtype(host_dtype(dtype)).itemsize
+    return int(max(1, min(n_times, TIME_BLOCK_BYTES // per_time)))
 
 
 def signatures_padded(item: Padded, ts, hks_ts=None, *, chunk: int | None = DEFAULT_CHUNK
                       ) -> Signatures:
     """Run the bucket's program on one padded item with the (t,) time scales ``ts`` of the GHKS
     and ``hks_ts`` of the HKS (None: ``ts``); the result comes to the host (NumPy) and is cut
-    to the real mesh there (a cut on the device would compile per mesh size)."""
-    out = program.all_signatures(item.spec0, item.spec1, item.geometry, ts, hks_ts, chunk=chunk)
-    return program.unpad(jax.device_get(out), item.n_verts, item.n_faces)
+    to the real mesh there (a cut on the device would compile per mesh size). Many time scales
+    on a large mesh run in blocks (:func:`time_block`), each block's arrays written into the
+    host result as it comes."""
+    hks_ts = ts if hks_ts is None else hks_ts
+    dtype = item.spec1.evecs.dtype
+    shape = (item.spec0.evecs.shape[0], item.spec1.evecs.shape[0], item.geometry.n_faces)
+    n_times = int(np.shape(ts)[0])
+    block = time_block(shape, n_times, dtype)
+    if block >= n_times:
+        out = program.all_signatures(item.spec0, item.spec1, item.geometry, ts, hks_ts,
+                                     chunk=chunk)
+        return program.unpad(jax.device_get(out), item.n_verts, item.n_faces)
+    ts_host, hks_host = np.asarray(ts), np.asarray(hks_ts)
+    result, fields = None, None
+    for start in range(0, n_times, block):
+        # the last block repeats its final time scale: every call has the compiled shape
+        idx = np.minimum(np.arange(start, start + block), n_times - 1)
+        n = min(block, n_times - start)
+        part = program.all_signatures(item.spec0, item.spec1, item.geometry,
+                                      jax.device_put(ts_host[idx]),
+                                      jax.device_put(hks_host[idx]), chunk=chunk)
+        part = program.unpad(jax.device_get(part), item.n_verts, item.n_faces)
+        if result is None:
+            fields = [name for name in TIME_FIELDS if getattr(part, name) is not None]
+            result = {name: np.empty((n_times, *np.shape(getattr(part, name))[1:]),
+                                     np.asarray(getattr(part, name)).dtype) for name in fields}
+            rest = {"faces": part.faces, "areas": part.areas}
+        for name in fields:
+            result[name][start:start + n] = np.asarray(getattr(part, name))[:n]
+        del part
+    return Signatures(**result, **rest)
+
+
+#: The fields of Signatures whose first axis is the time scales.
+TIME_FIELDS = ("ts", "hks_ts", "hks_scaled", "hks_trace", "ghks_smaller_normalized",
+               "ghks_larger_normalized", "ghks_integrated_trace")

@@ -113,3 +113,29 @@ def test_a_missing_primary_array_is_named(computed):
     with pytest.raises(ValueError, match="ghks_smaller_normalized"):
         hks_only.ghks
     assert "ghks_trace" not in hks_only and "hks" in hks_only
+
+
+def test_time_blocks_give_the_one_call_result(fixed_spectra, monkeypatch):
+    """Many time scales on a large mesh run in blocks of time scales (the float64 program on
+    655k vertices, 100 t, was killed for memory): the blocks, filled into one host result, give
+    the single call's arrays, and the block's compiled shape is the one the warmer compiles."""
+    from jghks.bridge import batching
+
+    mesh, s0, s1 = fixed_spectra("torus16", 20, 20)
+    ts = np.geomspace(1e-3, 2.0, 11)
+    with x64():
+        inputs = jghks.pad_inputs(mesh, s0, s1, k=20, dtype=jnp.float64)
+        whole = batching.signatures_padded(inputs, ts, ts[::-1].copy())
+        shape = (inputs.spec0.evecs.shape[0], inputs.spec1.evecs.shape[0],
+                 inputs.geometry.n_faces)
+        monkeypatch.setattr(batching, "TIME_BLOCK_BYTES",
+                            4 * batching._ARRAYS_PER_TIME * (shape[0] + shape[2]) * 8)
+        assert batching.time_block(shape, 11, jnp.float64) == 4  # 4 + 4 + 3 (padded to 4)
+        blocked = batching.signatures_padded(inputs, ts, ts[::-1].copy())
+    for name in batching.TIME_FIELDS:
+        a, b = getattr(blocked, name), getattr(whole, name)
+        assert a.shape == b.shape and a.dtype == b.dtype
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * np.abs(b).max())
+    np.testing.assert_array_equal(blocked.faces, whole.faces)
+    np.testing.assert_allclose(blocked.ghks_vertex.det, whole.ghks_vertex.det, rtol=1e-11,
+                               atol=1e-14 * np.abs(whole.ghks_vertex.det).max())

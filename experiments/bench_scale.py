@@ -87,6 +87,9 @@ def child(job: str, spec: str, k: int) -> dict:
         from jghks.api import resources
         from jghks.files import contents
 
+        import resource
+
+        out["base_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
         t = time.perf_counter()
         res = jghks.compute_signatures(mesh, k=k, n_times=100, memory_limit=float("inf"))
         path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_scale_{os.getpid()}.npz"
@@ -255,13 +258,15 @@ def _table(rows, k) -> list[str]:
     if any(row.get("compute") for row in rows):
         lines += ["", "compute_signatures (float64, 100 time scales) and its .npz: measured "
                   "peak against the up-front estimate (jghks.api.resources):", "",
-                  "| mesh | seconds | peak | estimate | estimate / peak |", "|---|---|---|---|---|"]
+                  "| mesh | seconds | peak | before the call | estimate | estimate / (peak - "
+                  "before) |", "|---|---|---|---|---|---|"]
         for row in rows:
             r = row.get("compute")
             if r:
+                grew = r["peak_gib"] - r["base_gib"]
                 lines.append(f"| {row['mesh']} | {_f(r['seconds'])} | "
-                             f"{_f(r['peak_gib'], ' GiB', 2)} | {_f(r['estimate_gib'], ' GiB', 2)} "
-                             f"| {r['estimate_gib'] / r['peak_gib']:.2f} |")
+                             f"{_f(r['peak_gib'], ' GiB', 2)} | {_f(r['base_gib'], ' GiB', 2)} | "
+                             f"{_f(r['estimate_gib'], ' GiB', 2)} | {r['estimate_gib'] / grew:.2f} |")
     ns = [row.get("n_verts") for row in rows]
     lines += ["", "Growth exponents (fit of log time, log peak memory against log vertices):", ""]
     for name, label, get in (("spectra01 time", "spectra01", sec),

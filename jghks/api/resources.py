@@ -1,72 +1,84 @@
 """Memory: an up-front estimate of what :func:`jghks.compute_signatures` needs, and what the
 machine has, so that a too-large request is refused with numbers instead of being killed.
 
-The estimate is meant to be somewhat on the high side (a refusal can be overridden with
-``memory_limit=``; an out-of-memory kill cannot be caught):
+The estimate is the larger of two stages (a refusal can be overridden with ``memory_limit=``;
+an out-of-memory kill cannot be caught):
 
-- sparse factors: fill of a COLAMD / CHOLMOD factor of a surface mesh grows like n log2 n;
-  measured SuperLU (L + U) nonzeros were 4.6 to 8.1 n log2 n on 0.8k-35k unknowns (spot, bob),
-  taken as 8 n log2 n at 12 bytes each (value and index), twice per pencil (the shifted factor
-  and the inertia-count factorization), plus the grounded cotan matrix of the co-exact solve;
-- dense solves (n <= DENSE_MAX): the two dense matrices and LAPACK's workspace, 4 n^2 doubles;
-- Lanczos: 1.5 bases of ncv = 2 (k + margin) + 1 vectors, plus the eigenvectors kept;
-- signatures: the primary (t, f) and (t, v) arrays of :class:`jghks.Signatures` in float64,
-  padded and cut, the four invariants one derived key computes, the Whitney vectors, and the
-  chunked kernel's (t, chunk * 4) blocks.
+- the solves: dense ones (n <= DENSE_MAX) hold the two matrices and LAPACK's workspace, 4 n^2
+  doubles; sparse ones a fixed part and a part per eigenpair for each vertex and edge
+  (:data:`SPARSE_FIXED`, :data:`SPARSE_PER_PAIR`, fitted to measured peaks at scale);
+- the signatures (float64): the eigenvectors, the padded inputs, the Whitney vectors, one call
+  of the program on a block of time scales, the primary arrays of :class:`jghks.Signatures` and
+  their float32 copies for the file.
 
-Everything is multiplied by 1.25 for temporaries. Against the measured peaks of the spectra in
-``experiments/bench_eigensolvers.py --scaling`` (icospheres, k = 100: 0.91 GiB RSS at 41k
-vertices; k = 300: 6.22 GiB at 164k, the interpreter included) this estimate with one time
-scale gives 1.7 and 15.1 GiB: 1.9 to 2.4 times high, a margin that errs on the refusing side
-(the solver has become leaner than the estimate assumes: the exact-sequence split computes
-about half the Delta0 and co-exact pairs that it budgets for).
+Each is multiplied by :data:`SAFETY` for temporaries. ``experiments/bench_scale.py --compute``
+prints the estimate beside the measured peak of ``compute_signatures`` and its ``.npz``.
 """
 
 from __future__ import annotations
 
-import math
 import os
 
 from ..bridge.padding import Buckets
 from ..kernels.signatures import DEFAULT_CHUNK
 from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
 
-SAFETY = 1.25
+#: Headroom for temporaries: with it the estimate was 1.01-1.31 times the measured growth of
+#: ``compute_signatures`` and its ``.npz`` from 41k to 655k vertices (experiments/README.md).
+SAFETY = 1.1
 #: What the first signature computation of a process allocates whatever the mesh: the JAX CPU
 #: runtime and the compiled programs (measured: 0.10 GiB of peak-RSS growth for a 42-vertex
 #: icosphere and for 1000 disjoint triangles alike; jax 0.10, this 2-core machine).
 RUNTIME_BYTES = 0.125 * 2**30
 
 
-def _factor_bytes(n: int) -> float:
-    return 8.0 * n * max(math.log2(max(n, 2)), 1.0) * 12.0
+#: Bytes per unknown (vertex + edge) that the sparse solves of both spectra hold at their peak:
+#: a part for the factorizations and the counts, and a part per eigenpair for the Lanczos bases
+#: and the eigenvectors. Fitted to the peak RSS after ``spectra01`` (k = 100) on the 164k- and
+#: 655k-vertex icospheres of ``experiments/bench_scale.py``: 2.52 and 8.73 GiB, that is 3.4 kB
+#: per unknown beyond the interpreter's 0.45 GiB.
+SPARSE_FIXED, SPARSE_PER_PAIR = 1400.0, 20.0
 
 
-def _solve_bytes(n: int, k: int) -> float:
-    if n <= DENSE_MAX:
-        return 4.0 * n * n * 8.0
-    margin = max(8, k // 5)
-    ncv = 2 * (k + margin) + 1
-    return 2 * _factor_bytes(n) + 1.5 * n * ncv * 8.0 + n * (k + margin) * 8.0
+def _dense_bytes(n: int) -> float:
+    """A dense solve (n <= DENSE_MAX): the two matrices and LAPACK's workspace."""
+    return 4.0 * n * n * 8.0
+
+
+def _spectra_bytes(n_verts: int, n_edges: int, k: int) -> float:
+    if n_edges <= DENSE_MAX:
+        return _dense_bytes(n_verts) + _dense_bytes(n_edges)
+    return (n_verts + n_edges) * (SPARSE_FIXED + SPARSE_PER_PAIR * k)
 
 
 def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int,
                    chunk: int | None = DEFAULT_CHUNK, buckets: Buckets = Buckets()) -> float:
-    """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak: the solves,
-    then the kernels on inputs padded to ``buckets`` and their results cut to the real sizes,
-    and the JAX runtime (:data:`RUNTIME_BYTES`)."""
-    spectra = _solve_bytes(n_verts, k) + _solve_bytes(n_edges, k) + _factor_bytes(n_verts)
+    """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak, beyond what
+    the process holds already: the larger of the solves and the signature stage (the solves'
+    factorizations and bases are freed before the kernels run; their eigenvectors are kept),
+    times :data:`SAFETY`, plus the JAX runtime (:data:`RUNTIME_BYTES`).
+
+    The signature stage, in float64: the spectra on the host and padded to the bucket, the face
+    geometry and vertex slots, the Whitney vectors and their gather, one program call's arrays
+    (its time scales in blocks of at most ``TIME_BLOCK_BYTES``, :func:`jghks.bridge.batching.
+    time_block`), the primary arrays of the result and their float32 copies for the file."""
+    import numpy as np
+
+    from .._jax import x64
+    from ..bridge.batching import _ARRAYS_PER_TIME, time_block
+
+    spectra = _spectra_bytes(n_verts, n_edges, k)
     v, e, f = buckets.shape(n_verts, n_edges, n_faces)
-    inputs = (v + e) * k * 8.0 + (f * 40 + (v + buckets.extra(f)) * 17) * 8.0  # padded
-    # spectra, face geometry and vertex slots
-    # the program's primary arrays (jghks.Signatures: 2 per face, 1 per vertex), padded and
-    # on the host, and the 4 invariants that one derived key computes at a time
-    per_face_outputs = (2 * (f + n_faces) + 4 * n_faces) * n_times * 8.0
-    per_vertex_outputs = ((v + n_verts) + 4 * n_verts) * n_times * 8.0
+    kept = (n_verts + n_edges) * k * 8.0  # the eigenvectors
+    inputs = (v + e) * k * 8.0 + (f * 40 + (v + buckets.extra(f)) * 17) * 8.0
     vectors = k * f * 2 * 8.0 * 2  # the Whitney vectors and their gather
-    block = (3 * k + 7 * n_times) * min(chunk or f, f) * 8.0
-    kernels = inputs + per_face_outputs + per_vertex_outputs + vectors + block
-    return SAFETY * (spectra + kernels + n_edges * k * 8.0) + RUNTIME_BYTES
+    with x64():  # the float64 program's block, whatever JAX's default type here
+        block = time_block((v, e, f), n_times, np.float64)
+    program = block * _ARRAYS_PER_TIME * (v + f) * 8.0 + (3 * k + 7 * block) * min(
+        chunk or f, f) * 8.0
+    outputs = n_times * (2 * n_faces + n_verts) * (8.0 + 4.0)  # float64, and float32 copies
+    kernels = kept + inputs + vectors + program + outputs
+    return SAFETY * max(spectra + kept, kernels) + RUNTIME_BYTES
 
 
 def available_bytes() -> int | None:

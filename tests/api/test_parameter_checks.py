@@ -89,3 +89,17 @@ def test_api_types_are_checked_with_value_errors(tmp_path):
     for bad in ("no", "yes", 1, None):
         with pytest.raises(ValueError, match="repair must be True or False"):
             jghks.load_mesh(SPHERE, repair=bad)
+
+
+def test_the_memory_estimate_follows_the_measured_peaks_at_scale():
+    """The estimate was 52.8 GiB for the 655k-vertex icosphere (k = 100, 100 t), 2-3x the
+    measured need, so `jghks compute` refused on a 24 GiB machine what fits. Measured by
+    experiments/bench_scale.py --compute (peak RSS minus the RSS before the call): 1.51 GiB at
+    41k vertices, 4.10 at 164k, 16.86 at 655k; the estimate stays at or above each (it is what
+    decides a refusal) and within 1.35x of it."""
+    from jghks.api import resources
+
+    for (v, e, f), grew in (((40962, 122880, 81920), 1.51), ((163842, 491520, 327680), 4.10),
+                            ((655362, 1966080, 1310720), 16.86)):
+        est = resources.estimate_bytes(v, e, f, 100, 100) / 2**30
+        assert grew <= est <= 1.35 * grew, (v, est, grew)

@@ -23,9 +23,10 @@ from ..bridge.padding import Buckets
 from ..kernels.signatures import DEFAULT_CHUNK
 from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
 
-#: Headroom for temporaries: with it the estimate was 1.01-1.31 times the measured growth of
-#: ``compute_signatures`` and its ``.npz`` from 41k to 655k vertices (experiments/README.md).
-SAFETY = 1.1
+#: Headroom for temporaries: with it the estimate was 1.39, 1.17 and 1.04 times the measured
+#: growth of ``compute_signatures`` and its ``.npz`` at 41k, 164k and 655k vertices
+#: (experiments/bench_scale.py --compute; k = 100, 100 time scales).
+SAFETY = 1.15
 #: What the first signature computation of a process allocates whatever the mesh: the JAX CPU
 #: runtime and the compiled programs (measured: 0.10 GiB of peak-RSS growth for a 42-vertex
 #: icosphere and for 1000 disjoint triangles alike; jax 0.10, this 2-core machine).

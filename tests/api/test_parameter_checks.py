@@ -94,12 +94,12 @@ def test_api_types_are_checked_with_value_errors(tmp_path):
 def test_the_memory_estimate_follows_the_measured_peaks_at_scale():
     """The estimate was 52.8 GiB for the 655k-vertex icosphere (k = 100, 100 t), 2-3x the
     measured need, so `jghks compute` refused on a 24 GiB machine what fits. Measured by
-    experiments/bench_scale.py --compute (peak RSS minus the RSS before the call): 1.51 GiB at
-    41k vertices, 4.10 at 164k, 16.86 at 655k; the estimate stays at or above each (it is what
-    decides a refusal) and within 1.45x of it (1.40 at 41k, 1.0-1.15 from 164k on)."""
+    experiments/bench_scale.py --compute (peak RSS minus the RSS before the call): 1.59 GiB at
+    41k vertices, 4.19 at 164k, 17.17 at 655k; the estimate stays at or above each (it is what
+    decides a refusal) and within 1.45x of it (1.39 at 41k, 1.04-1.17 from 164k on)."""
     from jghks.api import resources
 
-    for (v, e, f), grew in (((40962, 122880, 81920), 1.51), ((163842, 491520, 327680), 4.10),
-                            ((655362, 1966080, 1310720), 16.86)):
+    for (v, e, f), grew in (((40962, 122880, 81920), 1.59), ((163842, 491520, 327680), 4.19),
+                            ((655362, 1966080, 1310720), 17.17)):
         est = resources.estimate_bytes(v, e, f, 100, 100) / 2**30
         assert grew <= est <= 1.45 * grew, (v, est, grew)

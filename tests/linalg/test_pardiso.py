@@ -71,7 +71,8 @@ def test_a_point_on_an_eigenvalue_is_not_counted_by_pardiso(monkeypatch):
 def test_without_pardiso_counts_come_from_superlu(monkeypatch):
     K, M = PENCILS["torus Delta1"]
     ev = scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True)
-    tau = 0.5 * (ev[20] + ev[21]) if ev[21] - ev[20] > 1e-6 * ev[21] else 0.5 * (ev[22] + ev[23])
+    gaps = [i for i in range(20, len(ev) - 1) if ev[i + 1] - ev[i] > 1e-6 * ev[i + 1]]
+    tau = 0.5 * (ev[gaps[0]] + ev[gaps[0] + 1])  # the middle of a real gap past 20
     monkeypatch.setattr(inertia, "PARDISO_MIN", 0)
     monkeypatch.setattr(pardiso, "available", lambda: False)
     assert inertia.count_below(K, M, tau) == int(np.sum(ev < tau))

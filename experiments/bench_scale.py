@@ -201,10 +201,9 @@ def main() -> None:
         for label, job, env in jobs:
             r = measure(job, spec, args.k, env)
             row[label] = r
-            job = label
             if r is not None:
                 row.update(n_verts=r["n_verts"], n_edges=r["n_edges"])
-            print(f"{spec} {job}: " + ("failed" if r is None else
+            print(f"{spec} {label}: " + ("failed" if r is None else
                   f"{r['seconds']:.1f} s, peak {r['peak_gib']:.2f} GiB"), flush=True)
         rows.append(row)
     lines = _table(rows, args.k)

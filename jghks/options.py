@@ -77,6 +77,17 @@ OUTPUT_KEYS = {
     "metadata": "JSON string: parameters, stars used, library versions, mesh SHA-256, timings",
 }
 
+#: Every key a result can have, primary and derived, the ``<inv>`` templates expanded (what
+#: ``--keys all`` writes, in this order).
+RESULT_KEYS: tuple[str, ...] = tuple(k for k in OUTPUT_KEYS if "<inv>" not in k) + tuple(
+    f"ghks_{inv}_{kind}" for kind in ("normalized", "vertex") for inv in GHKS_INVARIANTS)
+#: The arrays a result file stores by default: the fields of :class:`jghks.Signatures` that a
+#: file holds (everything else follows from them), without the metadata.
+PRIMARY_KEYS: tuple[str, ...] = (
+    "evals0", "evals1", "ts", "hks_ts", "hks_scaled", "ghks_smaller_normalized",
+    "ghks_larger_normalized", "ghks_integrated_trace", "verts", "faces", "areas", "vertex_map",
+    "face_map")
+
 
 def check_choice(name: str, value, choices: tuple[str, ...]) -> None:
     """Refuse ``value`` for option ``name`` unless it is one of ``choices`` (one message for

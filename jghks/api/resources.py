@@ -19,6 +19,10 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
+from .._jax import x64
+from ..bridge.batching import ARRAYS_PER_TIME, time_block
 from ..bridge.padding import Buckets
 from ..kernels.signatures import DEFAULT_CHUNK
 from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
@@ -63,11 +67,6 @@ def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: in
     geometry and vertex slots, the Whitney vectors and their gather, one program call's arrays
     (its time scales in blocks of at most ``TIME_BLOCK_BYTES``, :func:`jghks.bridge.batching.
     time_block`), the primary arrays of the result and their float32 copies for the file."""
-    import numpy as np
-
-    from .._jax import x64
-    from ..bridge.batching import _ARRAYS_PER_TIME, time_block
-
     spectra = _spectra_bytes(n_verts, n_edges, k)
     v, e, f = buckets.shape(n_verts, n_edges, n_faces)
     kept = (n_verts + n_edges) * k * 8.0  # the eigenvectors
@@ -75,7 +74,7 @@ def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: in
     vectors = k * f * 2 * 8.0 * 2  # the Whitney vectors and their gather
     with x64():  # the float64 program's block, whatever JAX's default type here
         block = time_block((v, e, f), n_times, np.float64)
-    program = block * _ARRAYS_PER_TIME * (v + f) * 8.0 + (3 * k + 7 * block) * min(
+    program = block * ARRAYS_PER_TIME * (v + f) * 8.0 + (3 * k + 7 * block) * min(
         chunk or f, f) * 8.0
     outputs = n_times * (2 * n_faces + n_verts) * (8.0 + 4.0)  # float64, and float32 copies
     kernels = kept + inputs + vectors + program + outputs

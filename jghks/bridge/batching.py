@@ -11,7 +11,7 @@ import numpy as np
 
 from ..kernels import program
 from ..kernels.frames import FaceGeometry
-from ..kernels.result import Signatures
+from ..kernels.result import TIME_FIELDS, Signatures
 from ..kernels.signatures import DEFAULT_CHUNK, time_scales_rule
 from ..mesh import Mesh
 from ..mesh.container import takes_mesh
@@ -123,14 +123,14 @@ TIME_BLOCK_BYTES = 1 << 30
 #: The program's arrays per time scale and per face + vertex: the invariants and the two ratios
 #: per face, the HKS and its ratio per vertex (fitted with the memory estimate to the measured
 #: peaks of experiments/bench_scale.py --compute).
-_ARRAYS_PER_TIME = 7
+ARRAYS_PER_TIME = 7
 
 
 def time_block(shape: tuple[int, int, int], n_times: int, dtype) -> int:
     """Time scales per program call for a bucket of (vertices, edges, faces) ``shape``: all
     ``n_times`` unless their arrays pass :data:`TIME_BLOCK_BYTES` (at least 1)."""
     v, _, f = shape
-    per_time = _ARRAYS_PER_TIME * (v + f) * np.dtype(host_dtype(dtype)).itemsize
+    per_time = ARRAYS_PER_TIME * (v + f) * np.dtype(host_dtype(dtype)).itemsize
     return int(max(1, min(n_times, TIME_BLOCK_BYTES // per_time)))
 
 
@@ -170,7 +170,3 @@ def signatures_padded(item: Padded, ts, hks_ts=None, *, chunk: int | None = DEFA
         del part
     return Signatures(**result, **rest)
 
-
-#: The fields of Signatures whose first axis is the time scales.
-TIME_FIELDS = ("ts", "hks_ts", "hks_scaled", "hks_trace", "ghks_smaller_normalized",
-               "ghks_larger_normalized", "ghks_integrated_trace")

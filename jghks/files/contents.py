@@ -24,19 +24,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..options import GHKS_INVARIANTS as INVARIANTS, OUTPUT_KEYS
+from ..options import GHKS_INVARIANTS as INVARIANTS, PRIMARY_KEYS, RESULT_KEYS
 
 
 #: Stored by default (with GHKS).
-PRIMARY = ("evals0", "evals1", "ts", "hks_ts", "hks_scaled", "ghks_smaller_normalized",
-           "ghks_larger_normalized", "ghks_integrated_trace", "verts", "faces", "areas",
-           "vertex_map", "face_map", "metadata")
+PRIMARY = (*PRIMARY_KEYS, "metadata")
 #: Stored by default by an HKS-only computation (no Delta1 solve).
 PRIMARY_HKS = ("evals0", "hks_ts", "hks_scaled", "verts", "faces", "areas", "vertex_map",
                "face_map", "metadata")
 #: Every key a result can have, primary and derived (``--keys all``).
-ALL = tuple(k for k in OUTPUT_KEYS if "<inv>" not in k) + tuple(
-    f"ghks_{inv}_{kind}" for kind in ("normalized", "vertex") for inv in INVARIANTS)
+ALL = RESULT_KEYS
 #: Kept in float64 whatever the file's float type: (t,) or (k,) arrays and the geometry.
 SMALL = {"evals0", "evals1", "ts", "hks_ts", "ghks_integrated_trace", "verts", "areas"}
 

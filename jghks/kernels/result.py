@@ -33,18 +33,14 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .._jax import x64
-from ..options import GHKS_INVARIANTS
+from ..options import GHKS_INVARIANTS, PRIMARY_KEYS, RESULT_KEYS
 from . import signatures as sig
 
-#: Every file key a result can give, in the order of :data:`jghks.options.OUTPUT_KEYS`.
-KEYS = ("evals0", "evals1", "ts", "hks_ts", "hks", "hks_scaled",
-        *(f"ghks_{inv}" for inv in GHKS_INVARIANTS),
-        *(f"ghks_{inv}_{kind}" for kind in ("normalized", "vertex") for inv in GHKS_INVARIANTS),
-        "ghks_integrated_trace", "verts", "faces", "areas", "vertex_map", "face_map", "metadata")
-#: The file keys that are fields of :class:`Signatures` (the rest are derived).
-PRIMARY_FIELDS = ("evals0", "evals1", "ts", "hks_ts", "hks_scaled", "ghks_smaller_normalized",
-                  "ghks_larger_normalized", "ghks_integrated_trace", "verts", "faces", "areas",
-                  "vertex_map", "face_map")
+#: Every file key a result can give, and those that are fields (the rest are derived).
+KEYS, PRIMARY_FIELDS = RESULT_KEYS, PRIMARY_KEYS
+#: The fields whose first axis is the time scales.
+TIME_FIELDS = ("ts", "hks_ts", "hks_scaled", "hks_trace", "ghks_smaller_normalized",
+               "ghks_larger_normalized", "ghks_integrated_trace")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -117,3 +117,12 @@ def factorize(A: sp.spmatrix, backend: str = "auto") -> tuple[Callable, str]:
         return solve, "cholmod"
     lu = symmetric_lu(A)
     return (lambda b, out=None: lu.solve(b)), "superlu"
+
+
+def backward_error(A: sp.spmatrix, x: np.ndarray, b: np.ndarray) -> float:
+    """Normwise backward error ``|A x - b|_inf / (|A|_1 |x|_inf + |b|_inf)`` of a solution
+    ``x`` of ``A x = b`` (what certifies a factorization behind an inertia count)."""
+    with np.errstate(all="ignore"):
+        norm_a = float(abs(A).sum(axis=0).max())
+        return float(np.linalg.norm(A @ x - b, np.inf)
+                     / (norm_a * np.linalg.norm(x, np.inf) + np.linalg.norm(b, np.inf)))

@@ -15,6 +15,8 @@ import functools
 import numpy as np
 import scipy.sparse as sp
 
+from .factor import backward_error
+
 #: PARDISO's matrix type for real symmetric indefinite matrices.
 REAL_SYMMETRIC_INDEFINITE = -2
 
@@ -66,10 +68,7 @@ def inertia(A: sp.spmatrix, backward_tol: float, seed: int = 0,
             y = solver.solve(upper, b)
         except PyPardisoError as exc:
             raise Unreliable(f"PARDISO failed: {exc}") from exc
-        with np.errstate(all="ignore"):
-            norm_a = float(abs(full).sum(axis=0).max())
-            err = float(np.linalg.norm(full @ y - b, np.inf)
-                        / (norm_a * np.linalg.norm(y, np.inf) + np.linalg.norm(b, np.inf)))
+        err = backward_error(full, y, b)
         if not err <= backward_tol:
             raise Unreliable(f"backward error {err:.1e}")
         return negative, positive

@@ -54,6 +54,12 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     harmonic = coexact.kernel_dimension_of_S(mesh, bc, pencil1.n) - prob.rank_d0
     info.harmonic_expected = harmonic
 
+    def solve_delta0():
+        """``delta0_k`` Delta0 pairs, certified; beside the co-exact part when threads == 2,
+        so with no third thread for its count."""
+        return solve0(mesh, pencil0, int(delta0_k), blas_threads=None,
+                      solver=dataclasses.replace(solver, threads=1) if threads == 2 else solver)
+
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         run = pool.submit if threads == 2 else _run_now
 
@@ -72,9 +78,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
             # below it is then computed, whatever the total), else the split point is searched
             # as below, with Delta0's count still read off its pairs.
             tau_first = _first_guess(k, mesh.total_area)
-            job0 = run(solve0, mesh, pencil0, int(delta0_k), blas_threads=None,
-                       solver=dataclasses.replace(solver, threads=1) if threads == 2
-                       else solver)
+            job0 = run(solve_delta0)
             solved_here = True
             made["edge"] += 1
             try:
@@ -128,10 +132,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
             if _prefix_below(spec0, bc0, kind, n0, tau, delta0_k):
                 return spec0, not solved_here
             if delta0_k is not None and delta0_k > n0:
-                # beside the co-exact part when threads == 2: no third thread for its count
-                s = solve0(mesh, pencil0, int(delta0_k), blas_threads=None,
-                           solver=dataclasses.replace(solver, threads=1) if threads == 2
-                           else solver)
+                s = solve_delta0()
                 if not _prefix_below(s, bc0, kind, n0, tau, None):
                     raise SolverError(f"Delta0 disagrees with the inertia at {tau:.6g}")
                 return s, False
@@ -184,8 +185,8 @@ class _Done:
         return self.value
 
 
-def _run_now(fn, *args, **kwargs):
-    return _Done(fn(*args, **kwargs))
+def _run_now(fn, *args):
+    return _Done(fn(*args))
 
 
 def _prefix_below(spec0, bc0, kind, n0, tau, at_least):

@@ -60,10 +60,7 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
     x = np.random.default_rng(0).standard_normal(A.shape[0])
     b = A @ x
     with np.errstate(all="ignore"):
-        y = lu.solve(b)
-        norm_a = float(abs(A).sum(axis=0).max())
-        err = float(np.linalg.norm(A @ y - b, np.inf) /
-                    (norm_a * np.linalg.norm(y, np.inf) + np.linalg.norm(b, np.inf)))
+        err = factor.backward_error(A, lu.solve(b), b)
     if not err <= INERTIA_BACKWARD_TOL:
         raise SolverError(f"inertia count at tau={tau:.6g} is not reliable: the unpivoted "
                           f"LDL^T of K - tau M has backward error {err:.1e} (tau is too close "

@@ -45,6 +45,15 @@ def filled(tmp_path):
     return folder
 
 
+def _swap_smallest_and_largest(folder: Path) -> None:
+    """Exchange the bytes of the smallest and the largest cache entry."""
+    entries = sorted(_entries(folder).values(), key=lambda p: p.stat().st_size)
+    a, b = entries[0], entries[-1]
+    data_a, data_b = a.read_bytes(), b.read_bytes()
+    a.write_bytes(data_b)
+    b.write_bytes(data_a)
+
+
 def _clean(out):
     assert out.returncode == 0, out.stderr
     assert "Error reading persistent" not in out.stderr and "Error writing" not in out.stderr
@@ -86,11 +95,7 @@ def test_a_truncated_entry_is_removed_and_the_next_run_is_clean(filled, tmp_path
 
 
 def test_swapped_entries_are_removed_before_use(filled, tmp_path):
-    entries = sorted(_entries(filled).values(), key=lambda p: p.stat().st_size)
-    a, b = entries[0], entries[-1]
-    data_a, data_b = a.read_bytes(), b.read_bytes()
-    a.write_bytes(data_b)
-    b.write_bytes(data_a)
+    _swap_smallest_and_largest(filled)
     out = _run(filled, tmp_path)
     _clean(out)
     assert "damaged" in out.stderr
@@ -101,11 +106,7 @@ def test_an_error_from_an_unrecorded_swap_names_the_cache_and_heals(filled, tmp_
     """Entries swapped behind jghks's record (its manifest gone too): the run fails inside
     XLA, but the message names the cache and the entries it used are removed."""
     (filled / "jghks-entries.json").unlink()
-    entries = sorted(_entries(filled).values(), key=lambda p: p.stat().st_size)
-    a, b = entries[0], entries[-1]
-    data_a, data_b = a.read_bytes(), b.read_bytes()
-    a.write_bytes(data_b)
-    b.write_bytes(data_a)
+    _swap_smallest_and_largest(filled)
     out = _run(filled, tmp_path)
     if out.returncode != 0:  # XLA failed on the wrong program
         assert out.returncode == 3 and str(filled) in out.stderr, out.stderr

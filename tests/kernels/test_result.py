@@ -14,7 +14,7 @@ import pytest
 from helpers import x64
 
 import jghks
-from jghks.kernels.result import KEYS, PRIMARY_FIELDS, Signatures
+from jghks.kernels.result import KEYS, PRIMARY_FIELDS, TIME_FIELDS, Signatures
 from jghks.options import GHKS_INVARIANTS
 
 TS = np.geomspace(1e-3, 1.0, 7)
@@ -129,10 +129,10 @@ def test_time_blocks_give_the_one_call_result(fixed_spectra, monkeypatch):
         shape = (inputs.spec0.evecs.shape[0], inputs.spec1.evecs.shape[0],
                  inputs.geometry.n_faces)
         monkeypatch.setattr(batching, "TIME_BLOCK_BYTES",
-                            4 * batching._ARRAYS_PER_TIME * (shape[0] + shape[2]) * 8)
+                            4 * batching.ARRAYS_PER_TIME * (shape[0] + shape[2]) * 8)
         assert batching.time_block(shape, 11, jnp.float64) == 4  # 4 + 4 + 3 (padded to 4)
         blocked = batching.signatures_padded(inputs, ts, ts[::-1].copy())
-    for name in batching.TIME_FIELDS:
+    for name in TIME_FIELDS:
         a, b = getattr(blocked, name), getattr(whole, name)
         assert a.shape == b.shape and a.dtype == b.dtype
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * np.abs(b).max())

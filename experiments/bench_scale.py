@@ -44,16 +44,68 @@ def _mesh(spec: str):
     return shapes.torus(int(n), int(n) // 2)
 
 
-def _timed(module, name, stages, label=None):
-    """Wrap ``module.name`` so that its calls add to ``stages[label]`` (seconds)."""
+class Memory:
+    """Resident memory sampled every ``period`` seconds in a thread: the largest value seen
+    while each stage ran (stages of two threads overlap: a sample counts for every stage
+    running then), and the stages that were running at the process's peak."""
+
+    def __init__(self, period: float = 0.02):
+        import threading
+
+        self.period, self.active, self.peaks = period, {}, {}
+        self.peak, self.at_peak = 0, ()
+        self._page = os.sysconf("SC_PAGE_SIZE")
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def rss(self) -> int:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * self._page
+
+    def _run(self):
+        while not self._stop.wait(self.period):
+            self.sample()
+
+    def sample(self):
+        r = self.rss()
+        running = tuple(s for s, n in list(self.active.items()) if n)
+        for s in running:
+            self.peaks[s] = max(self.peaks.get(s, 0), r)
+        if r > self.peak:
+            self.peak, self.at_peak = r, running
+
+    def enter(self, label):
+        self.sample()
+        self.active[label] = self.active.get(label, 0) + 1
+
+    def leave(self, label):
+        self.sample()
+        self.active[label] -= 1
+
+    def report(self) -> dict:
+        self._stop.set()
+        self.sample()
+        return {"stage_peaks_gib": {s: v / 2**30 for s, v in self.peaks.items()},
+                "sampled_peak_gib": self.peak / 2**30, "running_at_peak": list(self.at_peak)}
+
+
+def _timed(module, name, stages, label=None, memory: Memory | None = None):
+    """Wrap ``module.name`` so that its calls add to ``stages[label]`` (seconds) and, with
+    ``memory``, to its per-stage peaks."""
     real = getattr(module, name)
+    label = label or name
 
     def wrapper(*args, **kwargs):
         t = time.perf_counter()
+        if memory is not None:
+            memory.enter(label)
         try:
             return real(*args, **kwargs)
         finally:
-            stages[label or name] = stages.get(label or name, 0.0) + time.perf_counter() - t
+            stages[label] = stages.get(label, 0.0) + time.perf_counter() - t
+            if memory is not None:
+                memory.leave(label)
 
     setattr(module, name, wrapper)
 
@@ -104,12 +156,20 @@ def child(job: str, spec: str, k: int) -> dict:
         jghks.spectrum0(mesh, k)
         out["seconds"] = time.perf_counter() - t
         return out
-    _timed(es.laplacians, "laplacian0", stages, "assembly")
-    _timed(d1.laplacians, "laplacian1", stages, "assembly")
-    _timed(inertia, "count_below", stages, "edge count")
-    _timed(es, "solve0", stages, "Delta0 solve")
-    _timed(es, "_harmonic_and_coexact", stages, "co-exact part")
-    _timed(d1, "certify_delta1", stages, "certificate")
+    memory = Memory()
+    _timed(es.laplacians, "laplacian0", stages, "assembly", memory)
+    _timed(d1.laplacians, "laplacian1", stages, "assembly", memory)
+    _timed(inertia, "count_below", stages, "edge count", memory)
+    _timed(es, "solve0", stages, "Delta0 solve", memory)
+    _timed(es, "_harmonic_and_coexact", stages, "co-exact part", memory)
+    _timed(d1, "certify_delta1", stages, "certificate", memory)
+    # finer stages for the memory table only (they run inside the ones above)
+    from jghks.spectra import coexact, solve as pencil_solve
+    from jghks.linalg import lanczos
+
+    for module, name in ((coexact, "exact_forms"), (coexact, "merge"),
+                         (pencil_solve, "canonical_signs"), (lanczos, "largest_eigenpairs")):
+        _timed(module, name, {}, name, memory)
     t = time.perf_counter()
     s0, s1 = jghks.spectra01(mesh, k, k)
     out["seconds"] = time.perf_counter() - t
@@ -117,8 +177,11 @@ def child(job: str, spec: str, k: int) -> dict:
     import resource
 
     out["spectra_peak_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    out["rss_after_spectra_gib"] = memory.rss() / 2**30
     t = time.perf_counter()
+    memory.enter("signatures (float32)")
     (res,) = jghks.signatures_batch([(mesh, s0, s1)], n_times=100, k=k)
+    memory.leave("signatures (float32)")
     stages["signatures (float32)"] = time.perf_counter() - t
     from jghks.files import contents
 
@@ -127,13 +190,16 @@ def child(job: str, spec: str, k: int) -> dict:
         return out
 
     t = time.perf_counter()
+    memory.enter("write")
     full = res.replace(evals0=s0.evals, evals1=s1.evals, verts=mesh.verts,
                        vertex_map=np.arange(mesh.n_verts), face_map=np.arange(mesh.n_faces))
     path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_scale_{os.getpid()}.npz"
     np.savez(path, **contents.compact(full, [k_ for k_ in contents.PRIMARY if k_ != "metadata"]))
+    memory.leave("write")
     stages["write"] = time.perf_counter() - t
     path.unlink()
     out["stages"] = stages
+    out.update(memory.report())
     return out
 
 

@@ -15,7 +15,7 @@ from jaxtyping import Array, Float
 from . import signatures as sig
 from .frames import FaceGeometry
 from .result import Signatures
-from .sharding import ghks_invariants_sharded, hks_sharded
+from .sharding import ghks_normalized_sharded, hks_sharded
 
 
 @partial(jax.jit, static_argnames=("chunk",))
@@ -32,7 +32,7 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"],
             before this program: ``time_scales(spec1.evals, n)``).
         hks_ts: (t,) time scales of the HKS (the Sun et al. rule on the Delta0 spectrum is
             ``time_scales(spec0.evals, n)``, as pyFM does); None: the same ``ts``.
-        chunk: faces per block of the GHKS (:func:`jghks.ghks_invariants`).
+        chunk: faces per block of the GHKS (:func:`jghks.kernels.signatures.ghks_normalized`).
 
     Pure and shape-polymorphic only through padding: vmap it over stacked padded inputs
     (``jax.vmap(all_signatures, in_axes=(0, 0, 0, None))``) to run a batch as one program.
@@ -46,20 +46,19 @@ def all_signatures(spec0, spec1, geometry: FaceGeometry, ts: Float[Array, " t"],
     # (normalized GHKS, scaled HKS) then never divide an underflowed 0 by 0 at large t, where
     # they tend to the first eigenpair's own ratio (not NaN).
     s1, s0 = _smallest(spec1), _smallest(spec0)
-    vectors = sig.whitney_by_face(spec1.evecs, geometry)  # (f, 2, k): the fastest layout
-    rel = ghks_invariants_sharded(spec1.evals - s1, vectors, ts, w1, chunk=chunk, by_face=True)
+    # the normalized invariants straight from the eigenvectors, faces streamed in blocks: no
+    # (f, 2, k) Whitney vectors or (4, t, f) invariants are ever held
+    rel = ghks_normalized_sharded(spec1.evals - s1, spec1.evecs, geometry, ts, w1, chunk=chunk)
     areas = geometry.areas.astype(dtype)
-    total_rel = sig.integrated_trace(rel.trace, areas)
-    safe = jnp.where(total_rel > 0, total_rel, 1.0)[:, None]  # 0 only if every pair is padding
     h_rel = hks_sharded(spec0.evals - s0, spec0.evecs, hks_ts, w0)
     trace0 = sig.heat_trace(spec0.evals - s0, hks_ts, w0)
     scaled = h_rel / jnp.where(trace0 > 0, trace0, 1.0)[:, None]
     # the primary arrays; every other signature is a property of Signatures (the same kernels)
     return Signatures(ts=ts, hks_ts=hks_ts, hks_scaled=scaled,
                       hks_trace=trace0 * jnp.exp(-s0 * hks_ts),
-                      ghks_smaller_normalized=rel.smaller / safe,
-                      ghks_larger_normalized=rel.larger / safe,
-                      ghks_integrated_trace=total_rel * jnp.exp(-s1 * ts),
+                      ghks_smaller_normalized=rel.smaller,
+                      ghks_larger_normalized=rel.larger,
+                      ghks_integrated_trace=rel.integrated_trace * jnp.exp(-s1 * ts),
                       faces=geometry.faces, areas=areas)
 
 

@@ -49,6 +49,44 @@ def _ghks_fn(devices: tuple, chunk: int | None, face_axis: int):
 
 
 @lru_cache(maxsize=None)
+def _normalized_fn(devices: tuple, chunk: int | None):
+    mesh = Mesh(np.array(devices), ("faces",))
+    faces = P("faces")
+
+    def block(evals, evecs, grads, signs, edges, areas, ts, weights):  # one device's faces
+        return sig._ghks_normalized(evals, evecs, grads, signs, edges, areas, ts, weights, chunk,
+                                    total=lambda q: jax.lax.psum(q, "faces"))
+
+    split = shard_map(block, mesh=mesh,
+                      in_specs=(P(), P(), faces, faces, faces, faces, P(), P()),
+                      out_specs=sig.NormalizedGHKS(P(None, "faces"), P(None, "faces"), P()))
+
+    def run(evals, evecs, geometry, ts, weights):
+        f, n = geometry.n_faces, len(devices)
+        # padded faces: zero gradients, signs and area (zero vectors), edge 0 (in bounds)
+        arrays = [_pad(x, 0, n) for x in (geometry.grads, geometry.face_signs,
+                                          geometry.face_edges, geometry.areas)]
+        out = split(evals, evecs, *arrays, ts, weights)
+        return sig.NormalizedGHKS(out.smaller[:, :f], out.larger[:, :f], out.integrated_trace)
+
+    return jax.jit(run)
+
+
+def ghks_normalized_sharded(evals, evecs, geometry, ts, weights=None, *,
+                            chunk: int | None = sig.DEFAULT_CHUNK,
+                            devices=None) -> sig.NormalizedGHKS:
+    """:func:`jghks.kernels.signatures.ghks_normalized` with the faces split evenly over
+    ``devices`` (each device builds its faces' Whitney vectors from the replicated
+    eigenvectors; the per-eigenform sums of the trace integral are added across devices, the
+    one communication)."""
+    devices = _devices(devices)
+    if len(devices) == 1:
+        return sig.ghks_normalized(evals, evecs, geometry, ts, weights, chunk=chunk)
+    w = jnp.ones_like(evals) if weights is None else weights
+    return _normalized_fn(devices, chunk)(evals, evecs, geometry, ts, w)
+
+
+@lru_cache(maxsize=None)
 def _hks_fn(devices: tuple):
     mesh = Mesh(np.array(devices), ("verts",))
     split = shard_map(sig.hks, mesh=mesh, in_specs=(P(), P("verts", None), P(), P()),

@@ -100,20 +100,31 @@ def whitney_coefficients(geometry: FaceGeometry, dtype=None) -> Float[Array, "f 
     the Whitney interpolant of a 1-form a at the barycenter is sum_j a[edge j] D[f, j]
     (docs/method.md §5, (I alpha)(b) = 1/3 sum_j a_{j, j+1} (grad phi_{j+1} - grad phi_j))."""
     g = geometry.grads if dtype is None else geometry.grads.astype(dtype)
-    s = geometry.face_signs.astype(g.dtype)
-    return (jnp.roll(g, -1, axis=1) - g) * (s[..., None] / 3.0)
+    return _coefficients(g, geometry.face_signs)
+
+
+def _coefficients(grads, face_signs):
+    """:func:`whitney_coefficients` of (f, 3, 2) gradients and (f, 3) edge signs."""
+    s = face_signs.astype(grads.dtype)
+    return (jnp.roll(grads, -1, axis=1) - grads) * (s[..., None] / 3.0)
+
+
+def _whitney_rows(evecs, grads, face_signs, face_edges):
+    """(f, 2, k) :func:`whitney_by_face` of the faces whose (f, 3, 2) gradients, (f, 3) signs
+    and (f, 3) edge ids are given (all faces, or one block of them)."""
+    D = _coefficients(grads.astype(evecs.dtype), face_signs)  # (f, 3, 2)
+    rows = evecs.at[face_edges].get(mode="promise_in_bounds")  # (f, 3, k); edge ids are in
+    # bounds by construction (face_geometry), so no clamping code
+    return sum(rows[:, j, None, :] * D[:, j, :, None] for j in range(3))
 
 
 @jax.jit
 def whitney_by_face(evecs: Float[Array, "e k"], geometry: FaceGeometry) -> Float[Array, "f 2 k"]:
     """(f, 2, k) Whitney interpolants of the k 1-forms ``evecs`` (e, k) at the barycenters, in
-    each face's frame, face-major: the layout the signature program uses, as it is the
-    fastest to build and to read here (a gather of each face's three edge rows of ``evecs``,
-    k contiguous values each, and a 3 x 2 product per face; no transpose anywhere)."""
-    D = whitney_coefficients(geometry, evecs.dtype)  # (f, 3, 2)
-    rows = evecs.at[geometry.face_edges].get(mode="promise_in_bounds")  # (f, 3, k); edge ids
-    # are in bounds by construction (face_geometry), so no clamping code
-    return sum(rows[:, j, None, :] * D[:, j, :, None] for j in range(3))
+    each face's frame, face-major: the fastest layout to build and to read here (a gather of
+    each face's three edge rows of ``evecs``, k contiguous values each, and a 3 x 2 product
+    per face; no transpose anywhere)."""
+    return _whitney_rows(evecs, geometry.grads, geometry.face_signs, geometry.face_edges)
 
 
 @jax.jit
@@ -270,6 +281,81 @@ def _invariant_blocks(W, vectors, chunk, face_axis: int) -> Invariants:
         tail = jax.lax.slice_in_dim(vectors, n * chunk, f, axis=face_axis)
         out = jax.lax.dynamic_update_slice_in_dim(out, block(tail), n * chunk, axis=2)
     return Invariants(*out)
+
+
+class NormalizedGHKS(NamedTuple):
+    """The GHKS's primary arrays (:func:`ghks_normalized`)."""
+
+    smaller: jax.Array  # (t, f) smaller eigenvalue of K1(t) over int_M tr K1(t)
+    larger: jax.Array  # (t, f) larger eigenvalue of K1(t) over int_M tr K1(t)
+    integrated_trace: jax.Array  # (t,) int_M tr K1(t)
+
+
+@partial(jax.jit, static_argnames=("chunk",))
+def ghks_normalized(evals: Float[Array, " k"], evecs: Float[Array, "e k"],
+                    geometry: FaceGeometry, ts: Float[Array, " t"],
+                    weights: Float[Array, " k"] | None = None,
+                    chunk: int | None = DEFAULT_CHUNK) -> NormalizedGHKS:
+    """The normalized smaller and larger invariants of K1(t) on every face and int_M tr K1(t),
+    straight from the (e, k) Delta1 eigenvectors: what the signature program stores.
+
+    Equal to :func:`whitney_by_face`, :func:`ghks_invariants_by_face`, :func:`integrated_trace`
+    and the division, without their intermediate arrays: faces are processed ``chunk`` at a
+    time, each block's Whitney vectors built from its edges' rows of ``evecs`` and dropped
+    after its product, so besides the inputs and the two (t, f) outputs the memory is about
+    ``(6 k + 7 t) * chunk`` floats (no (f, 2, k) vectors, no (4, t, f) invariants). The trace
+    integral comes first, from per-eigenform sums (int tr K1(t) = sum_i w_i exp(-lam_i t)
+    sum_f area_f |v_i(f)|^2), so the second pass divides each block as it is made. Where the
+    integral is 0 (every pair padding) the invariants are divided by 1."""
+    return _ghks_normalized(evals, evecs, geometry.grads, geometry.face_signs,
+                            geometry.face_edges, geometry.areas, ts, weights, chunk)
+
+
+def _ghks_normalized(evals, evecs, grads, signs, edges, areas, ts, weights, chunk,
+                     total=lambda x: x) -> NormalizedGHKS:
+    """The body of :func:`ghks_normalized` on the face arrays; ``total`` completes the
+    per-eigenform sums (a sum over devices when the faces are split)."""
+    dtype = evecs.dtype
+    W = heat_weights(evals, ts, weights).astype(dtype)
+    areas = areas.astype(dtype)
+    f, nt = areas.shape[0], W.shape[0]
+    step = f if chunk is None or chunk >= f else chunk
+    n, rest = divmod(f, step)
+
+    def block(lo, size):
+        sl = lambda x: jax.lax.dynamic_slice_in_dim(x, lo, size, axis=0)  # noqa: E731
+        return _whitney_rows(evecs, sl(grads), sl(signs), sl(edges)), sl(areas)
+
+    def norms(v, a):  # (k,) sum over the block's faces of area |v_i|^2
+        return jnp.einsum("f,fak->k", a, v * v)
+
+    def add_norms(i, q):
+        return q + norms(*block(i * step, step))
+
+    q = jax.lax.fori_loop(0, n, add_norms, jnp.zeros(evecs.shape[1], dtype))
+    if rest:
+        q = q + norms(*block(n * step, rest))
+    integral = W @ total(q)
+    safe = jnp.where(integral > 0, integral, 1.0)[:, None]
+
+    def invariants_of(v):  # (c, 2, k) -> (2, t, c), divided by the integral
+        x, y = v[:, 0], v[:, 1]
+        P = jnp.concatenate([x * x, x * y, y * y], axis=0)
+        S = jax.lax.dot_general(W, P, (((1,), (1,)), ((), ())))
+        c = x.shape[0]
+        inv = _invariants3(S[:, :c], S[:, c:2 * c], S[:, 2 * c:], terms=W.shape[1])
+        return inv.smaller / safe, inv.larger / safe
+
+    def put(out, lo, size):  # the two outputs are separate loop carries, updated in place
+        v, _ = block(lo, size)
+        return tuple(jax.lax.dynamic_update_slice_in_dim(o, b, lo, axis=1)
+                     for o, b in zip(out, invariants_of(v)))
+
+    out = jax.lax.fori_loop(0, n, lambda i, out: put(out, i * step, step),
+                            (jnp.zeros((nt, f), dtype), jnp.zeros((nt, f), dtype)))
+    if rest:
+        out = put(out, n * step, rest)
+    return NormalizedGHKS(*out, integral)
 
 
 @jax.jit

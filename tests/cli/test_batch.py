@@ -283,11 +283,19 @@ SHARDED = textwrap.dedent("""
     plain = jghks.ghks_invariants(ev, vec, ts, w)
     sharded = sharding.ghks_invariants_sharded(ev, vec, ts, w, chunk=32)
     assert len(sharded.trace.sharding.device_set) == 2, sharded.trace.sharding
+    g = jghks.face_geometry(mesh)
+    streamed = sharding.ghks_normalized_sharded(ev, jnp.asarray(s1.evecs), g, ts, w, chunk=32)
+    assert len(streamed.smaller.sharding.device_set) == 2, streamed.smaller.sharding
+    one = sharding.ghks_normalized_sharded(ev, jnp.asarray(s1.evecs), g, ts, w, chunk=32,
+                                           devices=jax.devices()[:1])
     hks = sharding.hks_sharded(ev0, phi, ts)
     inside_jit = jax.jit(lambda v: sharding.ghks_invariants_sharded(ev, v, ts).det)(vec)
     out = {f"inv_{i}": np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(a).max()
            for i, (a, b) in enumerate(zip(plain, sharded))}
     out["hks"] = np.abs(hks - jghks.hks(ev0, phi, ts)).max() / np.abs(hks).max()
+    for name in ("smaller", "larger", "integrated_trace"):
+        a, b = getattr(one, name), getattr(streamed, name)
+        out["normalized_" + name] = np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(a).max()
     out["jit"] = np.abs(inside_jit - jghks.ghks_invariants(ev, vec, ts).det).max()
     result = jghks.compute_signatures(jghks.load_mesh(sys.argv[1]), k=8, n_times=6)
     np.savez(sys.argv[2], **out, **{"pipeline_" + k: v for k, v in result.items()})
@@ -303,7 +311,8 @@ def test_sharded_kernels_equal_unsharded(tmp_path):
                           env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     with np.load(tmp_path / "o.npz") as out:
-        for key in ("inv_0", "inv_1", "inv_2", "inv_3", "hks", "jit"):
+        for key in ("inv_0", "inv_1", "inv_2", "inv_3", "hks", "jit", "normalized_smaller",
+                    "normalized_larger", "normalized_integrated_trace"):
             assert out[key] < 1e-12, (key, out[key])
         # compute_signatures on two devices (sharded GHKS) equals this one-device process
         ref = jghks.compute_signatures(jghks.load_mesh(path), k=8, n_times=6)

@@ -122,6 +122,54 @@ def test_face_major_kernels_equal_the_k_major_ones(fixed_spectra):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * float(jnp.abs(b).max()))
 
 
+def test_streamed_normalized_ghks_equals_the_composition(fixed_spectra):
+    """ghks_normalized (the program's GHKS: Whitney vectors built per block of faces, the
+    trace integral from per-eigenform sums) against whitney_by_face, ghks_invariants_by_face,
+    integrated_trace and the division, chunked with a partial last block and whole, with
+    weights and with a zero weight."""
+    from jghks.kernels import signatures as sig
+
+    mesh, _, s1 = fixed_spectra("torus14", k1=12)
+    with x64():
+        g = jghks.face_geometry(mesh, jnp.float64)
+        X, ev = jnp.asarray(s1.evecs), jnp.asarray(s1.evals)
+        ts = jnp.geomspace(1e-2, 1.0, 5)
+        for w in (None, jnp.linspace(0.5, 1.0, 12), jnp.zeros(12).at[3].set(1.0)):
+            inv = jghks.ghks_invariants_by_face(ev, jghks.whitney_by_face(X, g), ts, w)
+            total = jghks.integrated_trace(inv.trace, g.areas)
+            for chunk in (None, 50, 64, mesh.n_faces):
+                got = sig.ghks_normalized(ev, X, g, ts, w, chunk=chunk)
+                scale = float(jnp.abs(inv.larger / total[:, None]).max())
+                np.testing.assert_allclose(got.integrated_trace, total, rtol=1e-12)
+                np.testing.assert_allclose(got.smaller, inv.smaller / total[:, None],
+                                           rtol=1e-11, atol=1e-14 * scale)
+                np.testing.assert_allclose(got.larger, inv.larger / total[:, None],
+                                           rtol=1e-11, atol=1e-14 * scale)
+
+
+def test_the_program_holds_no_whitney_vectors_or_invariant_stack():
+    """The compiled program's scratch memory (XLA's own accounting, no run): besides its
+    inputs and outputs it holds per-block arrays only, not the (f, 2, k) Whitney vectors and
+    the (4, t, f) invariants it once built (137 MiB of scratch at this size, where those two
+    alone are 92 MiB; now under half of them)."""
+    from jghks.bridge.geometry import SLOT_WIDTH
+    from jghks.kernels.frames import FaceGeometry
+    from jghks.spectra import Spectrum
+
+    v, e, f, k, t, extra = 20000, 60000, 40000, 100, 100, 100
+    like = lambda *s, kind=np.float32: jax.ShapeDtypeStruct(s, kind)  # noqa: E731
+    spec = lambda n, d: Spectrum(like(k), like(n, k), d, mask=like(k))  # noqa: E731
+    g = FaceGeometry(like(f, 2, 3), like(f, 3, 2), like(f, 3, kind=np.int32), like(f, 3),
+                     like(f), like(f, 3, kind=np.int32), like(v),
+                     like(SLOT_WIDTH, v + extra, kind=np.int32), like(SLOT_WIDTH, v + extra),
+                     like(extra, kind=np.int32))
+    compiled = padded.all_signatures.lower(spec(v, 0), spec(e, 1), g, like(t), like(t),
+                                           chunk=4096).compile()
+    scratch = compiled.memory_analysis().temp_size_in_bytes
+    dropped = (f * 2 * k + 4 * t * f) * 4  # the Whitney vectors and the invariant stack
+    assert scratch < 0.5 * dropped, (scratch / 2**20, dropped / 2**20)
+
+
 def test_face_to_vertex_by_slots_equals_the_corner_scatter_with_high_degree_vertices():
     """The per-vertex average from vertex slots (a gather per slot column; extra rows for
     vertices of degree > 8) equals face_to_vertex's scatter-add, padded or not, on a mesh with

@@ -51,7 +51,8 @@ def exact_forms(mesh: Mesh, spec0, keep_edges: np.ndarray, rtol: float = 1e-9):
         return evals, np.zeros((len(keep_edges), 0))
     nonzero = evals > rtol * evals.max()
     phi = np.asarray(spec0.evecs)[:, nonzero]
-    forms = (dec.d0(mesh) @ phi)[keep_edges] / np.sqrt(evals[nonzero])
+    forms = dec.d0(mesh)[keep_edges] @ phi  # the kept rows of d0 first: one (e', k) array
+    forms /= np.sqrt(evals[nonzero])
     return evals[nonzero], forms
 
 
@@ -170,9 +171,15 @@ def kernel_dimension_of_S(mesh: Mesh, bc: str, n_edges: int) -> int:
     return n_edges - (mesh.n_faces - len(constant_2form_components(mesh, bc)))
 
 
-def merge(exact_vals, exact_vecs, other_vals, other_vecs, k):
-    """The k smallest of the union of two eigen-decompositions."""
+def merge(exact_vals, exact_vecs, other_vals, other_vecs, k, rows: int = 1 << 15):
+    """The k smallest of the union of two eigen-decompositions. The eigenvectors are gathered
+    ``rows`` rows at a time into the one (n, k) result, so besides the two inputs no full-size
+    temporary is made (on a 3M-edge mesh each (n, k) copy is 2.4 GB)."""
     vals = np.concatenate([exact_vals, other_vals])
     order = np.argsort(vals, kind="stable")[:k]
-    vecs = np.concatenate([exact_vecs, other_vecs], axis=1)[:, order]
+    n = exact_vecs.shape[0]
+    vecs = np.empty((n, len(order)), np.result_type(exact_vecs, other_vecs))
+    for a in range(0, n, rows):
+        both = np.concatenate([exact_vecs[a:a + rows], other_vecs[a:a + rows]], axis=1)
+        np.take(both, order, axis=1, out=vecs[a:a + rows])
     return vals[order], vecs, order

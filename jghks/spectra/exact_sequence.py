@@ -141,7 +141,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
             return Spectrum(ev0, pencil0.embed(X0), 0, sub0), False
 
         if ahead is not None:
-            lam_c, forms_c, sub = ahead
+            (lam_c, forms_c, sub), ahead = ahead, None  # the forms are held once, here
             spec0, reused = delta0_part()  # Delta0's pairs cover tau: nothing left to solve
         else:
             job0 = run(delta0_part)
@@ -170,6 +170,7 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     if n_harm != harmonic:
         raise SolverError(f"found {n_harm} harmonic 1-forms where the topology says {harmonic}")
     vals, vecs, _ = coexact.merge(lam_e, forms_e, lam_c, forms_c, k)
+    del forms_e, forms_c  # the merged copy is all that is kept
     info.min_eval_raw = sub.min_eval_raw or 0.0
     info.min_eval_raw_relative = sub.min_eval_raw_relative or 0.0
     return vals, pencil_solve.canonical_signs(vecs), spec0

@@ -296,3 +296,44 @@ def test_coexact_on_faces_equals_coexact_on_edges(name, bc):
     for g in clusters:
         np.testing.assert_allclose(np.linalg.svd(C[np.ix_(g, g)], compute_uv=False), 1.0,
                                    atol=1e-6)
+
+
+def test_merge_gathers_in_row_blocks_and_takes_the_smallest():
+    """coexact.merge (the k smallest of the exact and co-exact parts, gathered a block of rows
+    at a time into one result) against the concatenate-and-index formula, with a partial last
+    block, interleaved values, ties kept in order (exact first) and an empty part."""
+    from jghks.spectra import coexact
+
+    rng = np.random.default_rng(3)
+    n = 1000
+    ve, vc = np.array([0.5, 2.0, 2.0, 7.0]), np.array([1.0, 2.0, 3.0])
+    Xe, Xc = rng.standard_normal((n, 4)), rng.standard_normal((n, 3))
+    for k in (1, 5, 7):
+        for rows in (64, 333, n, 1 << 15):
+            vals, vecs, order = coexact.merge(ve, Xe, vc, Xc, k, rows=rows)
+            ref = np.argsort(np.concatenate([ve, vc]), kind="stable")[:k]
+            np.testing.assert_array_equal(order, ref)
+            np.testing.assert_array_equal(vals, np.concatenate([ve, vc])[ref])
+            np.testing.assert_array_equal(vecs, np.concatenate([Xe, Xc], axis=1)[:, ref])
+            assert vecs.flags.c_contiguous
+    vals, vecs, _ = coexact.merge(np.zeros(0), np.zeros((n, 0)), vc, Xc, 2, rows=100)
+    np.testing.assert_array_equal(vecs, Xc[:, :2])
+
+
+def test_merge_makes_no_full_size_temporary():
+    """The merge's traced peak (NumPy reports its buffers to tracemalloc) is the result plus
+    one block of rows, not the two full (n, k) copies that concatenating and then indexing
+    made (2.4 GB each on a 3M-edge mesh)."""
+    import tracemalloc
+
+    from jghks.spectra import coexact
+
+    n = 400_000
+    Xe, Xc = np.ones((n, 4)), np.ones((n, 3))
+    tracemalloc.start()
+    try:
+        _, vecs, _ = coexact.merge(np.arange(4.0), Xe, np.arange(3.0) + 0.5, Xc, 7)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1.5 * vecs.nbytes, (peak / 2**20, vecs.nbytes / 2**20)

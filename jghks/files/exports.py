@@ -1,10 +1,10 @@
 """Signatures in the files that viewers and peer libraries read.
 
-- :func:`write_vtu`: VTK XML unstructured grid (ParaView, pyvista, meshio) through meshio: point
-  arrays ``hks_scaled`` and ``ghks_<inv>_vertex``, cell arrays ``ghks_<inv>_normalized``, each
-  with one component per time scale, every time scale of the result. Each component is named by
-  its time scale (``t=0.0123``, VTK's ``ComponentName<i>`` attributes, which meshio's writer
-  leaves out and VTK's XML reader reads), so ParaView's component menu walks through t by name;
+- :func:`write_vtu`: VTK XML unstructured grid (ParaView, pyvista, meshio), raw appended binary
+  data streamed to the file: point arrays ``hks_scaled`` and ``ghks_<inv>_vertex``, cell arrays
+  ``ghks_<inv>_normalized``, each with one component per time scale, every time scale of the
+  result. Each component is named by its time scale (``t=0.0123``, VTK's ``ComponentName<i>``
+  attributes, which VTK's XML reader reads), so ParaView's component menu walks through t by name;
   the time scales are also field data ``ts`` / ``hks_ts``. One array per signature, not one
   per time scale: the same bytes, and a menu of 9 arrays instead of 900 at the default 100 t.
 - :func:`write_ply`: ASCII PLY of what each PLY reader can take. What the readers expose
@@ -160,33 +160,82 @@ def _colours(values: np.ndarray) -> np.ndarray:
     return np.round(matplotlib.colormaps["RdYlBu_r"](scaled)[:, :3] * 255).astype(np.uint8)
 
 
-def write_vtu(result: dict, path: str | os.PathLike, dtype=np.float32) -> None:
-    """VTK XML unstructured grid of a result (meshio's writer): every time scale of every
-    signature, one component per t (point arrays (v, t), cell arrays (f, t)), each component
-    named ``t=<value>`` (``hks_ts`` for ``hks_scaled``, ``ts`` for the GHKS). The arrays are
-    ``dtype`` (float32, refused with a ValueError where the values do not fit it, or
-    float64); the coordinates float64."""
-    import meshio
+def write_vtu(result: dict, path: str | os.PathLike, dtype=np.float32,
+              rows: int = 1 << 16) -> None:
+    """VTK XML unstructured grid of a result: every time scale of every signature, one
+    component per t (point arrays (v, t), cell arrays (f, t)), each component named
+    ``t=<value>`` (``hks_ts`` for ``hks_scaled``, ``ts`` for the GHKS), the time scales as
+    field data. The arrays are ``dtype`` (float32, refused with a ValueError where the values
+    do not fit it, or float64); the coordinates float64.
 
+    Written as raw appended binary data (VTK's own layout, read by VTK, ParaView, pyvista and
+    meshio), streamed: one signature is made at a time and goes to the file ``rows`` rows at
+    a time, so the writer holds no copy of the whole data (a base64 or XML text of it was
+    1.3 to 2.6 times the arrays' size)."""
     ts, hks_ts = _times(result)
-    cast = lambda name, where="vertex": to_float(  # noqa: E731
-        _signature(result, name, where).T, dtype, _key(name, where))
-    point_data = {"hks_scaled": cast("hks")}
-    cell_data = {}
-    names = {"hks_scaled": component_names(hks_ts)}
+    verts = np.asarray(result["verts"], np.float64)
+    faces = np.asarray(result["faces"])
+    v, f = len(verts), len(faces)
+    kind = "Float64" if np.dtype(dtype) == np.float64 else "Float32"
+    # (array name, signature, per vertex or face, its time scales)
+    point = [("hks_scaled", "hks", "vertex", hks_ts)]
+    cell = []
     if _has_ghks(result):
         for inv in GHKS_INVARIANTS:
-            point_data[f"ghks_{inv}_vertex"] = cast(inv)
-            cell_data[f"ghks_{inv}_normalized"] = [cast(inv, "face")]
-            names[f"ghks_{inv}_vertex"] = names[f"ghks_{inv}_normalized"] = component_names(ts)
-    mesh = meshio.Mesh(np.asarray(result["verts"], np.float64),
-                       [("triangle", np.asarray(result["faces"]))], point_data=point_data,
-                       cell_data=cell_data)
+            point.append((f"ghks_{inv}_vertex", inv, "vertex", ts))
+            cell.append((f"ghks_{inv}_normalized", inv, "face", ts))
+    sizes = {"Points": v * 3 * 8, "connectivity": f * 3 * 8, "offsets": f * 8, "types": f}
+    width = np.dtype(dtype).itemsize
+    for name, _, where, times in point + cell:
+        sizes[name] = (v if where == "vertex" else f) * len(times) * width
+    offsets, at = {}, 0
+    for name, size in sizes.items():
+        offsets[name] = at
+        at += 8 + size  # each block: its UInt64 byte count, then its bytes
+
+    def tag(name, vtk_type, comps=1, labels=None, with_name=True):
+        attrs = "".join(f' ComponentName{i}="{label}"' for i, label in enumerate(labels or ()))
+        named = f' Name="{name}"' if with_name else ""
+        return (f'<DataArray type="{vtk_type}"{named} NumberOfComponents="{comps}"{attrs} '
+                f'format="appended" offset="{offsets[name]}"/>\n')
+
+    field = "".join(
+        f'<DataArray type="Float64" Name="{name}" NumberOfTuples="{len(a)}" format="ascii">'
+        + " ".join(f"{x:.17g}" for x in np.asarray(a, np.float64)) + "</DataArray>\n"
+        for name, a in (("ts", ts), ("hks_ts", hks_ts)))
+    header = (
+        '<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="1.0" '
+        'byte_order="LittleEndian" header_type="UInt64">\n<UnstructuredGrid>\n'
+        f"<FieldData>\n{field}</FieldData>\n"
+        f'<Piece NumberOfPoints="{v}" NumberOfCells="{f}">\n'
+        f'<Points>\n{tag("Points", "Float64", 3, with_name=False)}</Points>\n'
+        f'<Cells>\n{tag("connectivity", "Int64")}{tag("offsets", "Int64")}'
+        f'{tag("types", "UInt8")}</Cells>\n'
+        "<PointData>\n" + "".join(tag(n, kind, len(t), component_names(t))
+                                  for n, _, _, t in point) + "</PointData>\n"
+        "<CellData>\n" + "".join(tag(n, kind, len(t), component_names(t))
+                                 for n, _, _, t in cell) + "</CellData>\n"
+        '</Piece>\n</UnstructuredGrid>\n<AppendedData encoding="raw">\n_')
+    out_type = np.dtype(dtype).newbyteorder("<")
     tmp, commit, discard = atomic_path(path, suffix=".vtu", clean_stale=True)
     try:
-        meshio.write(tmp, mesh, file_format="vtu", compression=None)
-        _annotate(tmp, {"ts": ts, "hks_ts": hks_ts}, names,
-                  "Float64" if np.dtype(dtype) == np.float64 else "Float32")
+        with open(tmp, "wb") as fh:
+            fh.write(header.encode("ascii"))
+
+            def block(name, n, make):  # n rows, made ``rows`` at a time
+                fh.write(np.uint64(sizes[name]).astype("<u8").tobytes())
+                for a in range(0, n, rows):
+                    fh.write(np.ascontiguousarray(make(a, min(a + rows, n))).tobytes())
+
+            block("Points", v, lambda a, b: verts[a:b].astype("<f8"))
+            block("connectivity", f, lambda a, b: faces[a:b].astype("<i8"))
+            block("offsets", f, lambda a, b: 3 * np.arange(a + 1, b + 1, dtype="<i8"))
+            block("types", f, lambda a, b: np.full(b - a, 5, np.uint8))  # VTK_TRIANGLE
+            for name, sig_name, where, _ in point + cell:
+                values = to_float(_signature(result, sig_name, where), out_type, name)  # (t, n)
+                block(name, values.shape[1], lambda a, b, x=values: x[:, a:b].T)
+                del values
+            fh.write(b"\n</AppendedData>\n</VTKFile>\n")
         commit()
     finally:
         discard()
@@ -201,27 +250,3 @@ def component_names(ts: np.ndarray) -> list[str]:
         if len(set(names)) == len(names):
             return names
     return [f"t={t!r}" for t in ts.tolist()]
-
-
-def _annotate(path: str, field_data: dict[str, np.ndarray],
-              components: dict[str, list[str]], vtk_type: str = "Float32") -> None:
-    """What meshio's writer leaves out: the time scales as VTK field data (ParaView's "Field
-    Data", pyvista's ``field_data``) and the name of each component of the arrays in
-    ``components`` (``ComponentName<i>`` attributes of their ``DataArray``, which VTK's XML
-    reader turns into the array's component names: ParaView's component menu)."""
-    with open(path, encoding="ascii") as fh:
-        text = fh.read()
-    block = "".join(
-        f'<DataArray type="Float64" Name="{name}" NumberOfTuples="{len(a)}" format="ascii">'
-        + " ".join(f"{x:.17g}" for x in np.asarray(a, np.float64)) + "</DataArray>"
-        for name, a in field_data.items())
-    text = text.replace("<UnstructuredGrid>", f"<UnstructuredGrid><FieldData>{block}</FieldData>",
-                        1)
-    for name, labels in components.items():
-        attrs = "".join(f' ComponentName{i}="{label}"' for i, label in enumerate(labels))
-        tag = f'<DataArray type="{vtk_type}" Name="{name}"'
-        if text.count(tag) != 1:
-            raise RuntimeError(f"meshio's VTU has {text.count(tag)} arrays {name!r}, expected 1")
-        text = text.replace(tag, tag + attrs, 1)
-    with open(path, "w", encoding="ascii") as fh:
-        fh.write(text)

@@ -103,15 +103,12 @@ def _save_npz(result: dict, path: str, args=None) -> None:
     """The arrays ``--keys`` asks for (default: the primary ones, :mod:`jghks.files.contents`),
     big ones in float32 unless ``--float64``, uncompressed (zlib took 9.5 s of 14.8 on spot and
     saved 6 %), written to a temporary name and moved into place."""
-    import numpy as np
-
     from ..files import contents as results
 
     keys = results.parse_keys(getattr(args, "keys", None), "evals1" not in result)
-    data = results.compact(result, keys, _float_type(args))
     tmp, commit, discard = atomic_path(path, suffix=".npz", clean_stale=True)
-    try:
-        np.savez(tmp, **data)
+    try:  # each array cast and written in turn: one float32 copy at a time
+        results.write_npz(tmp, results.compact_items(result, keys, _float_type(args)))
         commit()
     finally:
         discard()

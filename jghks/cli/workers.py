@@ -145,7 +145,7 @@ def run_job(job: Job) -> dict:
             result = result.replace(metadata=json.dumps(meta, default=str))
             dtype = np.float64 if prepare.get("float64") else np.float32
             written = st.write_entry(job.store, job.name,
-                                     results.compact(result, results.PRIMARY, dtype))
+                                     results.compact_items(result, results.PRIMARY, dtype))
             record["entry_sha256"] = st.file_sha256(written)  # verified on skip and on load
         record["warnings"] = sorted({str(w.message) for w in caught})
         return {**record, "status": "done", "seconds": time.perf_counter() - t}

@@ -67,14 +67,33 @@ def parse_keys(text: str | None, hks_only: bool = False) -> tuple[str, ...]:
 def compact(result: dict, keys=PRIMARY, dtype=np.float32) -> dict:
     """The arrays of ``result`` a file stores: ``keys`` (primary or derived, derived ones
     computed here when ``result`` lacks them), big float arrays as ``dtype``."""
-    full = complete(result, keys)
-    out = {}
+    return dict(compact_items(result, keys, dtype))
+
+
+def compact_items(result: dict, keys=PRIMARY, dtype=np.float32):
+    """:func:`compact`'s (key, array) pairs one at a time, each derived and cast as it is
+    reached: a writer that consumes them (:func:`write_npz`) holds one cast copy at a time,
+    not a copy of everything."""
     for key in keys:
-        value = np.asarray(full[key])
+        value = np.asarray(complete(result, [key])[key])
         if value.dtype.kind == "f" and key not in SMALL:
             value = to_float(value, dtype, key)
-        out[key] = value
-    return out
+        yield key, value
+
+
+def write_npz(file, items) -> None:
+    """An uncompressed ``.npz`` (what ``np.savez`` writes; ``np.load`` reads it) of the
+    (name, array) ``items``, each written as it comes and then released: with
+    :func:`compact_items` the file's float32 copies are made one array at a time. ``file``: a
+    path or a binary file opened for writing. Arrays are stored without pickling."""
+    import zipfile
+
+    with zipfile.ZipFile(file, mode="w", compression=zipfile.ZIP_STORED,
+                         allowZip64=True) as zf:
+        for name, value in items:
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+            del value
 
 
 def to_float(value, dtype, key: str) -> np.ndarray:
@@ -91,6 +110,30 @@ def to_float(value, dtype, key: str) -> np.ndarray:
         cast = value.astype(dtype, copy=False)
     if cast.dtype == value.dtype:
         return cast
+    # the checks make boolean and cast-sized temporaries only (no |value| copy of the input)
+    finite = np.isfinite(value)
+    top = 0.0  # the largest finite magnitude
+    if value.size:
+        top = max(float(value.max(where=finite, initial=-np.inf)),
+                  -float(value.min(where=finite, initial=np.inf)), 0.0)
+    if np.any(np.isinf(cast) & finite):
+        raise ValueError(
+            f"{key} has values up to {top:.3g}, beyond {info.dtype.name}'s range (at most "
+            f"{info.max:.3g}): the mesh's size is extreme (the ratios scale like 1 / area); "
+            "write the files in float64 (--float64, float64=True) or rescale the mesh to "
+            "unit size")
+    if top > 0:
+        small = np.flatnonzero(np.abs(cast) < info.tiny)  # 0 or subnormal after the cast
+        magnitude = np.abs(value.flat[small]) if small.size else np.zeros(0)
+        lost = magnitude >= top * info.eps
+        if np.any(lost):
+            raise ValueError(
+                f"{key} has values down to {magnitude[lost].min():.3g}, below "
+                f"{info.dtype.name}'s range (they would be stored as 0 or subnormal, under "
+                f"{info.tiny:.3g}): the mesh's size is extreme (the ratios scale like 1 / "
+                "area); write the files in float64 (--float64, float64=True) or rescale the "
+                "mesh to unit size")
+    return cast
     finite = np.isfinite(value)
     if not np.all(np.isfinite(cast) | ~finite):
         big = np.abs(value[finite]).max()

@@ -94,15 +94,19 @@ def file_sha256(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def write_entry(store: str | os.PathLike, name: str, result: dict) -> Path:
+def write_entry(store: str | os.PathLike, name: str, result) -> Path:
     """Write one mesh's result atomically: a temporary file beside it, then ``os.replace``
-    (its SHA-256, :func:`file_sha256`, goes into the index: :func:`entry_intact`)."""
+    (its SHA-256, :func:`file_sha256`, goes into the index: :func:`entry_intact`). ``result``:
+    a dict of arrays, or (name, array) pairs written as they come
+    (:func:`jghks.files.contents.compact_items`)."""
+    from .contents import write_npz
+
     path = entry_path(store, name)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp, commit, discard = atomic_path(path, suffix=".npz")
     try:
         with open(tmp, "wb") as f:
-            np.savez(f, **result)
+            write_npz(f, result.items() if isinstance(result, dict) else result)
         commit()  # fsync, mode, rename
     finally:
         discard()

@@ -128,15 +128,20 @@ def test_refused_mesh_is_one_line(tmp_path):
 def test_failed_write_leaves_no_file(tmp_path, monkeypatch):
     target = tmp_path / "out.npz"
 
-    def broken(path, **arrays):
-        with open(path, "wb") as fh:
-            fh.write(b"half")
-        raise KeyboardInterrupt  # as if Ctrl-C arrived mid-write
+    real = np.lib.format.write_array
+    calls = []
 
-    monkeypatch.setattr(np, "savez", broken)
+    def broken(fh, array, **kw):  # the first array is written, Ctrl-C arrives at the second
+        calls.append(1)
+        if len(calls) > 1:
+            raise KeyboardInterrupt
+        return real(fh, array, **kw)
+
+    monkeypatch.setattr(np.lib.format, "write_array", broken)
     code = cli.main(["compute", CUBE, "-o", str(target), "-k", "5", "--times", "3"])
     assert code == 130
     assert list(tmp_path.iterdir()) == []  # neither the target nor the temporary file
+    assert len(calls) == 2  # interrupted mid-file, after one array was on disk
 
 
 def test_existing_output_survives_a_failure(tmp_path, monkeypatch):

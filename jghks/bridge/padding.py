@@ -36,17 +36,28 @@ class Buckets:
             one (for sizes above ``minimum``), so at most ``ratio - 1`` of the work is padding.
         minimum: the smallest bucket.
         multiple: every bucket is a multiple of this.
+        fine_above: from this size on the sequence grows by ``fine_ratio`` instead: a large
+            mesh's signature stage costs far more than one compile (on a 1M-vertex mesh, 20-40
+            s against 1-3 s), and padding by up to ``ratio`` would add that much of its time
+            and of its largest arrays (35 % of a 1M-vertex mesh's with ratio 1.5).
+        fine_ratio: the growth between buckets from ``fine_above`` on (> 1, at most ``ratio``).
     """
 
     ratio: float = 1.5
     minimum: int = 512
     multiple: int = 128
+    fine_above: int = 1 << 18
+    fine_ratio: float = 1.05
 
     def __post_init__(self):
-        if not (isinstance(self.ratio, (int, float)) and self.ratio > 1.0 and
-                math.isfinite(self.ratio)):
-            raise ValueError(f"Buckets.ratio must be a finite number > 1, got {self.ratio!r}")
-        for name in ("minimum", "multiple"):
+        for name in ("ratio", "fine_ratio"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 1.0 and math.isfinite(value)):
+                raise ValueError(f"Buckets.{name} must be a finite number > 1, got {value!r}")
+        if self.fine_ratio > self.ratio:
+            raise ValueError(f"Buckets.fine_ratio ({self.fine_ratio!r}) must not exceed "
+                             f"Buckets.ratio ({self.ratio!r})")
+        for name in ("minimum", "multiple", "fine_above"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"Buckets.{name} must be an integer >= 1, got {value!r}")
@@ -79,9 +90,12 @@ class Buckets:
         return -(-n // self.multiple) * self.multiple
 
     def _sizes(self, accept) -> int:
-        size = self._round(self.minimum)
+        size, fine = self._round(self.minimum), self._round(self.fine_above)
         while not accept(size):
-            size = self._round(math.ceil(size * self.ratio))
+            if size < fine:  # the coarse sequence, with a stop at fine_above itself
+                size = min(self._round(math.ceil(size * self.ratio)), fine)
+            else:
+                size = self._round(math.ceil(size * self.fine_ratio))
         return size
 
 

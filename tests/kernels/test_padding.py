@@ -97,9 +97,27 @@ def test_buckets_are_geometric_deterministic_and_refuse_nonsense():
     for n in (1, 511, 512, 513, 4097, 99_999):
         assert n <= b.size(n) <= max(512, 1.5 * n + 128)
     assert len(sizes) <= np.ceil(np.log(100_000 / 512) / np.log(1.5)) + 1  # 14 from 512 to 100k
-    for bad in (dict(ratio=1.0), dict(ratio=float("nan")), dict(minimum=0), dict(multiple=2.5)):
+    for bad in (dict(ratio=1.0), dict(ratio=float("nan")), dict(minimum=0), dict(multiple=2.5),
+                dict(fine_ratio=1.0), dict(fine_ratio=1.6), dict(fine_above=0)):
         with pytest.raises(ValueError, match="Buckets"):
             jghks.Buckets(**bad)
+
+
+def test_large_meshes_are_padded_by_a_few_percent():
+    """From ``fine_above`` faces on, buckets grow by ``fine_ratio`` (1.05): the 655k-vertex
+    icosphere was padded to 1.37x its faces (and its inputs and outputs with them), the
+    1M-vertex torus to 1.35x; every size from 2^18 faces on is now padded by at most 5 %
+    (plus one multiple), and smaller ones as before."""
+    b = jghks.Buckets()
+    for v, e, f in ((655362, 1966080, 1310720), (999698, 2999094, 1999396)):
+        pv, pe, pf = b.shape(v, e, f)
+        assert pf <= 1.05 * f + 128 and pv <= 1.05 * v + 256 and pe <= 1.05 * e + 256, (pf / f)
+    for n in range(1 << 18, 5_000_000, 997):
+        assert n <= b.size(n) <= 1.05 * n + 128, n
+    assert b.size(1 << 18) == 1 << 18  # the coarse sequence stops at fine_above
+    coarse = jghks.Buckets(fine_above=1 << 40)  # the geometric sequence alone, as before
+    below = [n for n in range(0, 1 << 18, 101) if coarse.size(n) <= 1 << 18]
+    assert [b.size(n) for n in below] == [coarse.size(n) for n in below]
 
 
 def test_face_major_kernels_equal_the_k_major_ones(fixed_spectra):

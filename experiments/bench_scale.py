@@ -3,7 +3,7 @@ from 40k vertices up, LaPy's Delta0 beside them, and the growth exponents fitted
 
 Every measurement runs in a fresh process (its peak RSS is that process's, read by ``wait4``):
 
-- ``spectra01``: both spectra (k pairs each), with the time of each stage (assembly, the edge
+- ``spectra01``: both spectra (k pairs each), with the time and the resident memory (sampled every 20 ms) of each stage (assembly, the edge
   inertia count, the Delta0 solve, the harmonic + co-exact part, the final certificate; Delta0
   and the co-exact part run side by side, so the stages add up to more than the wall time),
   then the signatures in float32 (``signatures_batch`` on the solved spectra, 100 time scales)
@@ -145,7 +145,7 @@ def child(job: str, spec: str, k: int) -> dict:
         t = time.perf_counter()
         res = jghks.compute_signatures(mesh, k=k, n_times=100, memory_limit=float("inf"))
         path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_scale_{os.getpid()}.npz"
-        np.savez(path, **contents.compact(res, contents.PRIMARY))
+        _write(path, res, contents, contents.PRIMARY)
         path.unlink()
         out["seconds"] = time.perf_counter() - t
         out["estimate_gib"] = resources.estimate_bytes(mesh.n_verts, mesh.n_edges, mesh.n_faces,
@@ -194,13 +194,24 @@ def child(job: str, spec: str, k: int) -> dict:
     full = res.replace(evals0=s0.evals, evals1=s1.evals, verts=mesh.verts,
                        vertex_map=np.arange(mesh.n_verts), face_map=np.arange(mesh.n_faces))
     path = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_scale_{os.getpid()}.npz"
-    np.savez(path, **contents.compact(full, [k_ for k_ in contents.PRIMARY if k_ != "metadata"]))
+    _write(path, full, contents, [k_ for k_ in contents.PRIMARY if k_ != "metadata"])
     memory.leave("write")
     stages["write"] = time.perf_counter() - t
     path.unlink()
     out["stages"] = stages
     out.update(memory.report())
     return out
+
+
+def _write(path, result, contents, keys) -> None:
+    """The .npz as `jghks compute` writes it (each array cast and written in turn), or, in a
+    checkout before that writer, by np.savez of the compacted arrays."""
+    if hasattr(contents, "write_npz"):
+        contents.write_npz(path, contents.compact_items(result, keys))
+    else:
+        import numpy as np
+
+        np.savez(path, **contents.compact(result, keys))
 
 
 def measure(job: str, spec: str, k: int, env: dict | None = None) -> dict | None:
@@ -320,6 +331,20 @@ def _table(rows, k) -> list[str]:
         sp_peak = (row.get("spectra01") or {}).get("spectra_peak_gib")
         lines.append(f"| {row['mesh']} | " + " | ".join(_f(st.get(s)) for s in stage_names)
                      + f" | {_f(sp_peak, ' GiB', 2)} |")
+    mem_stages = ["edge count", "Delta0 solve", "co-exact part", "exact_forms", "merge",
+                  "certificate", "signatures (float32)", "write"]
+    if any((row.get("spectra01") or {}).get("stage_peaks_gib") for row in rows):
+        lines += ["", "Resident memory of spectra01's run (GiB, sampled every 20 ms): the largest "
+                  "value while each stage ran (Delta0 overlaps the edge count and the co-exact "
+                  "part), the RSS after the spectra, and what ran at the peak:", "",
+                  "| mesh | " + " | ".join(mem_stages) + " | after the spectra | at the peak |",
+                  "|---|" + "---|" * (len(mem_stages) + 2)]
+        for row in rows:
+            r = row.get("spectra01") or {}
+            st = r.get("stage_peaks_gib") or {}
+            lines.append(f"| {row['mesh']} | " + " | ".join(_f(st.get(s), "", 2) for s in mem_stages)
+                         + f" | {_f(r.get('rss_after_spectra_gib'), '', 2)} | "
+                         + ", ".join(r.get("running_at_peak") or []) + " |")
     if any(row.get("compute") for row in rows):
         lines += ["", "compute_signatures (float64, 100 time scales) and its .npz: measured "
                   "peak against the up-front estimate (jghks.api.resources):", "",

@@ -7,9 +7,9 @@ an out-of-memory kill cannot be caught):
 - the solves: dense ones (n <= DENSE_MAX) hold the two matrices and LAPACK's workspace, 4 n^2
   doubles; sparse ones a fixed part and a part per eigenpair for each vertex and edge
   (:data:`SPARSE_FIXED`, :data:`SPARSE_PER_PAIR`, fitted to measured peaks at scale);
-- the signatures (float64): the eigenvectors, the padded inputs, the Whitney vectors, one call
-  of the program on a block of time scales, the primary arrays of :class:`jghks.Signatures` and
-  their float32 copies for the file.
+- the signatures (float64): the eigenvectors, the padded inputs, one call of the program on a
+  block of time scales and a block of faces, the primary arrays of :class:`jghks.Signatures`
+  and one float32 copy at a time for the file.
 
 Each is multiplied by :data:`SAFETY` for temporaries. ``experiments/bench_scale.py --compute``
 prints the estimate beside the measured peak of ``compute_signatures`` and its ``.npz``.
@@ -27,22 +27,24 @@ from ..bridge.padding import Buckets
 from ..kernels.signatures import DEFAULT_CHUNK
 from ..spectra.solvers import DENSE_MAX  # below it, a dense solve
 
-#: Headroom for temporaries: with it the estimate was 1.39, 1.17 and 1.04 times the measured
-#: growth of ``compute_signatures`` and its ``.npz`` at 41k, 164k and 655k vertices
-#: (experiments/bench_scale.py --compute; k = 100, 100 time scales).
-SAFETY = 1.15
+#: Headroom for temporaries: with it the estimate was 1.13, 1.10, 0.98 and 1.18 times the
+#: measured growth of ``compute_signatures`` and its ``.npz`` (1.03, 2.88, 9.63 and 11.71 GiB)
+#: at 41k, 164k and 655k vertices (icospheres) and 1M (a torus): experiments/bench_scale.py
+#: --compute, k = 100, 100 time scales.
+SAFETY = 1.1
 #: What the first signature computation of a process allocates whatever the mesh: the JAX CPU
 #: runtime and the compiled programs (measured: 0.10 GiB of peak-RSS growth for a 42-vertex
 #: icosphere and for 1000 disjoint triangles alike; jax 0.10, this 2-core machine).
 RUNTIME_BYTES = 0.125 * 2**30
 
 
-#: Bytes per unknown (vertex + edge) that the sparse solves of both spectra hold at their peak:
-#: a part for the factorizations and the counts, and a part per eigenpair for the Lanczos bases
-#: and the eigenvectors. Fitted to the peak RSS after ``spectra01`` (k = 100) on the 164k- and
-#: 655k-vertex icospheres of ``experiments/bench_scale.py``: 2.52 and 8.73 GiB, that is 3.4 kB
-#: per unknown beyond the interpreter's 0.45 GiB.
-SPARSE_FIXED, SPARSE_PER_PAIR = 1400.0, 20.0
+#: Bytes per unknown (vertex + edge) that the sparse solves of both spectra hold at their peak,
+#: their eigenvectors included: a part for the factorizations and the counts, and a part per
+#: eigenpair for the Lanczos bases and the eigenvectors. Fitted to the peak RSS growth of
+#: ``spectra01`` (k = 100; experiments/bench_scale.py) on the 164k-vertex icosphere and the
+#: 1M-vertex torus: 1.7 and 11.8 GiB, 2.8 and 3.2 kB per unknown (the peak: the co-exact
+#: Lanczos iteration beside the Delta0 solve's result).
+SPARSE_FIXED, SPARSE_PER_PAIR = 1150.0, 20.0
 
 
 def _dense_bytes(n: int) -> float:
@@ -59,26 +61,30 @@ def _spectra_bytes(n_verts: int, n_edges: int, k: int) -> float:
 def estimate_bytes(n_verts: int, n_edges: int, n_faces: int, k: int, n_times: int,
                    chunk: int | None = DEFAULT_CHUNK, buckets: Buckets = Buckets()) -> float:
     """Bytes that :func:`jghks.compute_signatures` is expected to need at its peak, beyond what
-    the process holds already: the larger of the solves and the signature stage (the solves'
-    factorizations and bases are freed before the kernels run; their eigenvectors are kept),
-    times :data:`SAFETY`, plus the JAX runtime (:data:`RUNTIME_BYTES`).
+    the process holds already: the larger of the solves (their eigenvectors included) and the
+    signature stage (the solves' factorizations and bases are freed before the kernels run;
+    their eigenvectors are kept), times :data:`SAFETY`, plus the JAX runtime
+    (:data:`RUNTIME_BYTES`).
 
     The signature stage, in float64: the spectra on the host and padded to the bucket, the face
-    geometry and vertex slots, the Whitney vectors and their gather, one program call's arrays
-    (its time scales in blocks of at most ``TIME_BLOCK_BYTES``, :func:`jghks.bridge.batching.
-    time_block`), the primary arrays of the result and their float32 copies for the file."""
+    geometry and vertex slots, one program call's arrays (its time scales in blocks of at most
+    ``TIME_BLOCK_BYTES``, :func:`jghks.bridge.batching.time_block`; its faces in blocks of
+    ``chunk``), the primary arrays of the result and one float32 copy at a time for the file."""
     spectra = _spectra_bytes(n_verts, n_edges, k)
     v, e, f = buckets.shape(n_verts, n_edges, n_faces)
     kept = (n_verts + n_edges) * k * 8.0  # the eigenvectors
     inputs = (v + e) * k * 8.0 + (f * 40 + (v + buckets.extra(f)) * 17) * 8.0
-    vectors = k * f * 2 * 8.0 * 2  # the Whitney vectors and their gather
     with x64():  # the float64 program's block, whatever JAX's default type here
         block = time_block((v, e, f), n_times, np.float64)
-    program = block * ARRAYS_PER_TIME * (v + f) * 8.0 + (3 * k + 7 * block) * min(
+    # one call's (t, f) and (t, v) arrays, and one block of faces: its edges' rows, Whitney
+    # vectors and products (the GHKS is streamed, jghks.kernels.signatures.ghks_normalized)
+    program = block * ARRAYS_PER_TIME * (v + f) * 8.0 + (6 * k + 7 * block) * min(
         chunk or f, f) * 8.0
-    outputs = n_times * (2 * n_faces + n_verts) * (8.0 + 4.0)  # float64, and float32 copies
-    kernels = kept + inputs + vectors + program + outputs
-    return SAFETY * max(spectra + kept, kernels) + RUNTIME_BYTES
+    # the float64 result (views of the padded program outputs) and, as the file is written,
+    # one array's float32 copy at a time (jghks.files.contents.write_npz)
+    outputs = n_times * (2 * f + v) * 8.0 + n_times * max(n_faces, n_verts) * 4.0
+    kernels = kept + inputs + program + outputs
+    return SAFETY * max(spectra, kernels) + RUNTIME_BYTES
 
 
 def available_bytes() -> int | None:

@@ -120,10 +120,10 @@ def _warm(shape, n_extra: int, k: int, n_times: int, dtype, chunk, use_x64: bool
 #: do not change), and the host result is filled block by block. Without it the float64 program
 #: on the 655k-vertex icosphere (k = 100, 100 t) was killed for memory on a 24 GiB machine.
 TIME_BLOCK_BYTES = 1 << 30
-#: The program's arrays per time scale and per face + vertex: the invariants and the two ratios
-#: per face, the HKS and its ratio per vertex (fitted with the memory estimate to the measured
-#: peaks of experiments/bench_scale.py --compute).
-ARRAYS_PER_TIME = 7
+#: The program's arrays per time scale and per face + vertex: its two normalized invariants
+#: per face (the GHKS is streamed by blocks of faces, nothing else of size (t, f) is held), the
+#: HKS and its ratio per vertex.
+ARRAYS_PER_TIME = 2
 
 
 def time_block(shape: tuple[int, int, int], n_times: int, dtype) -> int:

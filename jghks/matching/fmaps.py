@@ -213,10 +213,19 @@ def _one_blas_thread():
     """BLAS on one thread for the small products (k x n x k, k <= 110, and the (k k)-sized
     solve): handing them to OpenBLAS's threads costs more than they do, and on a loaded machine
     many times more (a 110 x 5000 x 80 product: 0.008 s on one thread, up to 0.16 s on two
-    while another job ran). The nearest-neighbour GEMMs (n x k x n) keep every thread."""
+    while another job ran). The nearest-neighbour GEMMs (n x k x n) run on one BLAS thread
+    each too, their blocks shared among threads of their own (:func:`nearest_rows`)."""
     import threadpoolctl
 
     return threadpoolctl.threadpool_limits(limits=1, user_api="blas")
+
+
+def _blas_threads() -> int:
+    """The most threads any loaded BLAS may use now (1 inside a one-thread limit)."""
+    import threadpoolctl
+
+    return max((i["num_threads"] for i in threadpoolctl.threadpool_info()
+                if i["user_api"] == "blas"), default=1)
 
 
 def _multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndarray:
@@ -319,18 +328,38 @@ def _functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=
     return np.linalg.solve(H, rhs.ravel()).reshape(k2, k1)
 
 
-def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 2048) -> np.ndarray:
+#: The float32 distance block of one nearest-neighbour step, in bytes (:func:`nn_chunk`): small
+#: enough that the passes over it after its GEMM stay in cache. On the 16 searches of a
+#: cat0-cat1 ZoomOut (2 cores, 5000 targets: 209 queries a block) 0.51-0.61 s, against
+#: 0.76-0.80 s for 2048-query blocks on BLAS's two threads, with the machine otherwise idle.
+NN_BLOCK_BYTES = 4 << 20
+
+
+def nn_chunk(n_targets: int) -> int:
+    """Queries per block of :func:`nearest_rows`: as many as make a (chunk, n_targets) float32
+    block of at most :data:`NN_BLOCK_BYTES` bytes, at least one."""
+    return max(1, NN_BLOCK_BYTES // (4 * max(1, int(n_targets))))
+
+
+def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int | None = None,
+                 workers: int | None = None) -> np.ndarray:
     """(nq,) for each row of ``queries``, the row of ``targets`` nearest in Euclidean distance
-    (the first of equally near ones, as ``np.argmin``): NumPy, blocks of ``chunk`` queries, no
-    compilation.
+    (the first of equally near ones, as ``np.argmin``): NumPy, blocks of ``chunk`` queries (None:
+    :func:`nn_chunk`, a float32 block of :data:`NN_BLOCK_BYTES`), no compilation.
 
     Each block is screened by one float32 GEMM of [q, 1] . [-2 t, |t|^2]^T (the squared
     distance less |q|^2, which does not change the argmin); a target stays a candidate when its
     float32 value is within twice the float32 error bound of the block row's least, so the
     float64 nearest is always among the candidates, and the candidates alone are then compared
     in float64 (usually one or two per query). The result is the float64 search's, up to ties
-    within float64 round-off. (A KD-tree, scipy's cKDTree as pyFM uses, is several times slower
-    on the 35-110 dimensional embeddings of ZoomOut: experiments/bench_match.py.)"""
+    within float64 round-off, whatever the block size. (A KD-tree, scipy's cKDTree as pyFM uses,
+    is several times slower on the 35-110 dimensional embeddings of ZoomOut:
+    experiments/bench_match.py.)
+
+    The blocks are shared among ``workers`` threads (None: as many as BLAS has threads), each
+    GEMM on one BLAS thread: the 16 searches of a cat0-cat1 ZoomOut while another job held one
+    of 2 cores took 1.0 s so, against 1.8 s in 2048-query blocks on OpenBLAS's two threads and
+    4.8 s in 256-query blocks (its threads wait for each other at every small GEMM)."""
     t = np.asarray(targets, np.float64)
     q = np.asarray(queries, np.float64)
     if t.ndim != 2 or q.ndim != 2 or t.shape[1] != q.shape[1]:
@@ -350,7 +379,9 @@ def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 2048) ->
     norm_q = np.sqrt(np.einsum("ij,ij->i", q, q))
     bound = gamma * (2.0 * norm_q * t_max + t_max * t_max)  # per query
     out = np.empty(len(q), np.int64)
-    for a in range(0, len(q), chunk):
+    chunk = nn_chunk(len(t)) if chunk is None else max(1, int(chunk))
+
+    def search(a):  # the queries a:a + chunk; writes their rows of out
         block = q[a:a + chunk]
         aug_q = np.empty((len(block), k + 1), np.float32)
         aug_q[:, :k], aug_q[:, k] = block, 1.0
@@ -373,6 +404,21 @@ def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 2048) ->
             r, c = r[order], c[order]
             first = np.flatnonzero(np.r_[True, r[1:] != r[:-1]])
             out[a + r[first]] = c[first]
+
+    starts = range(0, len(q), chunk)
+    if workers is None:
+        workers = _blas_threads()
+    workers = max(1, min(int(workers), len(starts)))
+    with _one_blas_thread():
+        if workers == 1:
+            for a in starts:
+                search(a)
+        else:  # NumPy's GEMM and reductions release the GIL: the threads run side by side
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(workers) as pool:
+                for _ in pool.map(search, starts):
+                    pass
     return out
 
 

@@ -32,8 +32,36 @@ def test_nearest_rows_is_the_brute_force_argmin_including_ties(k):
     q = np.concatenate([rng.normal(size=(300, k)), t[:60],
                         t[100:140] + 1e-6 * rng.normal(size=(40, k))])
     brute = _brute(q, t)
-    for chunk in (1, 37, 5000):
-        np.testing.assert_array_equal(fmaps.nearest_rows(q, t, chunk=chunk), brute)
+    for chunk in (1, 37, 5000, None):
+        for workers in (1, 2, 3):
+            np.testing.assert_array_equal(
+                fmaps.nearest_rows(q, t, chunk=chunk, workers=workers), brute)
+
+
+def test_nearest_rows_blocks_by_bytes(monkeypatch):
+    """The default block holds at most NN_BLOCK_BYTES of float32 distances (5000 targets, 4 MiB:
+    209 queries), at least one query; with blocks of 7 queries (a byte size made for it) and
+    the default threads, the brute-force answer on random and tied rows."""
+    assert fmaps.nn_chunk(5000) == 209 == (4 << 20) // (4 * 5000)
+    assert fmaps.nn_chunk(5000) * 4 * 5000 <= fmaps.NN_BLOCK_BYTES
+    assert fmaps.nn_chunk(10 ** 9) == 1
+    monkeypatch.setattr(fmaps, "NN_BLOCK_BYTES", 7 * 4 * 300 + 3)
+    assert fmaps.nn_chunk(300) == 7
+    rng = np.random.default_rng(11)
+    t = rng.normal(size=(300, 12))
+    t[150:200] = t[:50]
+    q = np.concatenate([rng.normal(size=(100, 12)), t[:50]])
+    np.testing.assert_array_equal(fmaps.nearest_rows(q, t), _brute(q, t))
+
+
+def test_nearest_rows_threads_follow_the_blas_limit():
+    """As many search threads as BLAS may use: one inside a one-thread limit."""
+    import threadpoolctl
+
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        assert fmaps._blas_threads() == 1
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        assert fmaps._blas_threads() == 2
 
 
 def test_nearest_rows_with_a_large_common_offset():

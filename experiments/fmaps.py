@@ -22,6 +22,7 @@ shape mapped to its mirror image, often the legs, without the whole map flipping
 OUT/fmaps.md, OUT/fmaps.json and figures into experiments/figures/.
 
     python experiments/fmaps.py [--data ../shared/meshes] [--pairs 12] [--points 1000]
+        [--methods HKS,HKS+GHKS] [--no-pyfm] [--zoom-samples all,1000,2000]
 
 All 67 TOSCA test pairs in two processes, each saving every pair as it finishes (a re-run skips
 the pairs already saved), then the tables from the saved pairs:
@@ -214,6 +215,10 @@ def main(argv=None) -> int:
                     help="stem of the tables and figures (default fmaps)")
     ap.add_argument("--merge", action="store_true",
                     help="no computation: the tables and figures from --pair-dir's pairs")
+    ap.add_argument("--zoom-samples", default=None, metavar="N,M",
+                    help="ZoomOut's intermediate steps on N farthest-point samples per shape "
+                         "('all': every vertex); several values: each method once per value, "
+                         "named 'METHOD zs=N' (default: match.ZOOM_SAMPLES, names unchanged)")
     ap.add_argument("--partial", choices=["hole", "half"], default=None,
                     help="cut the second shape of every test pair (a geodesic hole of radius "
                          "0.2, or half of it by a plane), as experiments/matching.py does")
@@ -251,6 +256,10 @@ def main(argv=None) -> int:
         if unknown:
             ap.error(f"--methods: unknown {sorted(unknown)}; choose among {methods}")
         methods = [m for m in methods if m in args.methods.split(",")]
+    zs = {None: ZOOM_SAMPLES} if args.zoom_samples is None else {
+        f"zs={v}": None if v == "all" else int(v) for v in args.zoom_samples.split(",")}
+    runs = {(m if tag is None else f"{m} {tag}"): (m, n) for m in methods
+            for tag, n in (zs.items() if m != "pyFM" else {None: None}.items())}
     fitted = {}
     for name in FITTED if not args.merge else ():
         if f"{name} fitted" not in methods:
@@ -258,7 +267,7 @@ def main(argv=None) -> int:
         w, before, after = fit_weights([(prep(a), prep(b)) for a, b in train], VARIANTS[name])
         fitted[name] = w
         print(f"fitted {name}: loss {before:.4g} -> {after:.4g}", flush=True)
-    acc = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in methods}
+    acc = {m: {z: ([], [], []) for z in ("fmap", "zoomout")} for m in runs}
     geo = jghks.geodesics.default_method()
     done = []
     for i, (a, b) in enumerate(test):
@@ -279,14 +288,14 @@ def main(argv=None) -> int:
         solver = geo.solver(s1.mesh)
         dist = solver.from_each(s1.gt[rows])
         dist_sym = None if s1.sym is None else solver.from_each(s1.sym[rows])
-        for m in methods:
+        for m, (method, samples) in runs.items():
             t = time.perf_counter()
-            if m == "pyFM":
+            if method == "pyFM":
                 maps = pyfm_map(s1, s2)
             else:
-                base = m.removesuffix(" fitted")
+                base = method.removesuffix(" fitted")
                 maps = point_map(prep(a), prep(b), VARIANTS[base], fitted.get(base) if
-                                 m.endswith("fitted") else None)
+                                 method.endswith("fitted") else None, samples=samples)
             for z, p2p in zip(("fmap", "zoomout"), maps):
                 e, s, f = errors(p2p, s2, rows, dist, dist_sym)
                 for lst, x in zip(acc[m][z], (e, s, f)):
@@ -300,10 +309,10 @@ def main(argv=None) -> int:
         print(f"shard {args.shard}: pairs saved in {args.pair_dir}; --merge makes the tables")
         return 0
     test = done  # the pairs whose errors are in acc, in the list's order
-    results = {m: {z: summary(*acc[m][z]) for z in acc[m]} for m in methods}
+    results = {m: {z: summary(*acc[m][z]) for z in acc[m]} for m in runs}
     meta = {"test_pairs": test, "train_pairs": train, "points": args.points,
             "partial": args.partial, "seconds": time.perf_counter() - t_start,
-            "energy": ENERGY._asdict(), "zoom_samples": ZOOM_SAMPLES}
+            "energy": ENERGY._asdict(), "zoom_samples": {m: n for m, (_, n) in runs.items()}}
     stem = args.name + (f"_{args.partial}" if args.partial else "") + ("_sumner" if args.sumner
                                                                      else "")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -160,13 +160,23 @@ def point_map(p1: Prepared, p2: Prepared, parts, weights=None, energy: fm.Energy
 
 
 def farthest_points(verts, n: int) -> np.ndarray:
-    """(n,) vertex ids by farthest-point sampling in 3-D from vertex 0 (deterministic)."""
+    """(n,) vertex ids by farthest-point sampling in 3-D from vertex 0 (deterministic: the
+    first of equally far vertices). One pass over the vertices a sample, in preallocated
+    buffers (2000 of TOSCA's 5000-vertex cat: 0.03 s)."""
     v = np.asarray(verts, np.float64)
+    x = np.ascontiguousarray(v.T)  # (3, nv): a coordinate a row
     ids = np.zeros(n, np.int64)
-    d = np.sum((v - v[0]) ** 2, axis=1)
-    for i in range(1, n):
-        ids[i] = np.argmax(d)
-        np.minimum(d, np.sum((v - v[ids[i]]) ** 2, axis=1), out=d)
+    d = np.full(len(v), np.inf)  # squared distance to the nearest sample so far
+    diff, sq = np.empty_like(x), np.empty(len(v))
+    i = 0
+    for j in range(n):
+        ids[j] = i
+        np.subtract(x, x[:, i:i + 1], out=diff)
+        np.multiply(diff, diff, out=diff)
+        np.add(diff[0], diff[1], out=sq)
+        np.add(sq, diff[2], out=sq)
+        np.minimum(d, sq, out=d)
+        i = int(np.argmax(d))
     return ids
 
 

@@ -36,9 +36,11 @@ FAMILIES = ("wks", "hks", "gwks", "ghks")
 #: The families made of the Delta1 spectrum (1-forms).
 ONE_FORM = ("gwks", "ghks")
 #: Farthest-point samples per shape that ZoomOut's intermediate steps map; None: every vertex.
-#: The default maps every vertex, which gives the device ZoomOut's maps exactly (cat0-cat1:
-#: every vertex agrees). 1000 samples change the maps (55 % of vertices agree on cat0-cat1)
-#: and are not checked on the TOSCA test pairs, so they are not the default.
+#: The default maps every vertex, which gives the device ZoomOut's maps exactly. On the 12
+#: TOSCA test pairs of experiments/fmaps.py, 1000 and 2000 samples raised ZoomOut's mean
+#: error (HKS 0.0201 -> 0.0216 and 0.0206, HKS+GHKS 0.0297 -> 0.0313 and 0.0306) and lowered
+#: the share within 0.05 and the AUC (experiments/results/fmaps_zoom_samples.md), so they are
+#: not the default.
 ZOOM_SAMPLES = None
 
 

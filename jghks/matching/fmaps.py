@@ -228,7 +228,7 @@ def _blas_threads() -> int:
                 if i["user_api"] == "blas"), default=1)
 
 
-def _multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndarray:
+def _multiplication_operators_host(evecs, mass, F, block: int = 128) -> np.ndarray:
     """The body of :func:`multiplication_operators_host`."""
     P, m, F = (np.asarray(x, np.float64) for x in (evecs, mass, F))
     n, k = P.shape
@@ -241,7 +241,7 @@ def _multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndar
     return np.ascontiguousarray(out.reshape(k, p, k).transpose(1, 0, 2))
 
 
-def _orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256) -> np.ndarray:
+def _orientation_operators_host(evecs, F, grads, faces, areas, block: int = 128) -> np.ndarray:
     """The body of :func:`orientation_operators_host`."""
     P, F, G = (np.asarray(x, np.float64) for x in (evecs, F, grads))
     faces, areas = np.asarray(faces), np.asarray(areas, np.float64)
@@ -252,22 +252,25 @@ def _orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256)
         corner = P[fb]  # (b, 3, k)
         grad_phi = np.einsum("fja,fjk->fak", g, corner)  # (b, 2, k)
         grad_f = np.einsum("fja,fjp->fap", g, F[fb])  # (b, 2, p)
-        # <J grad f, grad phi> with J grad f = (-grad_f[1], grad_f[0])
-        inner = (grad_f[:, 0, :, None] * grad_phi[:, 1, None, :]
-                 - grad_f[:, 1, :, None] * grad_phi[:, 0, None, :])  # (b, p, k)
+        # <J grad f, grad phi> with J grad f = (-grad_f[1], grad_f[0]): per face the rank-2
+        # product [grad_f[0], -grad_f[1]] (p, 2) . [grad_phi[1]; grad_phi[0]] (2, k), one
+        # stacked matmul (on a 5000-vertex cat with 80 descriptors 0.10 s against 0.15-0.24 s
+        # for the two broadcast products and their difference)
+        inner = np.matmul(np.stack([grad_f[:, 0], -grad_f[:, 1]], axis=2),
+                          grad_phi[:, ::-1])  # (b, p, k)
         spread = (areas[a:a + block] / 3.0)[:, None] * corner.sum(axis=1)  # (b, k)
         out += spread.T @ inner.reshape(len(fb), p * k)
     return np.ascontiguousarray(out.reshape(k, p, k).transpose(1, 0, 2))
 
 
-def multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndarray:
+def multiplication_operators_host(evecs, mass, F, block: int = 128) -> np.ndarray:
     """:func:`multiplication_operators` in NumPy: (p, k, k) Phi^T diag(m f_d) Phi, as one GEMM
     per block of ``block`` vertices (BLAS on one thread)."""
     with _one_blas_thread():
         return _multiplication_operators_host(evecs, mass, F, block)
 
 
-def orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256) -> np.ndarray:
+def orientation_operators_host(evecs, F, grads, faces, areas, block: int = 128) -> np.ndarray:
     """:func:`orientation_operators` in NumPy: (p, k, k) O_d = Phi^T M <J grad f_d, grad Phi>,
     one GEMM per block of ``block`` faces (BLAS on one thread)."""
     with _one_blas_thread():
@@ -278,9 +281,10 @@ def functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=N
                         orient=None) -> np.ndarray:
     """:func:`functional_map` in NumPy: the same energy and weights, its minimizer by one
     dense solve of the (k2 k1, k2 k1) normal equations (the energy is a convex quadratic in
-    vec(C), its Hessian symmetric positive definite) instead of conjugate gradients; without
-    ``dcomm`` and ``orient`` the rows' closed form. Equal to :func:`functional_map` up to its conjugate-gradient tolerance
-    (relative 4e-9 on a TOSCA cat pair with all four terms). BLAS on one thread."""
+    vec(C), its Hessian symmetric positive definite: Cholesky) instead of conjugate gradients;
+    without ``dcomm`` and ``orient`` the rows' closed form. Equal to :func:`functional_map` up
+    to its conjugate-gradient tolerance (relative 4e-9 on a TOSCA cat pair with all four
+    terms). BLAS on one thread."""
     with _one_blas_thread():
         return _functional_map_host(A, B, evals1, evals2, energy, dcomm, orient)
 
@@ -316,16 +320,38 @@ def _functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=
         return np.linalg.solve(mats, rhs[:, :, None])[:, :, 0]
     # the Hessian on vec(C) (row-major): w_d I (x) AA^T + w_l diag(D2), and for each operator
     # pair sum_d L_d^T L_d with L_d C = C X1_d - X2_d C, i.e. I (x) sum X1 X1^T
-    # + sum X2^T X2 (x) I - (K + K^T), K = sum_d X2_d (x) X1_d
-    H = w_d * np.kron(np.eye(k2), AAt) + np.diag(w_l * D2.ravel())
-    for w, (X1, X2) in pairs:
-        X1, X2 = np.asarray(X1, np.float64), np.asarray(X2, np.float64)
-        q = X1.shape[0]
-        K = (X2.reshape(q, k2 * k2).T @ X1.reshape(q, k1 * k1))
-        K = K.reshape(k2, k2, k1, k1).transpose(0, 2, 1, 3).reshape(k2 * k1, k2 * k1)
-        H += w * (np.kron(np.eye(k2), np.einsum("dab,dcb->ac", X1, X1))
-                  + np.kron(np.einsum("dji,djk->ik", X2, X2), np.eye(k1)) - K - K.T)
-    return np.linalg.solve(H, rhs.ravel()).reshape(k2, k1)
+    # + sum X2^T X2 (x) I - (K + K^T), K = sum_d X2_d (x) X1_d; built in place as H4[i, a, j, b]
+    # (the (i, a), (j, b) entry), with one GEMM for K of every pair
+    ops = [(w, np.asarray(X1, np.float64), np.asarray(X2, np.float64)) for w, (X1, X2) in pairs]
+    left = w_d * AAt  # the (k1, k1) diagonal blocks
+    right = np.zeros((k2, k2))  # times the identity on the a, b index
+    for w, X1, X2 in ops:
+        left += w * np.einsum("dab,dcb->ac", X1, X1)
+        right += w * np.einsum("dji,djk->ik", X2, X2)
+    X2w = np.concatenate([w * X2.reshape(len(X2), k2 * k2) for w, _, X2 in ops])
+    X1s = np.concatenate([X1.reshape(len(X1), k1 * k1) for _, X1, _ in ops])
+    K = (X2w.T @ X1s).reshape(k2, k2, k1, k1).transpose(0, 2, 1, 3)  # K4[i, a, j, b]
+    H4 = np.empty((k2, k1, k2, k1))
+    np.negative(np.add(K, K.transpose(2, 3, 0, 1), out=H4), out=H4)
+    i2, i1 = np.arange(k2), np.arange(k1)
+    H4[i2, :, i2, :] += left  # (k2, k1, k1): H4[i, a, i, b]
+    H4[:, i1, :, i1] += right  # (k1, k2, k2): H4[i, a, j, a]
+    H = H4.reshape(k2 * k1, k2 * k1)
+    H.flat[::k2 * k1 + 1] += w_l * D2.ravel()
+    return _solve_spd(H, rhs.ravel()).reshape(k2, k1)
+
+
+def _solve_spd(H, b) -> np.ndarray:
+    """H^-1 b for a symmetric positive definite H by Cholesky (half an LU's work; H is
+    overwritten), by LU where the factorization finds H not positive definite."""
+    import scipy.linalg
+
+    try:
+        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(H, overwrite_a=True,
+                                                              check_finite=False), b,
+                                      check_finite=False)
+    except np.linalg.LinAlgError:
+        return np.linalg.solve(H, b)
 
 
 #: The float32 distance block of one nearest-neighbour step, in bytes (:func:`nn_chunk`): small

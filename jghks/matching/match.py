@@ -9,6 +9,11 @@ spectra, so that the two shapes' descriptors compare):
 - ``"hks"``: log HKS at 16 time scales;
 - ``"gwks"``: log 1-form wave kernel invariants (smaller, larger, trace, det) at 16 energies;
 - ``"ghks"``: log GHKS invariants at 16 time scales; both averaged from faces to vertices.
+
+Everything here after the spectra runs on the host in NumPy (float64, nothing compiled): the
+grids, the descriptors (the formulas of :mod:`jghks.kernels`, whose JAX kernels stay the
+differentiable path, e.g. for :mod:`jghks.matching.fit`), the operators, the functional map and
+ZoomOut (:mod:`jghks.matching.fmaps`'s ``*_host`` functions).
 """
 
 from __future__ import annotations
@@ -20,9 +25,7 @@ import numpy as np
 
 from .._jax import x64
 from . import fmaps as fm
-from ..kernels import descriptors as dsc
 from ..kernels import signatures as sig
-from ..kernels import wave
 from ..bridge.geometry import face_geometry
 from ..mesh.container import as_mesh
 from ..operators.dec import dual_areas
@@ -46,13 +49,38 @@ ZOOM_SAMPLES = None
 
 def shared_grids(s0, s1=None, n_times: int = 16):
     """(HKS times, GHKS times, WKS energies and sigma, GWKS energies and sigma) from one shape's
-    Delta0 and Delta1 spectra; without ``s1`` (a Delta0-only match) the two 1-form grids are
-    None."""
-    e0 = jnp.asarray(s0.evals)
-    e1 = None if s1 is None else jnp.asarray(s1.evals)
-    return (sig.time_scales(e0, n_times, scale=s0.info.scale),
-            None if s1 is None else sig.time_scales(e1, n_times, scale=s1.info.scale),
-            wave.wks_energies(e0, 100), None if s1 is None else wave.wks_energies(e1, n_times))
+    Delta0 and Delta1 spectra, NumPy: the rules of :func:`jghks.kernels.signatures.time_scales`
+    and :func:`jghks.kernels.wave.wks_energies`; without ``s1`` (a Delta0-only match) the two
+    1-form grids are None."""
+    e0 = np.asarray(s0.evals, np.float64)
+    e1 = None if s1 is None else np.asarray(s1.evals, np.float64)
+    return (time_scales_host(e0, n_times, s0.info.scale),
+            None if s1 is None else time_scales_host(e1, n_times, s1.info.scale),
+            wks_energies_host(e0, 100), None if s1 is None else wks_energies_host(e1, n_times))
+
+
+def time_scales_host(evals, n: int, scale=None, rtol: float = 1e-8) -> np.ndarray:
+    """:func:`jghks.kernels.signatures.time_scales` in NumPy: (n,) log-spaced between
+    4 ln 10 / lam_max and 4 ln 10 / lam_min over the eigenvalues above ``rtol * scale``. Where
+    that rule has no answer (no such eigenvalue, or a NaN) the JAX function raises its
+    ValueError."""
+    lam = np.asarray(evals, np.float64)
+    zero = rtol * (lam.max() if scale is None else float(scale))
+    nonzero = lam > zero
+    if np.isnan(lam).any() or not nonzero.any():
+        sig.time_scales(jnp.asarray(lam), n, rtol, scale)  # raises
+    c = 4.0 * np.log(10.0)
+    return np.exp(np.linspace(np.log(c / lam[nonzero].max()), np.log(c / lam[nonzero].min()), n))
+
+
+def wks_energies_host(evals, n: int = 100, rtol: float = 1e-8) -> tuple[np.ndarray, float]:
+    """:func:`jghks.kernels.wave.wks_energies` in NumPy: (n,) energies and sigma."""
+    lam = np.asarray(evals, np.float64)
+    lam_max = lam.max()
+    e_min = np.log(np.min(np.where(lam > rtol * lam_max, lam, lam_max)))
+    e_max = np.log(lam_max)
+    sigma = 7.0 * (e_max - e_min) / n
+    return np.linspace(e_min + 2 * sigma, e_max - 2 * sigma, n), float(sigma)
 
 
 def needs_delta1(descriptors) -> bool:
@@ -81,7 +109,8 @@ class _Families(Mapping):
 
 
 class Prepared:
-    """One mesh: its Delta0 basis, vertex mass, face geometry and descriptor families (v, c).
+    """One mesh: its Delta0 basis, vertex mass, face geometry and descriptor families (v, c),
+    NumPy float64 arrays (the geometry: :func:`jghks.face_geometry`'s JAX arrays).
 
     The families are computed when first asked for (``families[name]``), each once: an HKS
     match computes neither the WKS nor the 1-form families. ``s1`` (the Delta1 spectrum) may
@@ -89,44 +118,126 @@ class Prepared:
 
     def __init__(self, mesh, s0, s1, grids, hodge0: str = "mixed"):
         self.mesh = mesh
-        self.evals0, self.evecs0 = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
-        self.mass = jnp.asarray(dual_areas(mesh, hodge0))
+        self.evals0, self.evecs0 = (np.asarray(x, np.float64) for x in (s0.evals, s0.evecs))
+        self.mass = np.asarray(dual_areas(mesh, hodge0), np.float64)
         self.geometry = face_geometry(mesh, jnp.float64)
-        self._s1, self._grids = s1, grids
+        self._s1, self._grids, self._vectors = s1, grids, None
         self.families = _Families(self)
 
-    def _family(self, name: str) -> jnp.ndarray:
+    def _family(self, name: str) -> np.ndarray:
         ts0, ts1, (en0, sg0), grid1 = self._grids
-        if name == "wks":
-            return wave.wks(self.evals0, self.evecs0, en0, sg0).T
-        if name == "hks":
-            return dsc.log_transform(dsc.hks_descriptor(self.evals0, self.evecs0, ts0))
-        if self._s1 is None or grid1 is None:
-            raise ValueError(f"the {name!r} descriptors need the Delta1 spectrum and grids")
-        g = self.geometry
-        ev1 = jnp.asarray(self._s1.evals)
-        vec = sig.whitney_vectors(jnp.asarray(self._s1.evecs), g)
-        if name == "gwks":
-            gw = wave.gwks_invariants(ev1, vec, *grid1)
-            return dsc.log_transform(sig.face_to_vertex(jnp.concatenate(list(gw)), g).T)
-        return dsc.log_transform(dsc.ghks_descriptor(ev1, vec, g.faces, jnp.asarray(self.mesh.areas),
-                                                     ts1, n_verts=self.mesh.n_verts))
+        with fm._one_blas_thread():  # small products (k <= 128)
+            sq = self.evecs0 * self.evecs0
+            if name == "wks":
+                return sq @ wave_weights_host(self.evals0, en0, sg0).T
+            if name == "hks":
+                return log_transform_host(sq @ heat_weights_host(self.evals0, ts0).T)
+            if self._s1 is None or grid1 is None:
+                raise ValueError(f"the {name!r} descriptors need the Delta1 spectrum and grids")
+            ev1 = np.asarray(self._s1.evals, np.float64)
+            W = (heat_weights_host(ev1, ts1) if name == "ghks"
+                 else wave_weights_host(ev1, *grid1))
+            per_face = spectral_invariants_host(W, self.whitney_vectors())  # (4, t, f)
+            mesh = self.mesh
+            return log_transform_host(face_to_vertex_host(
+                per_face.reshape(-1, mesh.n_faces), mesh.faces, mesh.areas, mesh.n_verts))
 
-    def descriptors(self, parts) -> jnp.ndarray:
+    def whitney_vectors(self) -> np.ndarray:
+        """(f, 2, k) the Delta1 eigenforms' Whitney vectors at the barycenters, face-major
+        (:func:`jghks.kernels.signatures.whitney_by_face` in NumPy), computed once."""
+        if self._vectors is None:
+            g = self.geometry
+            grads = np.asarray(g.grads, np.float64)
+            D = (np.roll(grads, -1, axis=1) - grads) * (
+                np.asarray(g.face_signs, np.float64)[..., None] / 3.0)  # (f, 3, 2)
+            rows = np.asarray(self._s1.evecs, np.float64)[np.asarray(g.face_edges)]  # (f, 3, k)
+            self._vectors = sum(rows[:, j, None, :] * D[:, j, :, None] for j in range(3))
+        return self._vectors
+
+    def descriptors(self, parts) -> np.ndarray:
         """(v, c) the families ``parts`` side by side (every other WKS energy), each channel of
         unit L2 norm on this mesh."""
         cols = [self.families[p][:, ::2] if p == "wks" else self.families[p] for p in parts]
-        return fm.normalize(jnp.concatenate(cols, axis=1), self.mass)
+        F = np.concatenate(cols, axis=1)
+        norms = np.sqrt(np.sum(self.mass[:, None] * F * F, axis=0, keepdims=True))
+        return F / np.maximum(norms, np.finfo(F.dtype).tiny)
+
+
+# ---------------------------------------------------------------------- descriptors, NumPy
+def heat_weights_host(evals, ts) -> np.ndarray:
+    """(t, k) exp(-lam_i t) (:func:`jghks.kernels.signatures.heat_weights`)."""
+    return np.exp(-np.outer(ts, evals))
+
+
+def wave_weights_host(evals, energies, sigma, rtol: float = 1e-8) -> np.ndarray:
+    """(n, k) the normalized band-pass weights of the wave kernel, 0 for zero eigenvalues
+    (:func:`jghks.kernels.wave.wave_weights`)."""
+    lam = np.asarray(evals, np.float64)
+    nonzero = lam > rtol * lam.max()
+    logs = np.log(np.where(nonzero, lam, 1.0))
+    W = np.exp(-((np.asarray(energies)[:, None] - logs[None, :]) ** 2) / (2 * sigma * sigma))
+    W = np.where(nonzero[None, :], W, 0.0)
+    return W / np.maximum(W.sum(axis=1, keepdims=True), np.finfo(W.dtype).tiny)
+
+
+def spectral_invariants_host(W, vectors) -> np.ndarray:
+    """(4, t, f) the invariants (smaller, larger, trace, det: the fields of
+    :class:`jghks.kernels.signatures.Invariants`) of sum_i W[t, i] v_i(f) v_i(f)^T from
+    face-major vectors (f, 2, k): :func:`jghks.kernels.signatures.spectral_invariants` in
+    NumPy, one product (t, k) @ (k, 3 f) over the three distinct entries and the same closed
+    form (:func:`jghks.kernels.signatures._invariants3`)."""
+    x, y = vectors[:, 0], vectors[:, 1]
+    f = len(x)
+    S = W @ np.concatenate([x * x, x * y, y * y], axis=0).T  # (t, 3 f)
+    a, b, c = S[:, :f], S[:, f:2 * f], S[:, 2 * f:]
+    half = 0.5 * (a - c)
+    rr = half * half + b * b
+    r = np.sqrt(np.where(rr > 0, rr, 0.0))
+    m = 0.5 * (a + c)
+    larger = m + r
+    raw_det = a * c - b * b
+    tol = (W.shape[1] + 2) * np.finfo(raw_det.dtype).eps * (np.abs(a * c) + b * b)
+    det = np.where((raw_det < 0) & (raw_det >= -tol), 0.0, raw_det)
+    psd = (det >= 0) & (larger > 0)
+    smaller = np.where(psd, det / np.where(psd, larger, 1.0), m - r)
+    return np.stack([smaller, larger, a + c, det])
+
+
+def face_to_vertex_host(values, faces, areas, n_verts: int) -> np.ndarray:
+    """(v, c) the (c, f) per-face ``values`` averaged over each vertex's faces, weighted by
+    area (0 at a vertex with no face of positive area): the transpose of
+    :func:`jghks.kernels.signatures.face_to_vertex`."""
+    import scipy.sparse as sp
+
+    faces = np.asarray(faces)
+    w = np.repeat(np.asarray(areas, np.float64), 3)
+    corner = faces.reshape(-1)
+    M = sp.csr_matrix((w, (corner, np.repeat(np.arange(len(faces)), 3))),
+                      shape=(n_verts, len(faces)))
+    den = np.bincount(corner, w, minlength=n_verts)
+    num = M @ np.asarray(values).T  # (v, c)
+    return np.where(den[:, None] > 0, num / np.where(den > 0, den, 1.0)[:, None], 0.0)
+
+
+def log_transform_host(D, floor: float = 1e-12) -> np.ndarray:
+    """:func:`jghks.kernels.descriptors.log_transform` in NumPy: log of each channel floored
+    at ``floor`` times its mean absolute value."""
+    scale = np.mean(np.abs(D), axis=0, keepdims=True)
+    return np.log(np.maximum(D, floor * scale))
 
 
 def fmap_inputs(p1: Prepared, p2: Prepared, parts, weights=None, k: int = K_FIT):
     """(F1, F2, Phi1, Phi2, A, B): descriptors (times ``weights``, one per channel), bases and
-    coefficients, for :func:`jghks.matching.fmaps.functional_map`."""
+    coefficients Phi^T diag(m) F, NumPy, for :func:`jghks.matching.fmaps.functional_map` (or
+    its host version)."""
     F1, F2 = p1.descriptors(parts), p2.descriptors(parts)
     if weights is not None:
-        F1, F2 = F1 * weights, F2 * weights
+        w = np.asarray(weights, np.float64)
+        F1, F2 = F1 * w, F2 * w
     P1, P2 = p1.evecs0[:, :k], p2.evecs0[:, :k]
-    return F1, F2, P1, P2, fm.coefficients(P1, p1.mass, F1), fm.coefficients(P2, p2.mass, F2)
+    with fm._one_blas_thread():
+        A, B = P1.T @ (p1.mass[:, None] * F1), P2.T @ (p2.mass[:, None] * F2)
+    return F1, F2, P1, P2, A, B
 
 
 def point_map(p1: Prepared, p2: Prepared, parts, weights=None, energy: fm.Energy = ENERGY,

@@ -155,18 +155,84 @@ def test_host_functional_map_is_the_jax_one(inputs):
     np.testing.assert_allclose(Ch, C, rtol=0, atol=1e-7 * np.abs(C).max())
 
 
-def test_a_match_compiles_none_of_the_replaced_jax_programs():
-    """match_meshes runs the operators, the functional map and ZoomOut on the host: their JAX
-    programs gain no compiled entries."""
+def test_a_match_compiles_none_of_the_replaced_jax_programs(caplog):
+    """match_meshes runs the grids, the descriptors, the operators, the functional map and
+    ZoomOut on the host: their JAX programs gain no compiled entries, and JAX compiles
+    nothing at all during a match, HKS or the default HKS + GHKS (the first call pays no
+    compilation)."""
+    import jax
+
     from jghks.cli.commands import packaged_mesh
+    from jghks.kernels import descriptors as dsc
+    from jghks.kernels import signatures as sig
+    from jghks.kernels import wave
+    from jghks.matching.match import DEFAULT_DESCRIPTORS
 
     a = packaged_mesh("spot_low_resolution.obj")
     perm = np.random.default_rng(4).permutation(a.n_verts)
     b = jghks.Mesh.from_arrays(a.verts[perm] * 1.0, np.argsort(perm)[a.faces])
     jitted = (fmaps.functional_map, fmaps.multiplication_operators,
               fmaps.orientation_operators, fmaps.resolvent_mask, fmaps.zoomout,
-              fmaps.pointwise_map, fmaps.map_from_pointwise)
+              fmaps.pointwise_map, fmaps.map_from_pointwise, fmaps.normalize,
+              fmaps.coefficients, sig.time_scales_rule, wave.wks_energies, wave.wks,
+              wave.wave_weights, sig.hks, sig.whitney_vectors, sig.whitney_by_face,
+              sig.ghks_invariants, sig.spectral_invariants, sig._slot_average,
+              sig._corner_average, dsc.ghks_descriptor, dsc.log_transform)
     before = [f._cache_size() for f in jitted]
-    p2p = jghks.match_meshes(a, b, ("hks",), k_eig=60)
-    assert [f._cache_size() for f in jitted] == before
-    assert np.mean(p2p == perm) > 0.99
+    for descriptors in (("hks",), DEFAULT_DESCRIPTORS):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="jax"), jax.log_compiles(True):
+            p2p = jghks.match_meshes(a, b, descriptors, k_eig=61)
+        compiled = [r.getMessage() for r in caplog.records if "compil" in r.getMessage()]
+        assert not compiled, compiled[:3]
+        assert [f._cache_size() for f in jitted] == before
+        assert np.mean(p2p == perm) > 0.99
+
+
+def test_host_descriptors_are_the_jax_kernels():
+    """Prepared's families (NumPy) and grids equal those of the JAX kernels to round-off: the
+    WKS, log HKS, log GWKS and log GHKS invariants averaged to vertices, on the shipped cow."""
+    from jghks.cli.commands import packaged_mesh
+    from jghks.kernels import descriptors as dsc
+    from jghks.kernels import signatures as sig
+    from jghks.kernels import wave
+    from jghks.matching.match import Prepared, shared_grids
+
+    mesh = packaged_mesh("spot_low_resolution.obj")
+    s0, s1 = jghks.spectrum0(mesh, 40), jghks.spectrum1(mesh, 40)
+    grids = shared_grids(s0, s1)
+    p = Prepared(mesh, s0, s1, grids)
+    e0, v0 = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
+    e1 = jnp.asarray(s1.evals)
+    ts0 = sig.time_scales(e0, 16, scale=s0.info.scale)
+    ts1 = sig.time_scales(e1, 16, scale=s1.info.scale)
+    en0, sg0 = wave.wks_energies(e0, 100)
+    en1, sg1 = wave.wks_energies(e1, 16)
+    for host, ref in zip((grids[0], grids[1], grids[2][0], grids[3][0]), (ts0, ts1, en0, en1)):
+        np.testing.assert_allclose(host, ref, rtol=1e-13)
+    np.testing.assert_allclose([grids[2][1], grids[3][1]], [sg0, sg1], rtol=1e-13)
+    g = p.geometry
+    vec = sig.whitney_vectors(jnp.asarray(s1.evecs), g)
+    want = {"wks": wave.wks(e0, v0, en0, sg0).T,
+            "hks": dsc.log_transform(dsc.hks_descriptor(e0, v0, ts0)),
+            "gwks": dsc.log_transform(sig.face_to_vertex(jnp.concatenate(list(
+                wave.gwks_invariants(e1, vec, en1, sg1))), g).T),
+            "ghks": dsc.log_transform(dsc.ghks_descriptor(e1, vec, g.faces,
+                                                          jnp.asarray(mesh.areas), ts1,
+                                                          n_verts=mesh.n_verts))}
+    for name, ref in want.items():
+        ref = np.asarray(ref)
+        got = p.families[name]
+        assert isinstance(got, np.ndarray) and got.shape == ref.shape, name
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max(),
+                                   err_msg=name)
+
+
+def test_time_scales_host_refuses_what_the_kernel_refuses():
+    """No nonzero eigenvalue, or a NaN: the kernel's ValueError."""
+    from jghks.matching.match import time_scales_host
+
+    with pytest.raises(ValueError, match="zero modes"):
+        time_scales_host(np.zeros(5), 4, scale=1.0)
+    with pytest.raises(ValueError, match="NaN"):
+        time_scales_host(np.array([0.0, 1.0, np.nan]), 4)

@@ -137,10 +137,10 @@ class Prepared:
             ev1 = np.asarray(self._s1.evals, np.float64)
             W = (heat_weights_host(ev1, ts1) if name == "ghks"
                  else wave_weights_host(ev1, *grid1))
-            per_face = spectral_invariants_host(W, self.whitney_vectors())  # (4, t, f)
+            per_face = spectral_invariants_host(W, self.whitney_vectors())  # (f, 4, t)
             mesh = self.mesh
             return log_transform_host(face_to_vertex_host(
-                per_face.reshape(-1, mesh.n_faces), mesh.faces, mesh.areas, mesh.n_verts))
+                per_face.reshape(mesh.n_faces, -1), mesh.faces, mesh.areas, mesh.n_verts))
 
     def whitney_vectors(self) -> np.ndarray:
         """(f, 2, k) the Delta1 eigenforms' Whitney vectors at the barycenters, face-major
@@ -151,7 +151,7 @@ class Prepared:
             D = (np.roll(grads, -1, axis=1) - grads) * (
                 np.asarray(g.face_signs, np.float64)[..., None] / 3.0)  # (f, 3, 2)
             rows = np.asarray(self._s1.evecs, np.float64)[np.asarray(g.face_edges)]  # (f, 3, k)
-            self._vectors = sum(rows[:, j, None, :] * D[:, j, :, None] for j in range(3))
+            self._vectors = np.matmul(D.transpose(0, 2, 1), rows)  # sum_j D[f, j, a] rows[f, j]
         return self._vectors
 
     def descriptors(self, parts) -> np.ndarray:
@@ -181,30 +181,29 @@ def wave_weights_host(evals, energies, sigma, rtol: float = 1e-8) -> np.ndarray:
 
 
 def spectral_invariants_host(W, vectors) -> np.ndarray:
-    """(4, t, f) the invariants (smaller, larger, trace, det: the fields of
+    """(f, 4, t) the invariants (smaller, larger, trace, det: the fields of
     :class:`jghks.kernels.signatures.Invariants`) of sum_i W[t, i] v_i(f) v_i(f)^T from
     face-major vectors (f, 2, k): :func:`jghks.kernels.signatures.spectral_invariants` in
-    NumPy, one product (t, k) @ (k, 3 f) over the three distinct entries and the same closed
-    form (:func:`jghks.kernels.signatures._invariants3`)."""
+    NumPy (face-major), one product (f, k) @ (k, t) for each of the three distinct entries
+    and the same closed form (:func:`jghks.kernels.signatures._invariants3`)."""
     x, y = vectors[:, 0], vectors[:, 1]
-    f = len(x)
-    S = W @ np.concatenate([x * x, x * y, y * y], axis=0).T  # (t, 3 f)
-    a, b, c = S[:, :f], S[:, f:2 * f], S[:, 2 * f:]
+    Wt = np.ascontiguousarray(np.asarray(W, np.float64).T)  # (k, t)
+    a, b, c = (x * x) @ Wt, (x * y) @ Wt, (y * y) @ Wt  # (f, t) each
     half = 0.5 * (a - c)
     rr = half * half + b * b
     r = np.sqrt(np.where(rr > 0, rr, 0.0))
     m = 0.5 * (a + c)
     larger = m + r
     raw_det = a * c - b * b
-    tol = (W.shape[1] + 2) * np.finfo(raw_det.dtype).eps * (np.abs(a * c) + b * b)
+    tol = (Wt.shape[0] + 2) * np.finfo(raw_det.dtype).eps * (np.abs(a * c) + b * b)
     det = np.where((raw_det < 0) & (raw_det >= -tol), 0.0, raw_det)
     psd = (det >= 0) & (larger > 0)
     smaller = np.where(psd, det / np.where(psd, larger, 1.0), m - r)
-    return np.stack([smaller, larger, a + c, det])
+    return np.stack([smaller, larger, a + c, det], axis=1)
 
 
 def face_to_vertex_host(values, faces, areas, n_verts: int) -> np.ndarray:
-    """(v, c) the (c, f) per-face ``values`` averaged over each vertex's faces, weighted by
+    """(v, c) the (f, c) per-face ``values`` averaged over each vertex's faces, weighted by
     area (0 at a vertex with no face of positive area): the transpose of
     :func:`jghks.kernels.signatures.face_to_vertex`."""
     import scipy.sparse as sp
@@ -215,7 +214,7 @@ def face_to_vertex_host(values, faces, areas, n_verts: int) -> np.ndarray:
     M = sp.csr_matrix((w, (corner, np.repeat(np.arange(len(faces)), 3))),
                       shape=(n_verts, len(faces)))
     den = np.bincount(corner, w, minlength=n_verts)
-    num = M @ np.asarray(values).T  # (v, c)
+    num = M @ np.asarray(values)  # (v, c)
     return np.where(den[:, None] > 0, num / np.where(den > 0, den, 1.0)[:, None], 0.0)
 
 

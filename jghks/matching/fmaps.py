@@ -209,23 +209,34 @@ def zoomout(C0: Float[Array, "a b"], evecs1: Float[Array, "n1 K1"], evecs2: Floa
 # ---------------------------------------------------------------------- on the host
 # The same operators and map as the JAX functions above, in NumPy (float64, no compilation):
 # what match_meshes runs. The JAX ones stay the differentiable path (fit.py).
+_BLAS = []  # threadpoolctl's controller of the BLAS libraries loaded, found once
+
+
+def _blas():
+    """threadpoolctl's controller of NumPy's and SciPy's BLAS (SciPy's loaded first), found
+    once: a limit from it costs 0.02 ms, ``threadpool_limits`` 1.1 ms (it searches the loaded
+    libraries each time; a match enters about 70 limits)."""
+    if not _BLAS:
+        import scipy.linalg  # noqa: F401  (its BLAS, which the Cholesky solve uses, loaded)
+        import threadpoolctl
+
+        _BLAS.append(threadpoolctl.ThreadpoolController().select(user_api="blas"))
+    return _BLAS[0]
+
+
 def _one_blas_thread():
     """BLAS on one thread for the small products (k x n x k, k <= 110, and the (k k)-sized
     solve): handing them to OpenBLAS's threads costs more than they do, and on a loaded machine
     many times more (a 110 x 5000 x 80 product: 0.008 s on one thread, up to 0.16 s on two
     while another job ran). The nearest-neighbour GEMMs (n x k x n) run on one BLAS thread
     each too, their blocks shared among threads of their own (:func:`nearest_rows`)."""
-    import threadpoolctl
-
-    return threadpoolctl.threadpool_limits(limits=1, user_api="blas")
+    return _blas().limit(limits=1)
 
 
 def _blas_threads() -> int:
-    """The most threads any loaded BLAS may use now (1 inside a one-thread limit)."""
-    import threadpoolctl
-
-    return max((i["num_threads"] for i in threadpoolctl.threadpool_info()
-                if i["user_api"] == "blas"), default=1)
+    """The threads BLAS may use now: the fewest of any loaded BLAS library's (1 inside a
+    one-thread limit, also one set before SciPy's BLAS was loaded, which covers NumPy's)."""
+    return max(1, min((lib.num_threads for lib in _blas().lib_controllers), default=1))
 
 
 def _multiplication_operators_host(evecs, mass, F, block: int = 128) -> np.ndarray:
@@ -382,7 +393,7 @@ def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int | None = N
     is several times slower on the 35-110 dimensional embeddings of ZoomOut:
     experiments/bench_match.py.)
 
-    The blocks are shared among ``workers`` threads (None: as many as BLAS has threads), each
+    The blocks are shared among ``workers`` threads (None: as many as BLAS may use), each
     GEMM on one BLAS thread: the 16 searches of a cat0-cat1 ZoomOut while another job held one
     of 2 cores took 1.0 s so, against 1.8 s in 2048-query blocks on OpenBLAS's two threads and
     4.8 s in 256-query blocks (its threads wait for each other at every small GEMM)."""

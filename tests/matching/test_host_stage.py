@@ -62,6 +62,11 @@ def test_nearest_rows_threads_follow_the_blas_limit():
         assert fmaps._blas_threads() == 1
     with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
         assert fmaps._blas_threads() == 2
+        with fmaps._one_blas_thread():  # the host stage's own limit, from its cached controller
+            assert fmaps._blas_threads() == 1
+            assert {i["num_threads"] for i in threadpoolctl.threadpool_info()
+                    if i["user_api"] == "blas"} == {1}
+        assert fmaps._blas_threads() == 2
 
 
 def test_nearest_rows_with_a_large_common_offset():

@@ -213,11 +213,11 @@ _BLAS = []  # threadpoolctl's controller of the BLAS libraries loaded, found onc
 
 
 def _blas():
-    """threadpoolctl's controller of NumPy's and SciPy's BLAS (SciPy's loaded first), found
-    once: a limit from it costs 0.02 ms, ``threadpool_limits`` 1.1 ms (it searches the loaded
-    libraries each time; a match enters about 70 limits)."""
+    """threadpoolctl's controller of the BLAS libraries loaded at its first use (NumPy's, which
+    every product and solve here runs on, among them), found once: a limit from it costs
+    0.02 ms, ``threadpool_limits`` 1.1 ms (it searches the loaded libraries each time; a match
+    enters about 55 limits)."""
     if not _BLAS:
-        import scipy.linalg  # noqa: F401  (its BLAS, which the Cholesky solve uses, loaded)
         import threadpoolctl
 
         _BLAS.append(threadpoolctl.ThreadpoolController().select(user_api="blas"))
@@ -234,8 +234,8 @@ def _one_blas_thread():
 
 
 def _blas_threads() -> int:
-    """The threads BLAS may use now: the fewest of any loaded BLAS library's (1 inside a
-    one-thread limit, also one set before SciPy's BLAS was loaded, which covers NumPy's)."""
+    """The threads BLAS may use now: the fewest of any BLAS library's that :func:`_blas`
+    controls (1 inside a one-thread limit)."""
     return max(1, min((lib.num_threads for lib in _blas().lib_controllers), default=1))
 
 
@@ -292,7 +292,7 @@ def functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=N
                         orient=None) -> np.ndarray:
     """:func:`functional_map` in NumPy: the same energy and weights, its minimizer by one
     dense solve of the (k2 k1, k2 k1) normal equations (the energy is a convex quadratic in
-    vec(C), its Hessian symmetric positive definite: Cholesky) instead of conjugate gradients;
+    vec(C), its Hessian symmetric positive definite) instead of conjugate gradients;
     without ``dcomm`` and ``orient`` the rows' closed form. Equal to :func:`functional_map` up
     to its conjugate-gradient tolerance (relative 4e-9 on a TOSCA cat pair with all four
     terms). BLAS on one thread."""
@@ -349,20 +349,7 @@ def _functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=
     H4[:, i1, :, i1] += right  # (k1, k2, k2): H4[i, a, j, a]
     H = H4.reshape(k2 * k1, k2 * k1)
     H.flat[::k2 * k1 + 1] += w_l * D2.ravel()
-    return _solve_spd(H, rhs.ravel()).reshape(k2, k1)
-
-
-def _solve_spd(H, b) -> np.ndarray:
-    """H^-1 b for a symmetric positive definite H by Cholesky (half an LU's work; H is
-    overwritten), by LU where the factorization finds H not positive definite."""
-    import scipy.linalg
-
-    try:
-        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(H, overwrite_a=True,
-                                                              check_finite=False), b,
-                                      check_finite=False)
-    except np.linalg.LinAlgError:
-        return np.linalg.solve(H, b)
+    return np.linalg.solve(H, rhs.ravel()).reshape(k2, k1)
 
 
 #: The float32 distance block of one nearest-neighbour step, in bytes (:func:`nn_chunk`): small

@@ -118,17 +118,6 @@ def test_host_operators_are_the_jax_ones(inputs):
             np.testing.assert_allclose(Oh, O, rtol=0, atol=1e-12 * np.abs(O).max())
 
 
-def test_the_spd_solve_falls_back_to_lu():
-    """The Hessian solve: Cholesky on a positive definite matrix, LU where it is not (an
-    indefinite symmetric one), both the direct solve's answer."""
-    rng = np.random.default_rng(5)
-    M = rng.normal(size=(30, 30))
-    b = rng.normal(size=30)
-    for H in (M @ M.T + 30 * np.eye(30), M + M.T):
-        np.testing.assert_allclose(fmaps._solve_spd(H.copy(), b), np.linalg.solve(H, b),
-                                   rtol=1e-9, atol=1e-12)
-
-
 def test_host_functional_map_is_the_jax_one(inputs):
     """The closed form (descriptor and Laplacian terms) to round-off; with descriptor
     commutativity and orientation (conjugate gradients in JAX, one dense solve on the

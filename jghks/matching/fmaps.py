@@ -209,17 +209,37 @@ def zoomout(C0: Float[Array, "a b"], evecs1: Float[Array, "n1 K1"], evecs2: Floa
 # ---------------------------------------------------------------------- on the host
 # The same operators and map as the JAX functions above, in NumPy (float64, no compilation):
 # what match_meshes runs. The JAX ones stay the differentiable path (fit.py).
+_BLAS = []  # threadpoolctl's controller of the BLAS libraries loaded, found once
+
+
+def _blas():
+    """threadpoolctl's controller of the BLAS libraries loaded at its first use (NumPy's, which
+    every product and solve here runs on, among them), found once: a limit from it costs
+    0.02 ms, ``threadpool_limits`` 1.1 ms (it searches the loaded libraries each time; a match
+    enters about 55 limits)."""
+    if not _BLAS:
+        import threadpoolctl
+
+        _BLAS.append(threadpoolctl.ThreadpoolController().select(user_api="blas"))
+    return _BLAS[0]
+
+
 def _one_blas_thread():
     """BLAS on one thread for the small products (k x n x k, k <= 110, and the (k k)-sized
     solve): handing them to OpenBLAS's threads costs more than they do, and on a loaded machine
     many times more (a 110 x 5000 x 80 product: 0.008 s on one thread, up to 0.16 s on two
-    while another job ran). The nearest-neighbour GEMMs (n x k x n) keep every thread."""
-    import threadpoolctl
+    while another job ran). The nearest-neighbour GEMMs (n x k x n) run on one BLAS thread
+    each too, their blocks shared among threads of their own (:func:`nearest_rows`)."""
+    return _blas().limit(limits=1)
 
-    return threadpoolctl.threadpool_limits(limits=1, user_api="blas")
+
+def _blas_threads() -> int:
+    """The threads BLAS may use now: the fewest of any BLAS library's that :func:`_blas`
+    controls (1 inside a one-thread limit)."""
+    return max(1, min((lib.num_threads for lib in _blas().lib_controllers), default=1))
 
 
-def _multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndarray:
+def _multiplication_operators_host(evecs, mass, F, block: int = 128) -> np.ndarray:
     """The body of :func:`multiplication_operators_host`."""
     P, m, F = (np.asarray(x, np.float64) for x in (evecs, mass, F))
     n, k = P.shape
@@ -232,7 +252,7 @@ def _multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndar
     return np.ascontiguousarray(out.reshape(k, p, k).transpose(1, 0, 2))
 
 
-def _orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256) -> np.ndarray:
+def _orientation_operators_host(evecs, F, grads, faces, areas, block: int = 128) -> np.ndarray:
     """The body of :func:`orientation_operators_host`."""
     P, F, G = (np.asarray(x, np.float64) for x in (evecs, F, grads))
     faces, areas = np.asarray(faces), np.asarray(areas, np.float64)
@@ -243,22 +263,25 @@ def _orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256)
         corner = P[fb]  # (b, 3, k)
         grad_phi = np.einsum("fja,fjk->fak", g, corner)  # (b, 2, k)
         grad_f = np.einsum("fja,fjp->fap", g, F[fb])  # (b, 2, p)
-        # <J grad f, grad phi> with J grad f = (-grad_f[1], grad_f[0])
-        inner = (grad_f[:, 0, :, None] * grad_phi[:, 1, None, :]
-                 - grad_f[:, 1, :, None] * grad_phi[:, 0, None, :])  # (b, p, k)
+        # <J grad f, grad phi> with J grad f = (-grad_f[1], grad_f[0]): per face the rank-2
+        # product [grad_f[0], -grad_f[1]] (p, 2) . [grad_phi[1]; grad_phi[0]] (2, k), one
+        # stacked matmul (on a 5000-vertex cat with 80 descriptors 0.10 s against 0.15-0.24 s
+        # for the two broadcast products and their difference)
+        inner = np.matmul(np.stack([grad_f[:, 0], -grad_f[:, 1]], axis=2),
+                          grad_phi[:, ::-1])  # (b, p, k)
         spread = (areas[a:a + block] / 3.0)[:, None] * corner.sum(axis=1)  # (b, k)
         out += spread.T @ inner.reshape(len(fb), p * k)
     return np.ascontiguousarray(out.reshape(k, p, k).transpose(1, 0, 2))
 
 
-def multiplication_operators_host(evecs, mass, F, block: int = 1024) -> np.ndarray:
+def multiplication_operators_host(evecs, mass, F, block: int = 128) -> np.ndarray:
     """:func:`multiplication_operators` in NumPy: (p, k, k) Phi^T diag(m f_d) Phi, as one GEMM
     per block of ``block`` vertices (BLAS on one thread)."""
     with _one_blas_thread():
         return _multiplication_operators_host(evecs, mass, F, block)
 
 
-def orientation_operators_host(evecs, F, grads, faces, areas, block: int = 256) -> np.ndarray:
+def orientation_operators_host(evecs, F, grads, faces, areas, block: int = 128) -> np.ndarray:
     """:func:`orientation_operators` in NumPy: (p, k, k) O_d = Phi^T M <J grad f_d, grad Phi>,
     one GEMM per block of ``block`` faces (BLAS on one thread)."""
     with _one_blas_thread():
@@ -269,9 +292,10 @@ def functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=N
                         orient=None) -> np.ndarray:
     """:func:`functional_map` in NumPy: the same energy and weights, its minimizer by one
     dense solve of the (k2 k1, k2 k1) normal equations (the energy is a convex quadratic in
-    vec(C), its Hessian symmetric positive definite) instead of conjugate gradients; without
-    ``dcomm`` and ``orient`` the rows' closed form. Equal to :func:`functional_map` up to its conjugate-gradient tolerance
-    (relative 4e-9 on a TOSCA cat pair with all four terms). BLAS on one thread."""
+    vec(C), its Hessian symmetric positive definite) instead of conjugate gradients;
+    without ``dcomm`` and ``orient`` the rows' closed form. Equal to :func:`functional_map` up
+    to its conjugate-gradient tolerance (relative 4e-9 on a TOSCA cat pair with all four
+    terms). BLAS on one thread."""
     with _one_blas_thread():
         return _functional_map_host(A, B, evals1, evals2, energy, dcomm, orient)
 
@@ -307,30 +331,59 @@ def _functional_map_host(A, B, evals1, evals2, energy: Energy = Energy(), dcomm=
         return np.linalg.solve(mats, rhs[:, :, None])[:, :, 0]
     # the Hessian on vec(C) (row-major): w_d I (x) AA^T + w_l diag(D2), and for each operator
     # pair sum_d L_d^T L_d with L_d C = C X1_d - X2_d C, i.e. I (x) sum X1 X1^T
-    # + sum X2^T X2 (x) I - (K + K^T), K = sum_d X2_d (x) X1_d
-    H = w_d * np.kron(np.eye(k2), AAt) + np.diag(w_l * D2.ravel())
-    for w, (X1, X2) in pairs:
-        X1, X2 = np.asarray(X1, np.float64), np.asarray(X2, np.float64)
-        q = X1.shape[0]
-        K = (X2.reshape(q, k2 * k2).T @ X1.reshape(q, k1 * k1))
-        K = K.reshape(k2, k2, k1, k1).transpose(0, 2, 1, 3).reshape(k2 * k1, k2 * k1)
-        H += w * (np.kron(np.eye(k2), np.einsum("dab,dcb->ac", X1, X1))
-                  + np.kron(np.einsum("dji,djk->ik", X2, X2), np.eye(k1)) - K - K.T)
+    # + sum X2^T X2 (x) I - (K + K^T), K = sum_d X2_d (x) X1_d; built in place as H4[i, a, j, b]
+    # (the (i, a), (j, b) entry), with one GEMM for K of every pair
+    ops = [(w, np.asarray(X1, np.float64), np.asarray(X2, np.float64)) for w, (X1, X2) in pairs]
+    left = w_d * AAt  # the (k1, k1) diagonal blocks
+    right = np.zeros((k2, k2))  # times the identity on the a, b index
+    for w, X1, X2 in ops:
+        left += w * np.einsum("dab,dcb->ac", X1, X1)
+        right += w * np.einsum("dji,djk->ik", X2, X2)
+    X2w = np.concatenate([w * X2.reshape(len(X2), k2 * k2) for w, _, X2 in ops])
+    X1s = np.concatenate([X1.reshape(len(X1), k1 * k1) for _, X1, _ in ops])
+    K = (X2w.T @ X1s).reshape(k2, k2, k1, k1).transpose(0, 2, 1, 3)  # K4[i, a, j, b]
+    H4 = np.empty((k2, k1, k2, k1))
+    np.negative(np.add(K, K.transpose(2, 3, 0, 1), out=H4), out=H4)
+    i2, i1 = np.arange(k2), np.arange(k1)
+    H4[i2, :, i2, :] += left  # (k2, k1, k1): H4[i, a, i, b]
+    H4[:, i1, :, i1] += right  # (k1, k2, k2): H4[i, a, j, a]
+    H = H4.reshape(k2 * k1, k2 * k1)
+    H.flat[::k2 * k1 + 1] += w_l * D2.ravel()
     return np.linalg.solve(H, rhs.ravel()).reshape(k2, k1)
 
 
-def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 2048) -> np.ndarray:
+#: The float32 distance block of one nearest-neighbour step, in bytes (:func:`nn_chunk`): small
+#: enough that the passes over it after its GEMM stay in cache. On the 16 searches of a
+#: cat0-cat1 ZoomOut (2 cores, 5000 targets: 209 queries a block) 0.51-0.61 s, against
+#: 0.76-0.80 s for 2048-query blocks on BLAS's two threads, with the machine otherwise idle.
+NN_BLOCK_BYTES = 4 << 20
+
+
+def nn_chunk(n_targets: int) -> int:
+    """Queries per block of :func:`nearest_rows`: as many as make a (chunk, n_targets) float32
+    block of at most :data:`NN_BLOCK_BYTES` bytes, at least one."""
+    return max(1, NN_BLOCK_BYTES // (4 * max(1, int(n_targets))))
+
+
+def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int | None = None,
+                 workers: int | None = None) -> np.ndarray:
     """(nq,) for each row of ``queries``, the row of ``targets`` nearest in Euclidean distance
-    (the first of equally near ones, as ``np.argmin``): NumPy, blocks of ``chunk`` queries, no
-    compilation.
+    (the first of equally near ones, as ``np.argmin``): NumPy, blocks of ``chunk`` queries (None:
+    :func:`nn_chunk`, a float32 block of :data:`NN_BLOCK_BYTES`), no compilation.
 
     Each block is screened by one float32 GEMM of [q, 1] . [-2 t, |t|^2]^T (the squared
     distance less |q|^2, which does not change the argmin); a target stays a candidate when its
     float32 value is within twice the float32 error bound of the block row's least, so the
     float64 nearest is always among the candidates, and the candidates alone are then compared
     in float64 (usually one or two per query). The result is the float64 search's, up to ties
-    within float64 round-off. (A KD-tree, scipy's cKDTree as pyFM uses, is several times slower
-    on the 35-110 dimensional embeddings of ZoomOut: experiments/bench_match.py.)"""
+    within float64 round-off, whatever the block size. (A KD-tree, scipy's cKDTree as pyFM uses,
+    is several times slower on the 35-110 dimensional embeddings of ZoomOut:
+    experiments/bench_match.py.)
+
+    The blocks are shared among ``workers`` threads (None: as many as BLAS may use), each
+    GEMM on one BLAS thread: the 16 searches of a cat0-cat1 ZoomOut while another job held one
+    of 2 cores took 1.0 s so, against 1.8 s in 2048-query blocks on OpenBLAS's two threads and
+    4.8 s in 256-query blocks (its threads wait for each other at every small GEMM)."""
     t = np.asarray(targets, np.float64)
     q = np.asarray(queries, np.float64)
     if t.ndim != 2 or q.ndim != 2 or t.shape[1] != q.shape[1]:
@@ -350,7 +403,9 @@ def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 2048) ->
     norm_q = np.sqrt(np.einsum("ij,ij->i", q, q))
     bound = gamma * (2.0 * norm_q * t_max + t_max * t_max)  # per query
     out = np.empty(len(q), np.int64)
-    for a in range(0, len(q), chunk):
+    chunk = nn_chunk(len(t)) if chunk is None else max(1, int(chunk))
+
+    def search(a):  # the queries a:a + chunk; writes their rows of out
         block = q[a:a + chunk]
         aug_q = np.empty((len(block), k + 1), np.float32)
         aug_q[:, :k], aug_q[:, k] = block, 1.0
@@ -373,6 +428,21 @@ def nearest_rows(queries: np.ndarray, targets: np.ndarray, chunk: int = 2048) ->
             r, c = r[order], c[order]
             first = np.flatnonzero(np.r_[True, r[1:] != r[:-1]])
             out[a + r[first]] = c[first]
+
+    starts = range(0, len(q), chunk)
+    if workers is None:
+        workers = _blas_threads()
+    workers = max(1, min(int(workers), len(starts)))
+    with _one_blas_thread():
+        if workers == 1:
+            for a in starts:
+                search(a)
+        else:  # NumPy's GEMM and reductions release the GIL: the threads run side by side
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(workers) as pool:
+                for _ in pool.map(search, starts):
+                    pass
     return out
 
 

@@ -32,8 +32,41 @@ def test_nearest_rows_is_the_brute_force_argmin_including_ties(k):
     q = np.concatenate([rng.normal(size=(300, k)), t[:60],
                         t[100:140] + 1e-6 * rng.normal(size=(40, k))])
     brute = _brute(q, t)
-    for chunk in (1, 37, 5000):
-        np.testing.assert_array_equal(fmaps.nearest_rows(q, t, chunk=chunk), brute)
+    for chunk in (1, 37, 5000, None):
+        for workers in (1, 2, 3):
+            np.testing.assert_array_equal(
+                fmaps.nearest_rows(q, t, chunk=chunk, workers=workers), brute)
+
+
+def test_nearest_rows_blocks_by_bytes(monkeypatch):
+    """The default block holds at most NN_BLOCK_BYTES of float32 distances (5000 targets, 4 MiB:
+    209 queries), at least one query; with blocks of 7 queries (a byte size made for it) and
+    the default threads, the brute-force answer on random and tied rows."""
+    assert fmaps.nn_chunk(5000) == 209 == (4 << 20) // (4 * 5000)
+    assert fmaps.nn_chunk(5000) * 4 * 5000 <= fmaps.NN_BLOCK_BYTES
+    assert fmaps.nn_chunk(10 ** 9) == 1
+    monkeypatch.setattr(fmaps, "NN_BLOCK_BYTES", 7 * 4 * 300 + 3)
+    assert fmaps.nn_chunk(300) == 7
+    rng = np.random.default_rng(11)
+    t = rng.normal(size=(300, 12))
+    t[150:200] = t[:50]
+    q = np.concatenate([rng.normal(size=(100, 12)), t[:50]])
+    np.testing.assert_array_equal(fmaps.nearest_rows(q, t), _brute(q, t))
+
+
+def test_nearest_rows_threads_follow_the_blas_limit():
+    """As many search threads as BLAS may use: one inside a one-thread limit."""
+    import threadpoolctl
+
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        assert fmaps._blas_threads() == 1
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        assert fmaps._blas_threads() == 2
+        with fmaps._one_blas_thread():  # the host stage's own limit, from its cached controller
+            assert fmaps._blas_threads() == 1
+            assert {i["num_threads"] for i in threadpoolctl.threadpool_info()
+                    if i["user_api"] == "blas"} == {1}
+        assert fmaps._blas_threads() == 2
 
 
 def test_nearest_rows_with_a_large_common_offset():
@@ -80,8 +113,9 @@ def test_host_operators_are_the_jax_ones(inputs):
         np.testing.assert_allclose(fmaps.multiplication_operators_host(P, m, F, block=100), X,
                                    rtol=0, atol=1e-12 * np.abs(X).max())
         O = np.asarray(fmaps.orientation_operators(P, F, g.grads, g.faces, g.areas))
-        Oh = fmaps.orientation_operators_host(P, F, g.grads, g.faces, g.areas, block=333)
-        np.testing.assert_allclose(Oh, O, rtol=0, atol=1e-12 * np.abs(O).max())
+        for block in ({}, {"block": 1}, {"block": 333}):
+            Oh = fmaps.orientation_operators_host(P, F, g.grads, g.faces, g.areas, **block)
+            np.testing.assert_allclose(Oh, O, rtol=0, atol=1e-12 * np.abs(O).max())
 
 
 def test_host_functional_map_is_the_jax_one(inputs):
@@ -115,18 +149,84 @@ def test_host_functional_map_is_the_jax_one(inputs):
     np.testing.assert_allclose(Ch, C, rtol=0, atol=1e-7 * np.abs(C).max())
 
 
-def test_a_match_compiles_none_of_the_replaced_jax_programs():
-    """match_meshes runs the operators, the functional map and ZoomOut on the host: their JAX
-    programs gain no compiled entries."""
+def test_a_match_compiles_none_of_the_replaced_jax_programs(caplog):
+    """match_meshes runs the grids, the descriptors, the operators, the functional map and
+    ZoomOut on the host: their JAX programs gain no compiled entries, and JAX compiles
+    nothing at all during a match, HKS or the default HKS + GHKS (the first call pays no
+    compilation)."""
+    import jax
+
     from jghks.cli.commands import packaged_mesh
+    from jghks.kernels import descriptors as dsc
+    from jghks.kernels import signatures as sig
+    from jghks.kernels import wave
+    from jghks.matching.match import DEFAULT_DESCRIPTORS
 
     a = packaged_mesh("spot_low_resolution.obj")
     perm = np.random.default_rng(4).permutation(a.n_verts)
     b = jghks.Mesh.from_arrays(a.verts[perm] * 1.0, np.argsort(perm)[a.faces])
     jitted = (fmaps.functional_map, fmaps.multiplication_operators,
               fmaps.orientation_operators, fmaps.resolvent_mask, fmaps.zoomout,
-              fmaps.pointwise_map, fmaps.map_from_pointwise)
+              fmaps.pointwise_map, fmaps.map_from_pointwise, fmaps.normalize,
+              fmaps.coefficients, sig.time_scales_rule, wave.wks_energies, wave.wks,
+              wave.wave_weights, sig.hks, sig.whitney_vectors, sig.whitney_by_face,
+              sig.ghks_invariants, sig.spectral_invariants, sig._slot_average,
+              sig._corner_average, dsc.ghks_descriptor, dsc.log_transform)
     before = [f._cache_size() for f in jitted]
-    p2p = jghks.match_meshes(a, b, ("hks",), k_eig=60)
-    assert [f._cache_size() for f in jitted] == before
-    assert np.mean(p2p == perm) > 0.99
+    for descriptors in (("hks",), DEFAULT_DESCRIPTORS):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="jax"), jax.log_compiles(True):
+            p2p = jghks.match_meshes(a, b, descriptors, k_eig=61)
+        compiled = [r.getMessage() for r in caplog.records if "compil" in r.getMessage()]
+        assert not compiled, compiled[:3]
+        assert [f._cache_size() for f in jitted] == before
+        assert np.mean(p2p == perm) > 0.99
+
+
+def test_host_descriptors_are_the_jax_kernels():
+    """Prepared's families (NumPy) and grids equal those of the JAX kernels to round-off: the
+    WKS, log HKS, log GWKS and log GHKS invariants averaged to vertices, on the shipped cow."""
+    from jghks.cli.commands import packaged_mesh
+    from jghks.kernels import descriptors as dsc
+    from jghks.kernels import signatures as sig
+    from jghks.kernels import wave
+    from jghks.matching.match import Prepared, shared_grids
+
+    mesh = packaged_mesh("spot_low_resolution.obj")
+    s0, s1 = jghks.spectrum0(mesh, 40), jghks.spectrum1(mesh, 40)
+    grids = shared_grids(s0, s1)
+    p = Prepared(mesh, s0, s1, grids)
+    e0, v0 = jnp.asarray(s0.evals), jnp.asarray(s0.evecs)
+    e1 = jnp.asarray(s1.evals)
+    ts0 = sig.time_scales(e0, 16, scale=s0.info.scale)
+    ts1 = sig.time_scales(e1, 16, scale=s1.info.scale)
+    en0, sg0 = wave.wks_energies(e0, 100)
+    en1, sg1 = wave.wks_energies(e1, 16)
+    for host, ref in zip((grids[0], grids[1], grids[2][0], grids[3][0]), (ts0, ts1, en0, en1)):
+        np.testing.assert_allclose(host, ref, rtol=1e-13)
+    np.testing.assert_allclose([grids[2][1], grids[3][1]], [sg0, sg1], rtol=1e-13)
+    g = p.geometry
+    vec = sig.whitney_vectors(jnp.asarray(s1.evecs), g)
+    want = {"wks": wave.wks(e0, v0, en0, sg0).T,
+            "hks": dsc.log_transform(dsc.hks_descriptor(e0, v0, ts0)),
+            "gwks": dsc.log_transform(sig.face_to_vertex(jnp.concatenate(list(
+                wave.gwks_invariants(e1, vec, en1, sg1))), g).T),
+            "ghks": dsc.log_transform(dsc.ghks_descriptor(e1, vec, g.faces,
+                                                          jnp.asarray(mesh.areas), ts1,
+                                                          n_verts=mesh.n_verts))}
+    for name, ref in want.items():
+        ref = np.asarray(ref)
+        got = p.families[name]
+        assert isinstance(got, np.ndarray) and got.shape == ref.shape, name
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max(),
+                                   err_msg=name)
+
+
+def test_time_scales_host_refuses_what_the_kernel_refuses():
+    """No nonzero eigenvalue, or a NaN: the kernel's ValueError."""
+    from jghks.matching.match import time_scales_host
+
+    with pytest.raises(ValueError, match="zero modes"):
+        time_scales_host(np.zeros(5), 4, scale=1.0)
+    with pytest.raises(ValueError, match="NaN"):
+        time_scales_host(np.array([0.0, 1.0, np.nan]), 4)

@@ -134,25 +134,6 @@ def to_float(value, dtype, key: str) -> np.ndarray:
                 "area); write the files in float64 (--float64, float64=True) or rescale the "
                 "mesh to unit size")
     return cast
-    finite = np.isfinite(value)
-    if not np.all(np.isfinite(cast) | ~finite):
-        big = np.abs(value[finite]).max()
-        raise ValueError(
-            f"{key} has values up to {big:.3g}, beyond {info.dtype.name}'s range (at most "
-            f"{info.max:.3g}): the mesh's size is extreme (the ratios scale like 1 / area); "
-            "write the files in float64 (--float64, float64=True) or rescale the mesh to "
-            "unit size")
-    magnitude = np.abs(np.where(finite, value, 0.0))
-    if magnitude.size and magnitude.max() > 0:
-        lost = (magnitude >= magnitude.max() * info.eps) & (np.abs(cast) < info.tiny)
-        if np.any(lost):
-            raise ValueError(
-                f"{key} has values down to {magnitude[lost].min():.3g}, below "
-                f"{info.dtype.name}'s range (they would be stored as 0 or subnormal, under "
-                f"{info.tiny:.3g}): the mesh's size is extreme (the ratios scale like 1 / "
-                "area); write the files in float64 (--float64, float64=True) or rescale the "
-                "mesh to unit size")
-    return cast
 
 
 def complete(data, keys) -> dict:

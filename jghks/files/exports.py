@@ -177,13 +177,13 @@ def write_vtu(result: dict, path: str | os.PathLike, dtype=np.float32,
     faces = np.asarray(result["faces"])
     v, f = len(verts), len(faces)
     kind = "Float64" if np.dtype(dtype) == np.float64 else "Float32"
-    # (array name, signature, per vertex or face, its time scales)
-    point = [("hks_scaled", "hks", "vertex", hks_ts)]
+    # (array name: the result key, signature, per vertex or face, its time scales)
+    point = [(_key("hks"), "hks", "vertex", hks_ts)]
     cell = []
     if _has_ghks(result):
         for inv in GHKS_INVARIANTS:
-            point.append((f"ghks_{inv}_vertex", inv, "vertex", ts))
-            cell.append((f"ghks_{inv}_normalized", inv, "face", ts))
+            point.append((_key(inv), inv, "vertex", ts))
+            cell.append((_key(inv, "face"), inv, "face", ts))
     sizes = {"Points": v * 3 * 8, "connectivity": f * 3 * 8, "offsets": f * 8, "types": f}
     width = np.dtype(dtype).itemsize
     for name, _, where, times in point + cell:
@@ -223,7 +223,7 @@ def write_vtu(result: dict, path: str | os.PathLike, dtype=np.float32,
             fh.write(header.encode("ascii"))
 
             def block(name, n, make):  # n rows, made ``rows`` at a time
-                fh.write(np.uint64(sizes[name]).astype("<u8").tobytes())
+                fh.write(np.array(sizes[name], "<u8").tobytes())
                 for a in range(0, n, rows):
                     fh.write(np.ascontiguousarray(make(a, min(a + rows, n))).tobytes())
 

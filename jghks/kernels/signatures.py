@@ -250,6 +250,17 @@ def spectral_invariants(W: Float[Array, "t k"], vectors, chunk: int | None = DEF
     return _invariant_blocks(W.astype(vectors.dtype), vectors, chunk, face_axis=0 if by_face else 1)
 
 
+def _face_major_invariants(W, v) -> Invariants:
+    """The invariants, (t, c) each, of sum_i W[t, i] v_i v_i^T on a block of c faces whose
+    vectors are face-major (c, 2, k): one product (t, k) @ (3c, k)^T over the three distinct
+    entries, then the closed form."""
+    x, y = v[:, 0], v[:, 1]
+    P = jnp.concatenate([x * x, x * y, y * y], axis=0)
+    S = jax.lax.dot_general(W, P, (((1,), (1,)), ((), ())))
+    c = x.shape[0]
+    return _invariants3(S[:, :c], S[:, c:2 * c], S[:, 2 * c:], terms=W.shape[1])
+
+
 def _invariant_blocks(W, vectors, chunk, face_axis: int) -> Invariants:
     """The loop of :func:`ghks_invariants` for (t, k) weights ``W``, for vectors (k, f, 2)
     (``face_axis=1``) or (f, 2, k) (``face_axis=0``)."""
@@ -258,14 +269,11 @@ def _invariant_blocks(W, vectors, chunk, face_axis: int) -> Invariants:
     nt = W.shape[0]
 
     def block(v):  # a block of c faces -> (4, t, c)
-        if face_axis == 1:  # (k, c, 2): (t, k) @ (k, 3c)
-            x, y = v[..., 0], v[..., 1]
-            S = W @ jnp.concatenate([x * x, x * y, y * y], axis=1)
-        else:  # (c, 2, k): (t, k) @ (3c, k)^T
-            x, y = v[:, 0], v[:, 1]
-            P = jnp.concatenate([x * x, x * y, y * y], axis=0)
-            S = jax.lax.dot_general(W, P, (((1,), (1,)), ((), ())))
-        c = x.shape[face_axis]
+        if face_axis == 0:
+            return jnp.stack(_face_major_invariants(W, v))
+        x, y = v[..., 0], v[..., 1]  # (k, c, 2): (t, k) @ (k, 3c)
+        S = W @ jnp.concatenate([x * x, x * y, y * y], axis=1)
+        c = x.shape[1]
         return jnp.stack(_invariants3(S[:, :c], S[:, c:2 * c], S[:, 2 * c:], terms=W.shape[1]))
 
     if chunk is None or chunk >= f:
@@ -338,12 +346,8 @@ def _ghks_normalized(evals, evecs, grads, signs, edges, areas, ts, weights, chun
     integral = W @ total(q)
     safe = jnp.where(integral > 0, integral, 1.0)[:, None]
 
-    def invariants_of(v):  # (c, 2, k) -> (2, t, c), divided by the integral
-        x, y = v[:, 0], v[:, 1]
-        P = jnp.concatenate([x * x, x * y, y * y], axis=0)
-        S = jax.lax.dot_general(W, P, (((1,), (1,)), ((), ())))
-        c = x.shape[0]
-        inv = _invariants3(S[:, :c], S[:, c:2 * c], S[:, 2 * c:], terms=W.shape[1])
+    def invariants_of(v):  # (c, 2, k) -> two (t, c), divided by the integral
+        inv = _face_major_invariants(W, v)
         return inv.smaller / safe, inv.larger / safe
 
     def put(out, lo, size):  # the two outputs are separate loop carries, updated in place

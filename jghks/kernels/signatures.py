@@ -327,6 +327,9 @@ def _ghks_normalized(evals, evecs, grads, signs, edges, areas, ts, weights, chun
     W = heat_weights(evals, ts, weights).astype(dtype)
     areas = areas.astype(dtype)
     f, nt = areas.shape[0], W.shape[0]
+    if f == 0:  # no faces: no block to trace (the loops below trace their body even for n = 0)
+        return NormalizedGHKS(jnp.zeros((nt, 0), dtype), jnp.zeros((nt, 0), dtype),
+                              jnp.zeros(nt, dtype))
     step = f if chunk is None or chunk >= f else chunk
     n, rest = divmod(f, step)
 

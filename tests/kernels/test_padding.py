@@ -165,6 +165,23 @@ def test_streamed_normalized_ghks_equals_the_composition(fixed_spectra):
                                            rtol=1e-11, atol=1e-14 * scale)
 
 
+def test_streamed_normalized_ghks_of_no_faces_is_empty():
+    """No faces: empty (t, 0) invariants and a zero integral, as the composition gives (the
+    block loop is not traced on an empty face axis)."""
+    from jghks.kernels.frames import FaceGeometry
+    from jghks.kernels import signatures as sig
+
+    z = lambda *s, d=jnp.float32: jnp.zeros(s, d)  # noqa: E731
+    g = FaceGeometry(z(0, 2, 3), z(0, 3, 2), z(0, 3, d=jnp.int32), z(0, 3), z(0),
+                     z(0, 3, d=jnp.int32), z(3), z(8, 3, d=jnp.int32), z(8, 3),
+                     z(0, d=jnp.int32))
+    for chunk in (None, 16):
+        out = sig.ghks_normalized(jnp.array([1.0, 2.0]), z(5, 2), g, jnp.array([0.1, 1.0]),
+                                  chunk=chunk)
+        assert out.smaller.shape == out.larger.shape == (2, 0)
+        np.testing.assert_array_equal(out.integrated_trace, np.zeros(2))
+
+
 def test_the_program_holds_no_whitney_vectors_or_invariant_stack():
     """The compiled program's scratch memory (XLA's own accounting, no run): besides its
     inputs and outputs it holds per-block arrays only, not the (f, 2, k) Whitney vectors and

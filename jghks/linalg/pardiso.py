@@ -11,6 +11,8 @@ caller then keeps its SuperLU path.
 from __future__ import annotations
 
 import functools
+import importlib.metadata
+import os
 
 import numpy as np
 import scipy.sparse as sp
@@ -21,9 +23,35 @@ from .factor import backward_error
 REAL_SYMMETRIC_INDEFINITE = -2
 
 
+def mkl_runtime() -> str | None:
+    """The path of MKL's runtime library ``libmkl_rt`` as the ``mkl`` wheel installed it (read
+    off the wheel's file list), or None where that wheel is not installed."""
+    try:
+        files = importlib.metadata.files("mkl") or []
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    found = sorted((f for f in files if "mkl_rt" in f.name), key=lambda f: len(str(f)))
+    for f in found:
+        path = os.path.realpath(f.locate())
+        if os.path.isfile(path):
+            return path
+    return None
+
+
 @functools.cache
 def available() -> bool:
-    """Whether pypardiso imports and finds MKL's runtime library."""
+    """Whether pypardiso imports and finds MKL's runtime library.
+
+    pypardiso looks for the library at its import and at every solver it makes: where
+    ``ctypes.util.find_library`` does not know it (a pip install into a virtual environment),
+    by a recursive glob of the whole environment, which took 12 s per solver on a 1M-vertex
+    run here (three of them in ``spectra01``). Its documented variable ``PYPARDISO_MKL_RT``
+    skips that search; where it is unset, it is set here, once, to the library of the ``mkl``
+    wheel (:func:`mkl_runtime`), the one that search would find."""
+    if "PYPARDISO_MKL_RT" not in os.environ:
+        path = mkl_runtime()
+        if path is not None:
+            os.environ["PYPARDISO_MKL_RT"] = path
     try:
         import pypardiso  # noqa: F401
         from pypardiso.pardiso_wrapper import PyPardisoSolver

@@ -76,3 +76,32 @@ def test_without_pardiso_counts_come_from_superlu(monkeypatch):
     monkeypatch.setattr(inertia, "PARDISO_MIN", 0)
     monkeypatch.setattr(pardiso, "available", lambda: False)
     assert inertia.count_below(K, M, tau) == int(np.sum(ev < tau))
+
+
+def test_finding_mkl_does_not_search_the_environment():
+    """pypardiso finds MKL by a recursive glob of the whole environment unless told where it
+    is (12 s per solver on a 1M-vertex run). ``available`` points it at the ``mkl`` wheel's
+    library first: in a fresh process where that glob fails, PARDISO still loads, and no glob
+    runs. Needs the ``mkl`` wheel (what ``jghks[fast]`` installs)."""
+    import subprocess
+    import sys
+
+    if pardiso.mkl_runtime() is None:
+        pytest.skip("the mkl wheel is not installed (jghks[fast])")
+    code = (
+        "import glob, os\n"
+        "os.environ.pop('PYPARDISO_MKL_RT', None)\n"
+        "def refuse(*a, **k):\n"
+        "    raise AssertionError('glob.glob called: ' + repr(a))\n"
+        "glob.glob = refuse\n"
+        "import ctypes.util\n"
+        "ctypes.util.find_library = lambda name: None\n"
+        "from jghks.linalg import pardiso\n"
+        "assert pardiso.available(), 'PARDISO did not load'\n"
+        "import numpy as np, scipy.sparse as sp\n"
+        "A = sp.diags([-1.0, 2.0, 3.0]).tocsr()\n"
+        "assert pardiso.inertia(A, 1e-10) == (1, 2)\n"
+        "print('ok')\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]

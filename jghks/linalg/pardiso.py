@@ -19,8 +19,9 @@ import scipy.sparse as sp
 
 from .factor import backward_error
 
-#: PARDISO's matrix type for real symmetric indefinite matrices.
+#: PARDISO's matrix types for real symmetric indefinite and positive definite matrices.
 REAL_SYMMETRIC_INDEFINITE = -2
+REAL_SYMMETRIC_POSITIVE_DEFINITE = 2
 
 
 def mkl_runtime() -> str | None:
@@ -100,6 +101,28 @@ def inertia(A: sp.spmatrix, backward_tol: float, seed: int = 0,
         if not err <= backward_tol:
             raise Unreliable(f"backward error {err:.1e}")
         return negative, positive
+    finally:
+        solver.free_memory(everything=True)
+        solver.libmkl.MKL_Set_Num_Threads_Local(previous)
+
+
+def solve_spd(A: sp.spmatrix, B: np.ndarray, threads: int = 1) -> np.ndarray:
+    """``A^-1 B`` for a symmetric positive definite ``A``, by one PARDISO Cholesky factorization
+    that is freed afterwards (for a one-off solve: PARDISO factors several times faster than
+    CHOLMOD through cholespy, but its solves through pypardiso are slower). ``threads``: MKL
+    threads for the calling thread, as in :func:`inertia`. Raises :class:`Unreliable` when
+    PARDISO fails (e.g. the matrix is not positive definite)."""
+    from pypardiso.pardiso_wrapper import PyPardisoError, PyPardisoSolver
+
+    upper = sp.triu(sp.csr_matrix(A, dtype=np.float64), format="csr")
+    upper.sort_indices()
+    solver = PyPardisoSolver(mtype=REAL_SYMMETRIC_POSITIVE_DEFINITE)
+    previous = solver.libmkl.MKL_Set_Num_Threads_Local(int(threads))
+    try:
+        solver.factorize(upper)
+        return solver.solve(upper, np.asarray(B, dtype=np.float64))
+    except PyPardisoError as exc:
+        raise Unreliable(f"PARDISO failed: {exc}") from exc
     finally:
         solver.free_memory(everything=True)
         solver.libmkl.MKL_Set_Num_Threads_Local(previous)

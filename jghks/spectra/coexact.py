@@ -27,8 +27,8 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-from ..linalg import factor
-from ..operators import dec
+from ..linalg import factor, pardiso
+from ..operators import cohomology, dec
 from ..operators.pencil import Pencil, symmetrize
 from ..mesh import Mesh
 
@@ -74,21 +74,55 @@ class CoexactProblem:
         self.rank_d0 = len(self.verts) - len(self._grounded)  # = v' - floating components
         self._solve_L = None
 
+    def _grounded_L(self) -> sp.csr_matrix:
+        """The cotan matrix L = d0^T M1 d0, grounded on the floating components.
+
+        One vertex g per floating component (the first of it) is grounded by adding
+        delta e_g e_g^T to L instead of deleting its row and column: the right-hand sides
+        B^T a sum to zero on such a component, so summing (L + delta e_g e_g^T) y = r over it
+        gives y_g = 0, the grounded solution exactly, without index copies in every
+        projection."""
+        L = (self.D0.T @ self.B).tocsr()
+        ground = np.zeros(len(self.verts))
+        ground[self._grounded] = float(L.diagonal().mean()) if L.shape[0] else 1.0
+        self._BT = self.B.T.tocsr()
+        return (L + sp.diags(ground)).tocsr()
+
     def project(self, a: np.ndarray) -> np.ndarray:
-        """M1-orthogonal projection onto the complement of the exact forms (vector or block)."""
+        """M1-orthogonal projection onto the complement of the exact forms (vector or block),
+        with L factored on first use and kept (the iterations on edges and the dense path
+        project at every step)."""
         if self._solve_L is None:
-            # Ground one vertex g per floating component (the first of it) by adding
-            # delta e_g e_g^T to L = d0^T M1 d0 instead of deleting its row and column: the
-            # right-hand sides B^T a sum to zero on such a component, so summing
-            # (L + delta e_g e_g^T) y = r over it gives y_g = 0, the grounded solution exactly,
-            # without index copies in every projection. Factored on first use: only the
-            # harmonic forms and the dense path need it.
-            L = (self.D0.T @ self.B).tocsr()
-            ground = np.zeros(len(self.verts))
-            ground[self._grounded] = float(L.diagonal().mean()) if L.shape[0] else 1.0
-            self._BT = self.B.T.tocsr()
-            self._solve_L, self.backend_L = factor.factorize(L + sp.diags(ground), self._backend)
+            self._solve_L, self.backend_L = factor.factorize(self._grounded_L(), self._backend)
         return a - self.D0 @ self._solve_L(self._BT @ a)
+
+    def project_once(self, a: np.ndarray) -> np.ndarray:
+        """:meth:`project` of one block, with a factorization of L made for it and dropped:
+        from :data:`FEW_SOLVES_PARDISO_MIN` vertices on, where MKL PARDISO is installed and the
+        factorization is left to jghks (``"auto"``), PARDISO's (7.8 s against CHOLMOD's 28 s
+        for the cotan matrix of a 1M-vertex torus here, one thread; its solves are slower
+        through pypardiso, so it is used where there is one)."""
+        if self._solve_L is not None:
+            return self.project(a)
+        L = self._grounded_L()
+        rhs = self._BT @ a
+        y = None
+        if self._backend == "auto" and L.shape[0] >= FEW_SOLVES_PARDISO_MIN and pardiso.available():
+            try:
+                y = pardiso.solve_spd(L, rhs)
+            except pardiso.Unreliable:
+                y = None
+        if y is None:
+            solve, _ = factor.factorize(L, self._backend)
+            y = solve(rhs)
+        return a - self.D0 @ y
+
+
+#: Vertices from which a one-off solve with the cotan matrix uses MKL PARDISO where installed
+#: (:meth:`CoexactProblem.project_once`): it factors several times faster than CHOLMOD
+#: through cholespy from 10^5 rows on (0.94 against 3.6 s at 164k vertices, 7.8 against
+#: 28 s at 1M, one thread).
+FEW_SOLVES_PARDISO_MIN = 100_000
 
 
 class FaceProblem:
@@ -154,6 +188,32 @@ class FaceProblem:
         C = np.linalg.cholesky(0.5 * (G + G.T))
         # A C^-T: a triangular solve (LAPACK trsm), not a general LU solve of the factor
         return scipy.linalg.solve_triangular(C, A.T, lower=True, check_finite=False).T
+
+
+def harmonic_forms(prob: CoexactProblem, expected: int, rtol: float = 1e-10):
+    """(e', expected) an M1-orthonormal basis of the harmonic 1-forms, or None where it cannot be
+    had this way (then the caller iterates for them).
+
+    A closed, non-exact form per cohomology generator (:func:`jghks.operators.cohomology.closed_forms`,
+    a tree-cotree decomposition) less its exact part (:meth:`CoexactProblem.project`, one solve
+    with the cotan matrix) is closed and co-closed, i.e. harmonic: one block solve in place of
+    an iteration on the edge problem (on a 1M-vertex torus 2 s for the forms and one solve,
+    against 80 s for the iteration). None when the generators are not ``expected`` many (the
+    topology disagrees: a mesh the decomposition does not fit), when a form is not closed, or
+    when the projected forms are not independent to ``rtol``."""
+    z = cohomology.closed_forms(prob.D0, prob.D1)
+    if z.shape[1] != expected or np.abs(prob.D1 @ z).max(initial=0.0) != 0.0:
+        return None
+    if expected == 0:
+        return z
+    H = prob.project_once(z)
+    G = H.T @ (prob.M @ H)
+    G = 0.5 * (G + G.T)
+    w = np.linalg.eigvalsh(G)
+    if not w[0] > rtol * w[-1]:
+        return None
+    C = np.linalg.cholesky(G)
+    return scipy.linalg.solve_triangular(C, H.T, lower=True, check_finite=False).T
 
 
 def constant_2form_components(mesh: Mesh, bc: str) -> np.ndarray:

@@ -163,6 +163,8 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     info.coexact = {"k": len(lam_c), "count_check": sub.count_check, "driver": sub.driver}
     if sub.face_iteration is not None:
         info.coexact["face_iteration"] = sub.face_iteration
+    if sub.harmonic is not None:
+        info.harmonic = sub.harmonic
     # the inertia counts at tau against what the two parts computed below it
     info.count_check = {"tau": float(tau), "inertia": n_exact + n_other,
                            "computed": len(lam_e) + len(lam_c)}
@@ -333,12 +335,17 @@ def _harmonic_and_coexact(mesh, prob, bc, n_other, harmonic, tau, *, solver: Shi
         info.face_iteration = f"stalled: {stalled}; solved on edges"
         return on_edges((sigma, solve))
     if harmonic:
-        # theta = 1 / |sigma| for every harmonic form, twice the first co-exact one's at least
-        sub = SolveRecord()
-        lam_h, H = _pairs_below(
-            prob.S, prob.M, harmonic, 0.5 * float(lam[0]), solver=solver, info=sub,
-            project=prob.project, dim=dim_other, factored=(sigma, solve))
-        info.harmonic = {"k": len(lam_h), "count_check": sub.count_check}
+        H = coexact.harmonic_forms(prob, harmonic)
+        if H is not None:
+            lam_h = np.zeros(harmonic)
+            info.harmonic = {"k": harmonic, "driver": "tree-cotree cohomology, projected"}
+        else:  # theta = 1 / |sigma| for every harmonic form, twice the first co-exact one's
+            sub = SolveRecord()
+            lam_h, H = _pairs_below(
+                prob.S, prob.M, harmonic, 0.5 * float(lam[0]), solver=solver, info=sub,
+                project=prob.project, dim=dim_other, factored=(sigma, solve))
+            info.harmonic = {"k": len(lam_h), "count_check": sub.count_check,
+                             "driver": "lanczos on edges"}
         lam, forms = np.concatenate([lam_h, lam]), np.concatenate([H, forms], axis=1)
     info.min_eval_raw = float(lam[0])
     info.min_eval_raw_relative = float(lam[0] / tau)

@@ -105,3 +105,40 @@ def test_finding_mkl_does_not_search_the_environment():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+
+
+@needs_pardiso
+def test_one_off_cotan_solves_by_pardiso_give_the_same_harmonic_forms(monkeypatch):
+    """The harmonic forms' one solve with the cotan matrix goes to PARDISO from
+    ``FEW_SOLVES_PARDISO_MIN`` vertices on: the same forms as through CHOLMOD / SuperLU."""
+    from jghks.operators import laplacians
+    from jghks.spectra import coexact
+
+    mesh = shapes.torus(30, 12)
+    pencil = laplacians.laplacian1(mesh)
+    used = []
+    real = pardiso.solve_spd
+
+    def spy(A, B, threads=1):
+        used.append(A.shape)
+        return real(A, B, threads)
+
+    monkeypatch.setattr(pardiso, "solve_spd", spy)
+    forms = {}
+    for least in (0, 10**12):
+        monkeypatch.setattr(coexact, "FEW_SOLVES_PARDISO_MIN", least)
+        forms[least] = coexact.harmonic_forms(coexact.CoexactProblem(mesh, pencil), 2)
+    assert used == [(mesh.n_verts, mesh.n_verts)]
+    a, b = forms[0], forms[10**12]
+    M = pencil.mass
+    # the same space (the bases may differ by a rotation): b's projection onto a keeps b
+    np.testing.assert_allclose(a @ (a.T @ (M @ b)), b, atol=1e-10)
+
+
+@needs_pardiso
+def test_pardiso_refuses_to_factor_an_indefinite_matrix_as_positive_definite():
+    import scipy.sparse as sp
+
+    A = sp.diags([2.0, -1.0, 3.0]).tocsr()
+    with pytest.raises(pardiso.Unreliable):
+        pardiso.solve_spd(A, np.ones(3))

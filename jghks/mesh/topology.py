@@ -221,3 +221,43 @@ def betti1(loops: np.ndarray, genus: np.ndarray) -> int:
     """beta_1 = sum over components of 2 g + max(b - 1, 0): the number of harmonic 1-forms
     with absolute boundary conditions."""
     return int(np.sum(2 * genus + np.maximum(loops - 1, 0)))
+
+
+def breadth_first_forest(n_nodes: int, ends: np.ndarray, ids: np.ndarray, roots_first: np.ndarray):
+    """A breadth-first spanning forest of the graph on ``n_nodes`` nodes with edges
+    ``ends`` (m, 2) named ``ids`` (m,), loops and repeats allowed. Each component is rooted at
+    the first of its nodes in ``roots_first`` when it holds one, else at its smallest node.
+
+    Returns ``(order, parent_edge)``: the nodes in breadth-first order (roots first in their
+    component) and, for each node, the id of the edge to its parent (-1 at a root)."""
+    a, b = ends[:, 0], ends[:, 1]
+    real = a != b
+    a, b, ids = a[real], b[real], ids[real]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * n_nodes + hi
+    key, first = np.unique(key, return_index=True)  # one edge of each repeated pair
+    lo, hi, ids = lo[first], hi[first], ids[first]
+    G = sp.csr_matrix((np.ones(len(lo)), (lo, hi)), shape=(n_nodes, n_nodes))
+    n_comp, label = csgraph.connected_components(G, directed=False)
+    root = np.full(n_comp, -1, dtype=np.int64)
+    given = np.asarray(roots_first, dtype=np.int64)
+    for r in given[::-1]:  # the first given root of a component wins
+        root[label[r]] = r
+    unrooted = root < 0
+    if unrooted.any():
+        smallest = np.full(n_comp, n_nodes, dtype=np.int64)
+        np.minimum.at(smallest, label, np.arange(n_nodes))
+        root[unrooted] = smallest[unrooted]
+    # one breadth-first search from a super-root joined to every component's root
+    s = n_nodes
+    rows = np.concatenate([lo, np.full(n_comp, s)])
+    cols = np.concatenate([hi, root])
+    H = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_nodes + 1, n_nodes + 1))
+    order, pred = csgraph.breadth_first_order(H, s, directed=False, return_predecessors=True)
+    order, pred = order[1:], pred[:n_nodes]
+    parent_edge = np.full(n_nodes, -1, dtype=np.int64)
+    child = np.flatnonzero((pred >= 0) & (pred != s))
+    p = pred[child]
+    want = np.minimum(child, p) * n_nodes + np.maximum(child, p)
+    parent_edge[child] = ids[np.searchsorted(key, want)]
+    return order, parent_edge

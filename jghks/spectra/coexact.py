@@ -194,9 +194,9 @@ def harmonic_forms(prob: CoexactProblem, expected: int, rtol: float = 1e-10):
     """(e', expected) an M1-orthonormal basis of the harmonic 1-forms, or None where it cannot be
     had this way (then the caller iterates for them).
 
-    A closed, non-exact form per cohomology generator (:func:`jghks.operators.cohomology.closed_forms`,
-    a tree-cotree decomposition) less its exact part (:meth:`CoexactProblem.project`, one solve
-    with the cotan matrix) is closed and co-closed, i.e. harmonic: one block solve in place of
+    A closed, non-exact form per cohomology generator
+    (:func:`jghks.operators.cohomology.closed_forms`, a tree-cotree decomposition) less its
+    exact part (:meth:`CoexactProblem.project_once`, one solve with the cotan matrix) is closed and co-closed, i.e. harmonic: one block solve in place of
     an iteration on the edge problem (on a 1M-vertex torus 2 s for the forms and one solve,
     against 80 s for the iteration). None when the generators are not ``expected`` many (the
     topology disagrees: a mesh the decomposition does not fit), when a form is not closed, or

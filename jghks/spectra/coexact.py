@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg import blas
 import scipy.sparse as sp
 
 from ..linalg import factor, pardiso
@@ -156,6 +157,7 @@ class FaceProblem:
             u = np.where(comp == c, root, 0.0)
             cols.append(u / np.linalg.norm(u))
         self.U = np.array(cols).T if cols else np.zeros((mesh.n_faces, 0))
+        self._Ut = np.ascontiguousarray(self.U.T)
         self.n = mesh.n_faces
         self.dim = mesh.n_faces - len(cols)
         self._z = None  # the solve's output, kept between calls of op
@@ -166,7 +168,13 @@ class FaceProblem:
     def _deflate_in_place(self, T: np.ndarray) -> np.ndarray:
         """T minus its part along the constant 2-forms, in T's memory."""
         if self.U.shape[1]:
-            T -= self.U @ (self.U.T @ T)
+            c = self._Ut @ T  # (u, b)
+            # T -= U c by one GEMM into T's memory, no (f, b) temporary: as T^T -= c^T U^T,
+            # on the Fortran-ordered view T^T of a C-ordered T (any other T: NumPy's way)
+            if T.flags.c_contiguous and T.ndim == 2:
+                blas.dgemm(-1.0, c.T, self._Ut, 1.0, T.T, overwrite_c=True)
+            else:
+                T -= self.U @ c
         return T
 
     def op(self, Y: np.ndarray) -> np.ndarray:

@@ -69,9 +69,9 @@ def split_search():
     calls = []
     real = inertia.count_below
 
-    def counting(K, M, tau):
+    def counting(K, M, tau, **kw):
         calls.append(tau)
-        return real(K, M, tau)
+        return real(K, M, tau, **kw)
 
     inertia.count_below = counting
     rows = ["| mesh | k | count factorizations | seconds |", "|---|---:|---:|---:|"]

@@ -69,9 +69,9 @@ def split_search():
     calls = []
     real = inertia.count_below
 
-    def counting(K, M, tau, **kw):
+    def counting(K, M, tau):
         calls.append(tau)
-        return real(K, M, tau, **kw)
+        return real(K, M, tau)
 
     inertia.count_below = counting
     rows = ["| mesh | k | count factorizations | seconds |", "|---|---:|---:|---:|"]

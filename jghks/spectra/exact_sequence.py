@@ -63,34 +63,28 @@ def exact_sequence(mesh, pencil1: Pencil, k, spec0, info, solver: ShiftInvert = 
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         run = pool.submit if threads == 2 else _run_now
 
-        def count1(tau, alone=False):
-            """The harmonic + co-exact count below tau; ``alone``: nothing runs beside it,
-            so PARDISO (where it counts) may use every thread of the solve."""
-            return (inertia.count_below(prob.S, prob.M, tau, threads=threads if alone else 1)
-                    - prob.rank_d0)
+        def count1(tau):
+            return inertia.count_below(prob.S, prob.M, tau) - prob.rank_d0
 
         made = {"vertex": 0, "edge": 0}  # the inertia counts the split point took
         ahead = None  # the harmonic + co-exact part, solved beside Delta0 at the first guess
         solved_here = False
         if delta0_k is not None and spec0 is None and solver.check_count:
-            # Delta0 in the other thread (its solve is certified by its own count): below any
-            # tau that its pairs reach past, the exact part's count is read off its
+            # Delta0 first, in the other thread (its solve is certified by its own count):
+            # below any tau that its pairs reach past, the exact part's count is read off its
             # eigenvalues, so the split point costs edge counts only. The first of them, at
-            # the Weyl estimate, runs first and alone: beside the Delta0 solve's
-            # factorization the two compete for memory bandwidth (on the 1M-vertex torus here
-            # the count took 61 s beside it against 16 s alone). Then the harmonic + co-exact
-            # part at that point runs beside the Delta0 solve; the guess stands if the two
-            # counts together reach k (every pair below it is then computed, whatever the
-            # total), else the split point is searched as below, with Delta0's count still read
-            # off its pairs.
+            # the Weyl estimate, and the harmonic + co-exact part at that point run beside the
+            # Delta0 solve; the guess stands if the two counts together reach k (every pair
+            # below it is then computed, whatever the total), else the split point is searched
+            # as below, with Delta0's count still read off its pairs.
             tau_first = _first_guess(k, mesh.total_area)
-            made["edge"] += 1
-            try:
-                first = count1(tau_first, alone=True)
-            except SolverError:  # tau on an eigenvalue: the search moves off it
-                first = None
             job0 = run(solve_delta0)
             solved_here = True
+            made["edge"] += 1
+            try:
+                first = count1(tau_first)
+            except SolverError:  # tau on an eigenvalue: the search moves off it
+                first = None
             if first is not None and first <= k * (1.0 + SPLIT_SLACK) + 8:
                 sub = SolveRecord()
                 lam_c, forms_c = _harmonic_and_coexact(

@@ -26,7 +26,7 @@ INERTIA_BACKWARD_TOL = 1e-10
 PARDISO_MIN = 500_000
 
 
-def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float, threads: int = 1) -> int:
+def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float) -> int:
     """Number of eigenvalues of ``K x = lam M x`` strictly below ``tau`` (M positive definite).
 
     By Sylvester's law of inertia it equals the number of negative pivots of a symmetric
@@ -42,13 +42,12 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, tau: float, threads: int = 1) ->
     From :data:`PARDISO_MIN` rows on, and where the optional MKL PARDISO is installed
     (``pip install 'jghks[fast]'``, :mod:`jghks.linalg.pardiso`), its pivoted LDL^T gives the
     count instead, certified the same way (no perturbed pivot, the same backward error bound),
-    with the same counts. A count it cannot certify falls back to SuperLU's. ``threads``: MKL
-    threads of that count (1 where another solve runs beside it; SuperLU's is serial).
+    with the same counts. A count it cannot certify falls back to SuperLU's.
     """
     A = (K - tau * M).tocsc()
     if A.shape[0] >= PARDISO_MIN and pardiso.available():
         try:
-            return pardiso.inertia(A, INERTIA_BACKWARD_TOL, threads=threads)[0]
+            return pardiso.inertia(A, INERTIA_BACKWARD_TOL)[0]
         except pardiso.Unreliable:
             pass  # SuperLU's count below decides (and refuses a point on an eigenvalue)
     try:

@@ -185,16 +185,16 @@ def test_split_counts_add_up_and_each_part_is_complete():
 def test_spectra01_counts_once_on_edges_and_reads_delta0_off_its_pairs(name, bc, monkeypatch):
     """The joint solve took five inertia counts (two per split-point step, on vertices and on
     edges, and Delta0's own); the certified Delta0 pairs already say how many exact forms lie
-    below a point, so the split costs one edge count (at the first guess, before the Delta0
-    solve starts) and the vertex factor is counted once, by Delta0's own certificate."""
+    below a point, so the split costs one edge count (at the first guess, beside the Delta0
+    solve) and the vertex factor is counted once, by Delta0's own certificate."""
     from jghks.spectra import inertia, solve
 
     sizes = []
     real = inertia.count_below
 
-    def counted(K, M, tau, **kw):
+    def counted(K, M, tau):
         sizes.append(K.shape[0])
-        return real(K, M, tau, **kw)
+        return real(K, M, tau)
 
     monkeypatch.setattr(inertia, "count_below", counted)
     monkeypatch.setattr(solve, "count_below", counted)
@@ -337,38 +337,3 @@ def test_merge_makes_no_full_size_temporary():
     finally:
         tracemalloc.stop()
     assert peak < 1.5 * vecs.nbytes, (peak / 2**20, vecs.nbytes / 2**20)
-
-
-def test_the_first_edge_count_runs_alone_before_delta0_starts(monkeypatch):
-    """Beside the Delta0 solve's factorization the edge count competed for memory bandwidth
-    (61 s against 16 s alone on the 1M-vertex torus): it now runs first, and the Delta0 solve
-    starts after it, beside the harmonic + co-exact part only."""
-    import threading
-    import jghks.spectra.exact_sequence as es
-    from jghks.spectra import inertia
-
-    events = []
-    real_count, real_solve0 = inertia.count_below, es.solve0
-    lock = threading.Lock()
-
-    def counted(K, M, tau, **kw):
-        with lock:
-            events.append(("count start", K.shape[0]))
-        out = real_count(K, M, tau, **kw)
-        with lock:
-            events.append(("count end", K.shape[0]))
-        return out
-
-    def solve0(*args, **kwargs):
-        with lock:
-            events.append(("delta0 start", None))
-        return real_solve0(*args, **kwargs)
-
-    monkeypatch.setattr(inertia, "count_below", counted)
-    monkeypatch.setattr(es, "solve0", solve0)
-    mesh = MESHES["torus (two harmonic forms)"]
-    jghks.spectra01(mesh, 40, 40, solver=jghks.ShiftInvert(threads=2))
-    n_edges = mesh.n_edges
-    names = [e for e in events if e[1] in (n_edges, None)]
-    assert names[:3] == [("count start", n_edges), ("count end", n_edges),
-                         ("delta0 start", None)], events

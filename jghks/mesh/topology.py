@@ -223,7 +223,8 @@ def betti1(loops: np.ndarray, genus: np.ndarray) -> int:
     return int(np.sum(2 * genus + np.maximum(loops - 1, 0)))
 
 
-def breadth_first_forest(n_nodes: int, ends: np.ndarray, ids: np.ndarray, roots_first: np.ndarray):
+def breadth_first_forest(n_nodes: int, ends: np.ndarray, ids: np.ndarray,
+                         roots_first: np.ndarray):
     """A breadth-first spanning forest of the graph on ``n_nodes`` nodes with edges
     ``ends`` (m, 2) named ``ids`` (m,), loops and repeats allowed. Each component is rooted at
     the first of its nodes in ``roots_first`` when it holds one, else at its smallest node.
@@ -237,8 +238,8 @@ def breadth_first_forest(n_nodes: int, ends: np.ndarray, ids: np.ndarray, roots_
     key = lo * n_nodes + hi
     key, first = np.unique(key, return_index=True)  # one edge of each repeated pair
     lo, hi, ids = lo[first], hi[first], ids[first]
-    G = sp.csr_matrix((np.ones(len(lo)), (lo, hi)), shape=(n_nodes, n_nodes))
-    n_comp, label = csgraph.connected_components(G, directed=False)
+    label = _components(n_nodes, lo, hi)
+    n_comp = int(label.max()) + 1 if n_nodes else 0
     root = np.full(n_comp, -1, dtype=np.int64)
     given = np.asarray(roots_first, dtype=np.int64)
     for r in given[::-1]:  # the first given root of a component wins

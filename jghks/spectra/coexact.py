@@ -108,11 +108,12 @@ class CoexactProblem:
         L = self._grounded_L()
         rhs = self._BT @ a
         y = None
-        if self._backend == "auto" and L.shape[0] >= FEW_SOLVES_PARDISO_MIN and pardiso.available():
+        if (self._backend == "auto" and L.shape[0] >= FEW_SOLVES_PARDISO_MIN
+                and pardiso.available()):
             try:
                 y = pardiso.solve_spd(L, rhs)
             except pardiso.Unreliable:
-                y = None
+                pass  # the factorization below decides
         if y is None:
             solve, _ = factor.factorize(L, self._backend)
             y = solve(rhs)
@@ -120,9 +121,9 @@ class CoexactProblem:
 
 
 #: Vertices from which a one-off solve with the cotan matrix uses MKL PARDISO where installed
-#: (:meth:`CoexactProblem.project_once`): it factors several times faster than CHOLMOD
-#: through cholespy from 10^5 rows on (0.94 against 3.6 s at 164k vertices, 7.8 against
-#: 28 s at 1M, one thread).
+#: (:meth:`CoexactProblem.project_once`): its factorization, one thread, took 7.8 s against
+#: CHOLMOD's (cholespy) 28 s for the 1M-vertex torus here (the threshold itself was not
+#: tuned by measurement).
 FEW_SOLVES_PARDISO_MIN = 100_000
 
 
@@ -192,10 +193,15 @@ class FaceProblem:
     def forms(self, Y: np.ndarray) -> np.ndarray:
         """The co-exact 1-forms of face eigenvectors Y (standard form), M1-orthonormalized."""
         A = self._solve(self.to_edges @ Y)
-        G = A.T @ (self.M @ A)
-        C = np.linalg.cholesky(0.5 * (G + G.T))
-        # A C^-T: a triangular solve (LAPACK trsm), not a general LU solve of the factor
-        return scipy.linalg.solve_triangular(C, A.T, lower=True, check_finite=False).T
+        return _orthonormalized(A, A.T @ (self.M @ A))
+
+
+def _orthonormalized(A: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """The columns of A made M-orthonormal with the same span, given their Gram matrix
+    ``G = A^T M A``: A C^-T with C C^T = G, by a triangular solve (LAPACK trsm), not a general
+    LU solve of the factor."""
+    C = np.linalg.cholesky(0.5 * (G + G.T))
+    return scipy.linalg.solve_triangular(C, A.T, lower=True, check_finite=False).T
 
 
 def harmonic_forms(prob: CoexactProblem, expected: int, rtol: float = 1e-10):
@@ -204,9 +210,10 @@ def harmonic_forms(prob: CoexactProblem, expected: int, rtol: float = 1e-10):
 
     A closed, non-exact form per cohomology generator
     (:func:`jghks.operators.cohomology.closed_forms`, a tree-cotree decomposition) less its
-    exact part (:meth:`CoexactProblem.project_once`, one solve with the cotan matrix) is closed and co-closed, i.e. harmonic: one block solve in place of
-    an iteration on the edge problem (on a 1M-vertex torus 2 s for the forms and one solve,
-    against 80 s for the iteration). None when the generators are not ``expected`` many (the
+    exact part (:meth:`CoexactProblem.project_once`, one solve with the cotan matrix) is
+    closed and co-closed, i.e. harmonic: one block solve in place of an iteration on the edge
+    problem (on the 1M-vertex torus 9.6 s, of which 1.6 s the forms, against about 80 s for
+    the iteration). None when the generators are not ``expected`` many (the
     topology disagrees: a mesh the decomposition does not fit), when a form is not closed, or
     when the projected forms are not independent to ``rtol``."""
     z = cohomology.closed_forms(prob.D0, prob.D1)
@@ -216,12 +223,10 @@ def harmonic_forms(prob: CoexactProblem, expected: int, rtol: float = 1e-10):
         return z
     H = prob.project_once(z)
     G = H.T @ (prob.M @ H)
-    G = 0.5 * (G + G.T)
-    w = np.linalg.eigvalsh(G)
+    w = np.linalg.eigvalsh(0.5 * (G + G.T))
     if not w[0] > rtol * w[-1]:
         return None
-    C = np.linalg.cholesky(G)
-    return scipy.linalg.solve_triangular(C, H.T, lower=True, check_finite=False).T
+    return _orthonormalized(H, G)
 
 
 def constant_2form_components(mesh: Mesh, bc: str) -> np.ndarray:
